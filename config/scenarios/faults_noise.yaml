@@ -1,0 +1,5 @@
+name: noise
+duration_s: 25.0
+reference: {amplitude_m: 0.02, frequency_rad_s: 1.25}
+faults:
+  - {kind: noise, sensor: rod_pressure, onset_s: 6.0, duration_s: 12.0, distribution: uniform, magnitude: 2000.0, seed: 0}

@@ -1,0 +1,99 @@
+"""synthesize_gains: solve the UIO LMI offline, verify it, calibrate the residual gate on a
+fault-free run, and write the estimator's gains as a ROS 2 parameter file."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..core.analysis import IllPosedError
+from ..core.params import ConfigError, load_plant_config, read_ros_params
+from ..core.simulate import Scenario, Setup, package_config_dir, run
+from ..core.controller import ControllerParams, ReferenceParams, load_controller_config
+from ..core.estimator import ResidualGateParams
+from ..core.synthesis import (GainsError, SynthesisError, build_design, gains_to_params, load_estimator_config,
+                              solve_lmi, write_gains)
+
+
+def calibrate_gate(design, gains, plant_cfg, ctrl: ControllerParams, ref: ReferenceParams, cal: dict,
+                   duration_s: float = 25.0) -> ResidualGateParams:
+    """Thresholds from a fault-free closed-loop run (FTC off, nominal plant, no noise)."""
+    q = len(design.est.faulty_sensors)
+    probe = ResidualGateParams([1e30] * q, [2e30] * q, cal["filter_time_constant_s"], cal["release_time_constant_s"],
+                               cal["arm_after_s"])
+    sc = Scenario(name="calibration", duration_s=duration_s, reference=ref, faults=[], sensor_noise={},
+                  plant_overrides={}, estimator={}, controller_mode=ctrl.mode, windows_s=[[0, duration_s]])
+    setup = Setup(plant_cfg, plant_cfg.plant, design, {"K": gains.K}, probe, ctrl, sc)
+    log = run(setup, ftc=False)
+    T = plant_cfg.sample_period_s
+    a = T / (cal["filter_time_constant_s"] + T)
+    idx = [design.est.measured_outputs.index(s) for s in design.est.faulty_sensors]
+    armed = log.t >= cal["arm_after_s"]
+    lows, peaks = [], []
+    for j in idx:
+        lvl, peak = 0.0, 0.0
+        for v in np.abs(log.residual[armed, j]):
+            lvl += a * (v - lvl)
+            peak = max(peak, lvl)
+        lows.append(float(max(cal["threshold_margin"] * peak, cal["threshold_floor_pa"])))
+        peaks.append(float(np.max(np.abs(log.residual[armed, j]))))
+    return ResidualGateParams(lows, [2.0 * v for v in lows], cal["filter_time_constant_s"],
+                              cal["release_time_constant_s"], cal["arm_after_s"]), max(peaks)
+
+
+def main(argv=None) -> int:
+    cdir = package_config_dir()
+    ap = argparse.ArgumentParser(prog="synthesize_gains", description=__doc__)
+    ap.add_argument("--plant", default=str(cdir / "eha_params.yaml"), help="plant parameter file")
+    ap.add_argument("--estimator", default=str(cdir / "estimator.yaml"), help="estimator design file")
+    ap.add_argument("--controller", default=str(cdir / "controller.yaml"), help="controller file (calibration run)")
+    ap.add_argument("--out", default=str(cdir / "uio_gains.yaml"), help="gains file to write")
+    ap.add_argument("--measured", nargs="+", help="override measured_outputs")
+    ap.add_argument("--faulty", nargs="+", help="override faulty_sensors")
+    ap.add_argument("--phi", type=float, help="override design.lipschitz_phi")
+    ap.add_argument("--fault-scale", type=float, help="override design.scaling.fault_pa")
+    ap.add_argument("--analyze-only", action="store_true", help="print the analysis and stop")
+    args = ap.parse_args(argv)
+    try:
+        plant_cfg = load_plant_config(args.plant)
+        over = {}
+        if args.measured:
+            over["measured_outputs"] = tuple(args.measured)
+        if args.faulty:
+            over["faulty_sensors"] = tuple(args.faulty)
+        if args.phi is not None:
+            over["lipschitz_phi"] = args.phi
+        est0 = load_estimator_config(args.estimator)
+        if args.fault_scale is not None:
+            over["scaling"] = {**est0.scaling, "fault_pa": args.fault_scale}
+        est = load_estimator_config(args.estimator, **over)
+        cal = dict(read_ros_params(args.estimator, "estimator").get("calibration", {}))
+        design = build_design(plant_cfg, est)
+        print(design.analysis.summary())
+        if args.analyze_only:
+            return 0
+        gains = solve_lmi(design)
+        c = gains.certificate
+        print(f"LMI: {c['solver']} {c['status']} in {c['solve_time_s'] * 1e3:.1f} ms; verified: "
+              f"max eig(LMI) = {c['lmi_max_eig']:.3e} < 0, min eig(P) = {c['p_min_eig']:.3e} > 0, "
+              f"rho(N) = {c['rho_N']:.6f} < 1, epsilon = {c['epsilon_gamma']:.4g}, phi = {c['lipschitz_phi']}")
+        ctrl, ref = load_controller_config(args.controller)
+        gate, rmax = calibrate_gate(design, gains, plant_cfg, ctrl, ref, cal)
+        print(f"residual gate: fault-free max |r| = {rmax:.2f} Pa -> thresholds low {gate.threshold_low}, "
+              f"high {gate.threshold_high}")
+        doc = gains_to_params(design, gains, calibration=gate.to_dict())
+        doc["estimator"]["ros__parameters"]["certificate"]["fault_free_max_residual_pa"] = rmax
+        header = ("# Generated by synthesize_gains -- do not edit: the estimator checks the hash and rho(N).\n"
+                  f"# plant: {args.plant}\n# estimator: {args.estimator}\n")
+        write_gains(args.out, doc, header)
+        print(f"wrote {args.out}")
+        return 0
+    except (ConfigError, IllPosedError, SynthesisError, GainsError) as exc:
+        print(f"synthesize_gains: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

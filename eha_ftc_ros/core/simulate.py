@@ -1,0 +1,233 @@
+"""The offline closed loop: the one place that wires the core together.
+
+Per sample k (t_k = k T), exactly the order the lockstep node graph uses:
+
+    plant state x_k -> sensors (healthy) -> faults (faulted readings y_k)
+    -> UIO.correct(y_k) -> residual gate alpha_k -> Controller.step -> u_k
+    -> UIO.predict(u_k) -> plant advances to x_{k+1} with u_k held.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from . import metrics
+from .controller import Controller, ControllerParams, ReferenceParams, load_controller_config
+from .estimator import UIO, ResidualGate, ResidualGateParams
+from .faults import SENSOR_NAMES, FaultSet
+from .params import ConfigError, PlantConfig, PlantParams, load_plant_config, read_ros_params
+from .plant import Plant, equilibrium
+from .sensors import SensorSuite
+from .synthesis import Design, EstimatorConfig, build_design, load_estimator_config, load_gains
+
+SCENARIO_KEYS = {"name", "description", "duration_s", "reference", "faults", "sensor_noise",
+                 "plant_overrides", "estimator", "controller_mode", "windows_s", "config"}
+
+
+def package_config_dir() -> Path:
+    """config/ of the source tree, or share/eha_ftc_ros/config of an install."""
+    here = Path(__file__).resolve().parents[2] / "config"
+    if here.is_dir():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory("eha_ftc_ros")) / "config"
+    except Exception:  # noqa: BLE001 - no ament index: fall back to the source path
+        return here
+
+
+@dataclass
+class Scenario:
+    name: str
+    duration_s: float
+    reference: ReferenceParams
+    faults: list
+    sensor_noise: dict
+    plant_overrides: dict
+    estimator: dict               # overrides of measured_outputs/faulty_sensors/design and gains path
+    controller_mode: str
+    windows_s: list
+    path: Path | None = None
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "Scenario":
+        path = Path(path)
+        try:
+            doc = yaml.safe_load(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"scenario {path}: file not found") from None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"scenario {path}: not valid YAML ({exc})") from None
+        if not isinstance(doc, dict):
+            raise ConfigError(f"scenario {path}: expected a mapping")
+        unknown = sorted(set(doc) - SCENARIO_KEYS)
+        if unknown:
+            raise ConfigError(f"scenario {path}: unknown key(s) {unknown}")
+        try:
+            sc = cls(name=str(doc.get("name", path.stem)), duration_s=float(doc.get("duration_s", 25.0)),
+                     reference=ReferenceParams(**doc.get("reference", {})), faults=list(doc.get("faults") or []),
+                     sensor_noise=dict(doc.get("sensor_noise") or {}),
+                     plant_overrides=dict(doc.get("plant_overrides") or {}),
+                     estimator=dict(doc.get("estimator") or {}),
+                     controller_mode=str(doc.get("controller_mode", "pressure")),
+                     windows_s=[list(map(float, w)) for w in doc.get("windows_s", metrics.PAPER_WINDOWS_S)],
+                     path=path)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"scenario {path}: {exc}") from None
+        if not (math.isfinite(sc.duration_s) and 0 < sc.duration_s <= 3600):
+            raise ConfigError(f"scenario {path}: duration_s must be in (0, 3600], got {sc.duration_s}")
+        FaultSet.from_specs(sc.faults)        # validate now, with a clear message
+        SensorSuite.from_dict(sc.sensor_noise)
+        return sc
+
+
+@dataclass
+class Setup:
+    """Everything a run needs, resolved from the config files (shared by simulate and the nodes)."""
+
+    plant_cfg: PlantConfig            # the estimator's / controller's model
+    true_plant: PlantParams           # the simulated plant (model + scenario overrides)
+    design: Design
+    gains: dict
+    gate_params: ResidualGateParams
+    ctrl_params: ControllerParams
+    scenario: Scenario
+
+
+def load_setup(scenario: Scenario, config_dir: str | Path | None = None) -> Setup:
+    cdir = Path(config_dir) if config_dir else package_config_dir()
+    plant_cfg = load_plant_config(cdir / "eha_params.yaml")
+    est_over = dict(scenario.estimator)
+    est_file = cdir / est_over.pop("file", "estimator.yaml")
+    gains_file = cdir / est_over.pop("gains", "uio_gains.yaml")
+    est = load_estimator_config(est_file, **est_over)
+    design = build_design(plant_cfg, est)
+    gains = load_gains(gains_file, design)
+    gate = gate_params_from(gains, str(gains_file))
+    ctrl, _ = load_controller_config(cdir / "controller.yaml")
+    ctrl = ControllerParams(**{**ctrl.__dict__, "mode": scenario.controller_mode})
+    try:
+        true_plant = plant_cfg.plant.replace(**scenario_overrides(plant_cfg.plant, scenario.plant_overrides))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
+    return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario)
+
+
+def scenario_overrides(p: PlantParams, over: dict) -> dict:
+    """plant_overrides entries are absolute values, or ``{scale: s}`` relative to the model."""
+    out = {}
+    for k, v in over.items():
+        if isinstance(v, dict) and set(v) == {"scale"}:
+            out[k] = getattr(p, k) * float(v["scale"])
+        else:
+            out[k] = v
+    return out
+
+
+def gate_params_from(gains: dict, where: str) -> ResidualGateParams:
+    g = gains.get("residual_gate")
+    if not isinstance(g, dict):
+        raise ConfigError(f"{where}: no residual_gate block (run synthesize_gains)")
+    try:
+        return ResidualGateParams(**g)
+    except TypeError as exc:
+        raise ConfigError(f"{where}: residual_gate: {exc}") from None
+
+
+@dataclass
+class RunLog:
+    t: np.ndarray
+    x: np.ndarray          # (N, 4) true state
+    x_ref: np.ndarray
+    y: np.ndarray          # (N, 3) readings after faults
+    healthy: np.ndarray    # (N, 3) readings before faults
+    xhat: np.ndarray       # (N, 4)
+    fhat: np.ndarray       # (N, q)
+    f_true: np.ndarray     # (N, q) injected fault on each faulty-channel sensor
+    residual: np.ndarray   # (N, p)
+    alpha: np.ndarray      # (N, q)
+    u: np.ndarray
+    faulty_sensors: tuple
+    measured: tuple
+    ftc: bool
+
+    def to_npz(self, path: Path) -> None:
+        np.savez_compressed(path, **{k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)})
+
+
+def run(setup: Setup, ftc: bool, gate_calibration: bool = False) -> RunLog:
+    """Simulate the scenario once, with FTC on or off."""
+    sc = setup.scenario
+    T = setup.plant_cfg.sample_period_s
+    n = int(round(sc.duration_s / T)) + 1
+    est = setup.design.est
+    meas_idx = [SENSOR_NAMES.index(s) for s in est.measured_outputs]
+    fidx = [SENSOR_NAMES.index(s) for s in est.faulty_sensors]
+    xr0, vr0, _, _ = sc.reference.at(0.0)
+    x0 = equilibrium(setup.true_plant, xr0, vr0)  # start on the reference trajectory
+    plant = Plant(setup.true_plant, T, x0=x0)
+    sensors = SensorSuite.from_dict(sc.sensor_noise)
+    faults = FaultSet.from_specs([] if gate_calibration else sc.faults)
+    uio = UIO(setup.design, setup.gains["K"])
+    gate = ResidualGate(setup.gate_params, T)
+    ctrl = Controller(setup.plant_cfg.plant, ControllerParams(**{**setup.ctrl_params.__dict__, "ftc_enabled": ftc}),
+                      sc.reference, T, est.faulty_sensors)
+    q, p = len(fidx), len(meas_idx)
+    L = {k: np.zeros((n, m)) for k, m in (("x", 4), ("y", 3), ("h", 3), ("xh", 4), ("fh", q), ("ft", q),
+                                          ("r", p), ("al", q))}
+    t_arr, xr, u_arr = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(n):
+        t = k * T
+        x = plant.x
+        healthy = sensors.measure(x[0], x[2], x[3])
+        y = faults.apply_array(t, healthy)
+        xhat, fhat, r = uio.correct([y[i] for i in meas_idx])
+        alpha = gate.step(r[[est.measured_outputs.index(s) for s in est.faulty_sensors]])
+        u = ctrl.step(t, y, fhat, alpha)
+        uio.predict(u)
+        t_arr[k], xr[k], u_arr[k] = t, ctrl.last["x_ref_m"], u
+        L["x"][k] = x
+        L["y"][k] = y
+        L["h"][k] = healthy
+        L["xh"][k] = xhat
+        L["fh"][k] = fhat
+        L["ft"][k] = [y[i] - healthy[i] for i in fidx]
+        L["r"][k] = r
+        L["al"][k] = alpha
+        if k < n - 1:
+            plant.step(u)
+    return RunLog(t=t_arr, x=L["x"], x_ref=xr, y=L["y"], healthy=L["h"], xhat=L["xh"], fhat=L["fh"],
+                  f_true=L["ft"], residual=L["r"], alpha=L["al"], u=u_arr,
+                  faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc)
+
+
+def run_summary(log: RunLog, windows, settle_s: float = 0.5) -> dict:
+    """Metrics of one run; the fault-estimate error is taken after the observer's start-up
+    transient (``settle_s``, the residual gate's arm_after_s)."""
+    out = metrics.run_metrics(log.t, log.x[:, 0], log.x_ref, windows)
+    s = log.t >= settle_s
+    ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j])
+            for j in range(log.f_true.shape[1])]
+    out["fault_estimate_max_error_pa"] = float(max(ferr)) if ferr else float("nan")
+    out["fault_peak_pa"] = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
+    active = np.any(np.abs(log.f_true) > 0, axis=1)
+    detected = np.any(log.alpha > 0, axis=1)
+    out["detection_delay_s"] = metrics.detection_delay_s(log.t, active, detected)
+    out["max_alpha"] = float(np.max(log.alpha)) if log.alpha.size else 0.0
+    return out
+
+
+def results_for(setup: Setup, no_ftc: RunLog, ftc: RunLog) -> dict:
+    sc = setup.scenario
+    a = run_summary(no_ftc, sc.windows_s, setup.gate_params.arm_after_s)
+    b = run_summary(ftc, sc.windows_s, setup.gate_params.arm_after_s)
+    extra = {"faulty_sensors": list(ftc.faulty_sensors), "measured_outputs": list(ftc.measured),
+             "controller_mode": sc.controller_mode, "duration_s": sc.duration_s,
+             "certificate": {k: v for k, v in setup.gains.get("certificate", {}).items()
+                             if isinstance(v, (int, float, str))}}
+    return metrics.build_results(sc.name, setup.plant_cfg.sample_period_s, sc.windows_s, a, b, extra)
