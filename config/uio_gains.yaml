@@ -24,7 +24,7 @@ estimator:
       s_procedure_tau: 898.1092902817678
       solver: CLARABEL
       status: optimal
-      solve_time_s: 0.030352
+      solve_time_s: 0.024726
       epsilon_gamma: 0.011456469376442879
       config_hash: b4e876a39c84944e74e4490234fbef9c7d8801a426a6547daf26c64888288757
       sampled_lipschitz_scaled: 6.611586412417389

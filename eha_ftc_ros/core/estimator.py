@@ -34,6 +34,7 @@ class UIO:
         self.n_aug = aug.Cbar.shape[1]
         self.p = aug.Cbar.shape[0]
         self.q = self.n_aug - 4
+        self._meas_state = [int(np.argmax(row)) for row in self.C]
         m = design.model
         self._kp, self._d0, self._T, self._nsub = m._p, m._d0, m.T, m.nsub
         self._fd = np.empty(4)
@@ -52,7 +53,10 @@ class UIO:
         y = np.asarray(y, dtype=float)
         if y.shape != (self.p,) or not np.all(np.isfinite(y)):
             raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
-        if self.z is None:  # start at the operating point with no fault
+        if self.z is None:
+            # start from the first measurement (assumed fault-free), the operating point elsewhere
+            for i, j in enumerate(self._meas_state):
+                self.xbar[j] = y[i]
             self.z = self.xbar - self.G @ y
         self.xbar = self.z + self.G @ y
         self.innovation = y - self.Cbar @ self.xbar

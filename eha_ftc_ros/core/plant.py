@@ -171,7 +171,7 @@ def equilibrium(params: PlantParams, position_m: float = 0.0, velocity_m_s: floa
          + m.coulomb_friction_n * math.tanh(velocity_m_s / m.friction_velocity_m_s))
     ph0 = (f + m.area_rod_m2 * m.accumulator_pressure_pa) / m.area_head_m2
     w0 = m.area_head_m2 * velocity_m_s / m.pump_displacement_m3_per_rad
-    sol, info, ier, msg = fsolve(res, [ph0 / ps, m.accumulator_pressure_pa / ps, w0], xtol=1e-14, full_output=True)
-    if ier != 1:
+    sol, info, ier, msg = fsolve(res, [ph0 / ps, m.accumulator_pressure_pa / ps, w0], xtol=1e-13, full_output=True)
+    if np.max(np.abs(res(sol))) > 1e-9:
         raise RuntimeError(f"no steady state at x = {position_m} m, v = {velocity_m_s} m/s: {msg}")
     return np.array([position_m, velocity_m_s, sol[0] * ps, sol[1] * ps])
