@@ -1,0 +1,55 @@
+import numpy as np
+
+from eha_ftc_ros.core import metrics
+from eha_ftc_ros.core.controller import ControllerParams, ReferenceParams
+from eha_ftc_ros.core.simulate import Scenario, load_setup, results_for, run
+from conftest import CONFIG
+
+
+def _short(name, duration, **kw):
+    sc = Scenario.from_yaml(CONFIG / "scenarios" / name)
+    sc.duration_s = duration
+    for k, v in kw.items():
+        setattr(sc, k, v)
+    return load_setup(sc)
+
+
+def test_compensation_cuts_error_on_first_fault_window():
+    s = _short("paper.yaml", 8.0, windows_s=[[0, 4.9], [5.5, 8.0]])
+    a, b = run(s, ftc=False), run(s, ftc=True)
+    ea = metrics.window_max_abs(a.t, a.x[:, 0] - a.x_ref, s.scenario.windows_s)
+    eb = metrics.window_max_abs(b.t, b.x[:, 0] - b.x_ref, s.scenario.windows_s)
+    # without FTC the 6 kPa rod-side fault moves the piston by about A_r f / K_sp = 0.72 mm
+    p = s.true_plant
+    assert abs(ea[1] - p.area_rod_m2 * 6000 / p.spring_stiffness_n_per_m) < 0.15e-3
+    assert eb[1] < 0.1e-3 and eb[1] < 0.1 * ea[1]
+    # the fault estimate tracks the injected 6 kPa within 10 Pa in the plateau
+    m = (b.t > 5.1) & (b.t < 8.0)
+    assert np.max(np.abs(b.fhat[m, 0] - b.f_true[m, 0])) < 10.0
+    assert np.all(b.alpha[m, 0] == 1.0) and np.all(b.alpha[b.t < 4.9, 0] == 0.0)
+
+
+def test_paper_scenario_acceptance(paper_setup):
+    a, b = run(paper_setup, ftc=False), run(paper_setup, ftc=True)
+    res = results_for(paper_setup, a, b)
+    assert max(res["ftc"]["e_max_mm"]) <= 0.1
+    for i in (1, 3, 4):   # windows where the fault is active most of the time
+        assert res["eta_pos_percent"][i] >= 90.0
+    assert res["ftc"]["fault_estimate_max_error_pa"] <= 0.05 * 9000
+
+
+def test_position_mode_ignores_pressure_fault():
+    s = _short("paper.yaml", 7.0, controller_mode="position")
+    a = run(s, ftc=False)
+    m = a.t > 5.5
+    assert np.max(np.abs(a.x[m, 0] - a.x_ref[m])) < 0.1e-3
+
+
+def test_reference_and_controller_validation():
+    import pytest
+    from eha_ftc_ros.core.params import ConfigError
+    with pytest.raises(ConfigError, match="half stroke"):
+        ReferenceParams(amplitude_m=0.05)
+    with pytest.raises(ConfigError, match="mode"):
+        ControllerParams(mode="velocity")
+    assert ReferenceParams().at(0.0)[1] == 0.02 * 1.25
