@@ -1,0 +1,195 @@
+"""run_scenario: run a scenario through the ROS 2 node graph (plant, fault_injector, estimator,
+controller as four processes, lockstep), without and with FTC; print the Table 1/2 analogue,
+write results.json (same schema and values as ``simulate``) and the figures.
+
+Each node writes its samples to an .npz at the end of the run (parameter log_path); the logs
+are merged into core.simulate.RunLog objects, so results_for gives exactly simulate's numbers.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+NODES = ("plant", "fault_injector", "estimator", "controller")
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def node_env(domain_id: int) -> dict:
+    env = os.environ.copy()
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_run_scenario_"))
+    env["PYTHONUNBUFFERED"] = "1"
+    if (REPO_ROOT / "eha_ftc_ros").is_dir():  # running from the source tree: children import it too
+        env["PYTHONPATH"] = os.pathsep.join([str(REPO_ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return env
+
+
+def node_command(name: str, params: dict, console_scripts: bool = False) -> list:
+    exe = [name] if console_scripts else [sys.executable, "-m", f"eha_ftc_ros.nodes.{name}_node"]
+    args = ["--ros-args"]
+    for k, v in params.items():
+        v = str(v).lower() if isinstance(v, bool) else str(v)
+        args += ["-p", f"{k}:={v}"]
+    return exe + args
+
+
+class Graph:
+    """The four node processes, each in its own process group (terminate, then kill)."""
+
+    def __init__(self, params_of: dict, domain_id: int, log_dir: Path, console_scripts=False):
+        self.procs = {}
+        env = node_env(domain_id)
+        log_dir.mkdir(parents=True, exist_ok=True)
+        for name in NODES:
+            out = open(log_dir / f"{name}.log", "w")
+            self.procs[name] = (subprocess.Popen(node_command(name, params_of[name], console_scripts), env=env,
+                                                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True), out)
+
+    def wait(self, timeout_s: float) -> dict:
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            codes = {n: p.poll() for n, (p, _) in self.procs.items()}
+            if all(c is not None for c in codes.values()):
+                return codes
+            if any(c not in (None, 0) for c in codes.values()):
+                return codes  # one failed: the others would wait forever
+            time.sleep(0.05)
+        return {n: p.poll() for n, (p, _) in self.procs.items()}
+
+    def stop(self, grace_s: float = 3.0) -> None:
+        for p, _ in self.procs.values():
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        t_end = time.monotonic() + grace_s
+        for p, _ in self.procs.values():
+            try:
+                p.wait(max(0.0, t_end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        for p, out in self.procs.values():
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.wait()
+            out.close()
+
+
+def merge_logs(setup, log_dir: Path, ftc: bool):
+    from ..core.faults import SENSOR_NAMES
+    from ..core.simulate import RunLog
+    P = np.load(log_dir / "plant.npz")
+    I = np.load(log_dir / "fault_injector.npz")
+    E = np.load(log_dir / "estimator.npz")
+    C = np.load(log_dir / "controller.npz")
+    est = setup.design.est
+    fidx = [SENSOR_NAMES.index(s) for s in est.faulty_sensors]
+    y, h = I["y"], I["healthy"]
+    f_true = np.stack([y[:, i] - h[:, i] for i in fidx], axis=1) if fidx else np.zeros((len(y), 0))
+    return RunLog(t=P["t"], x=P["x"], x_ref=C["x_ref"], y=y, healthy=h, xhat=E["xhat"], fhat=E["fhat"],
+                  f_true=f_true, residual=E["residual"], alpha=E["alpha"], u=C["u"],
+                  faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc)
+
+
+def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, config_dir=None,
+              console_scripts=False, timeout_s=None):
+    """One lockstep run through the four processes; returns (RunLog, wall seconds)."""
+    common = {"scenario": str(scenario), "mode": "lockstep"}
+    if config_dir:
+        common["config_dir"] = str(config_dir)
+    params = {n: {**common, "log_path": str(work / f"{n}.npz")} for n in NODES}
+    params["controller"]["ftc_enabled"] = ftc
+    for n in ("fault_injector", "estimator", "controller"):
+        params[n]["use_sim_time"] = True
+    for n in NODES:
+        (work / f"{n}.npz").unlink(missing_ok=True)
+    timeout_s = timeout_s or 60.0 + 2.0 * setup.scenario.duration_s
+    t0 = time.monotonic()
+    g = Graph(params, domain_id, work, console_scripts)
+    try:
+        codes = g.wait(timeout_s)
+    finally:
+        g.stop()
+    wall = time.monotonic() - t0
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if bad:
+        tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in bad)
+        raise RuntimeError(f"node(s) failed or timed out: {bad}\n{tails}")
+    return merge_logs(setup, work, ftc), wall
+
+
+def main(argv=None) -> int:
+    from ..core import metrics
+    from ..core.simulate import Scenario, load_setup, package_config_dir, results_for
+    ap = argparse.ArgumentParser(prog="run_scenario", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scenario", nargs="?", default=str(package_config_dir() / "scenarios" / "paper.yaml"))
+    ap.add_argument("--out", default="results/graph", help="output directory")
+    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random in 100-230)")
+    ap.add_argument("--config-dir", default=None, help="config directory (default: the package's config/)")
+    ap.add_argument("--console-scripts", action="store_true",
+                    help="start the nodes as console scripts (plant, ...) instead of python -m")
+    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--timeout", type=float, default=None, help="seconds per run before giving up")
+    args = ap.parse_args(argv)
+    try:
+        sc = Scenario.from_yaml(args.scenario)
+        setup = load_setup(sc, args.config_dir)
+    except Exception as exc:  # noqa: BLE001
+        print(f"run_scenario: error: {exc}", file=sys.stderr)
+        return 2
+    domain = args.domain_id if args.domain_id is not None else random.randint(100, 230)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+    old = signal.signal(signal.SIGTERM, on_term)
+    logs = {}
+    try:
+        for ftc in (False, True):
+            tag = "ftc" if ftc else "no_ftc"
+            log, wall = run_graph(Path(args.scenario).resolve(), setup, ftc, domain, out / "logs" / tag,
+                                  args.config_dir, args.console_scripts, args.timeout)
+            n = len(log.t)
+            print(f"{tag}: {n} samples in {wall:.1f} s through the node graph (domain {domain})")
+            log.to_npz(out / f"{tag}.npz")
+            logs[tag] = log
+    except KeyboardInterrupt:
+        print("run_scenario: interrupted, nodes stopped", file=sys.stderr)
+        return 130
+    except RuntimeError as exc:
+        print(f"run_scenario: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    res = results_for(setup, logs["no_ftc"], logs["ftc"])
+    print(metrics.format_table(res))
+    path = metrics.write_results(out / "results.json", res)
+    print(f"wrote {path}")
+    if not args.no_figures:
+        try:
+            from ..core.figures import make_figures
+        except ImportError:
+            make_figures = None
+        if make_figures is not None:
+            figs = make_figures(logs["no_ftc"], logs["ftc"], out / "figures", sc.name)
+            print(f"wrote {len(figs)} figures to {out / 'figures'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
