@@ -115,7 +115,7 @@ _REQUIRED = object()
 _COMMON_FIELDS = ("kind", "sensor", "name", "onset_s", "duration_s")
 
 # kind -> {field: default or _REQUIRED}; order is the order of the normalised spec
-_KIND_FIELDS: dict[str, dict[str, Any]] = {
+KIND_FIELDS: dict[str, dict[str, Any]] = {
     "paper_eq39": {"magnitude": 1.0},
     "bias": {"magnitude": _REQUIRED},
     "ramp": {"rate": _REQUIRED, "max_abs": None},
@@ -126,7 +126,7 @@ _KIND_FIELDS: dict[str, dict[str, Any]] = {
     "delay": {"samples": _REQUIRED},
     "piecewise": {"points": _REQUIRED},
 }
-FAULT_KINDS = tuple(_KIND_FIELDS)
+FAULT_KINDS = tuple(KIND_FIELDS)
 
 
 def _is_number(v: Any) -> bool:
@@ -203,9 +203,9 @@ def validate_fault_spec(spec: Mapping[str, Any]) -> dict:
     kind = spec.get("kind")
     if kind is None:
         raise ConfigError(f"fault '{label}': missing required field 'kind' (one of {', '.join(FAULT_KINDS)})")
-    if not isinstance(kind, str) or kind not in _KIND_FIELDS:
+    if not isinstance(kind, str) or kind not in KIND_FIELDS:
         raise ConfigError(f"fault '{label}': unknown kind {kind!r} (one of {', '.join(FAULT_KINDS)})")
-    fields = _KIND_FIELDS[kind]
+    fields = KIND_FIELDS[kind]
     unknown = [k for k in spec if k not in _COMMON_FIELDS and k not in fields]
     if unknown:
         allowed = ", ".join(list(_COMMON_FIELDS) + list(fields))
@@ -495,7 +495,7 @@ class PiecewiseFault(Fault):
 _CLASSES: dict[str, type[Fault]] = {c.kind: c for c in (
     PaperEq39Fault, BiasFault, RampFault, StuckFault, GainFault, NoiseFault, DropoutFault,
     DelayFault, PiecewiseFault)}
-assert set(_CLASSES) == set(_KIND_FIELDS)
+assert set(_CLASSES) == set(KIND_FIELDS)
 
 
 def make_fault(spec: Mapping[str, Any]) -> Fault:

@@ -160,6 +160,12 @@ class RunLog:
         np.savez_compressed(path, **{k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)})
 
 
+def initial_state(setup: Setup) -> np.ndarray:
+    """The plant's state at t = 0: the steady state moving along the reference (x_ref(0), v_ref(0))."""
+    xr0, vr0, _, _ = setup.scenario.reference.at(0.0)
+    return equilibrium(setup.true_plant, xr0, vr0)
+
+
 def run(setup: Setup, ftc: bool, gate_calibration: bool = False) -> RunLog:
     """Simulate the scenario once, with FTC on or off."""
     sc = setup.scenario
@@ -168,9 +174,7 @@ def run(setup: Setup, ftc: bool, gate_calibration: bool = False) -> RunLog:
     est = setup.design.est
     meas_idx = [SENSOR_NAMES.index(s) for s in est.measured_outputs]
     fidx = [SENSOR_NAMES.index(s) for s in est.faulty_sensors]
-    xr0, vr0, _, _ = sc.reference.at(0.0)
-    x0 = equilibrium(setup.true_plant, xr0, vr0)  # start on the reference trajectory
-    plant = Plant(setup.true_plant, T, x0=x0)
+    plant = Plant(setup.true_plant, T, x0=initial_state(setup))
     sensors = SensorSuite.from_dict(sc.sensor_noise)
     faults = FaultSet.from_specs([] if gate_calibration else sc.faults)
     uio = UIO(setup.design, setup.gains["K"])

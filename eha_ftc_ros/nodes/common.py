@@ -15,7 +15,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..core.simulate import Scenario, Setup, load_setup, package_config_dir
+from ..core.simulate import Scenario, Setup, initial_state, load_setup, package_config_dir  # noqa: F401
 
 FRAME_ID = "eha"
 MODES = ("lockstep", "realtime")
@@ -76,16 +76,6 @@ def declare_common(node) -> dict:
 
 def load(p: dict) -> Setup:
     return load_setup(Scenario.from_yaml(p["scenario"]), p["config_dir"] or None)
-
-
-def initial_state(setup: Setup):
-    """The plant's x_0 exactly as simulate.run() builds it (on the reference trajectory)."""
-    from ..core import simulate
-    if hasattr(simulate, "initial_state"):
-        return simulate.initial_state(setup)
-    from ..core.plant import equilibrium
-    xr0, vr0, _, _ = setup.scenario.reference.at(0.0)
-    return equilibrium(setup.true_plant, xr0, vr0)
 
 
 def n_samples(setup: Setup) -> int:

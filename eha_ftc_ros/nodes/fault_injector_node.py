@@ -22,7 +22,7 @@ from ..core.params import ConfigError
 from . import common as c
 
 SENSORS = F.SENSOR_NAMES
-KIND_FIELDS = {k: tuple(v) for k, v in F._KIND_FIELDS.items()}  # noqa: SLF001 - the per-kind field list
+KIND_FIELDS = {k: tuple(v) for k, v in F.KIND_FIELDS.items()}  # the per-kind field list
 FIELDS = ("name", "onset_s", "duration_s") + tuple(dict.fromkeys(f for v in KIND_FIELDS.values() for f in v))
 NONE_KINDS = ("", "none")
 

@@ -53,6 +53,9 @@ class Probe:
     def open_gate(self, timeout=30.0):
         """Once every subscription is matched, subscribe /test/go: the plant waits for it."""
         ok = self.spin(lambda: all(s.get_publisher_count() > 0 for s in self.subs), timeout)
+        # on-demand topics are published only once the *writer* has matched us: give it time
+        t_end = time.monotonic() + 1.5
+        self.spin(lambda: time.monotonic() > t_end, 2.0)
         self.node.create_subscription(JointState, "/test/go", lambda m: None, 10)
         return ok
 
@@ -157,8 +160,9 @@ def test_realtime_watchdog(tmp_path):
                     extra={"plant": {"watchdog_samples": W, "rate_hz": 500.0}})
     try:
         def nonzero_run():
-            v = [m.velocity[0] for m in probe.msgs["/eha/pump/applied"][-50:]]
-            return len(v) == 50 and all(x != 0.0 for x in v)
+            v = [m.velocity[0] for m in probe.msgs["/eha/pump/applied"][-200:]]
+            return len(v) == 200 and all(x != 0.0 for x in v) and len(probe.msgs["/eha/pump/command"]) > 50
+        assert probe.spin(lambda: all(s.get_publisher_count() > 0 for s in probe.subs), 30.0)
         assert probe.spin(nonzero_run, 60.0), "no closed-loop commands reached the plant"
         ctrl = g.procs["controller"][0]
         os.killpg(ctrl.pid, signal.SIGTERM)
