@@ -23,10 +23,14 @@ def main():
     sc = Scenario.from_yaml(package_config_dir() / "scenarios" / "paper.yaml")
     s = load_setup(sc)
     run(s, ftc=True)  # warm-up (numba cache)
-    t0 = time.perf_counter()
-    run(s, ftc=True)
-    wall = time.perf_counter() - t0
-    print(f"25-s paper scenario, 25001 samples, FTC on: {wall:.3f} s wall ({wall / 25001 * 1e6:.1f} us/step); goal 0.5 s")
+    walls = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        run(s, ftc=True)
+        walls.append(time.perf_counter() - t0)
+    wall = min(walls)
+    print(f"25-s paper scenario, 25001 samples, FTC on: best of 5 {wall:.3f} s wall ({wall / 25001 * 1e6:.1f} us/step), "
+          f"median {sorted(walls)[2]:.3f} s; goal 0.5 s")
     T = s.plant_cfg.sample_period_s
     plant = Plant(s.true_plant, T)
     sens = SensorSuite.from_dict({})

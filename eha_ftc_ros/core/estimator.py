@@ -13,11 +13,52 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .params import ConfigError
 from .plant import rk4_step
 from .synthesis import Design
+
+
+@numba.njit(cache=True)
+def _correct_kernel(z, y, G, Cbar, C, xbar, innov, resid):
+    """xbar = z + G y; innov = y - Cbar xbar; resid = y - C xbar[:4].  False if y is not finite."""
+    nb, p = G.shape
+    for i in range(p):
+        if not math.isfinite(y[i]):
+            return False
+    for i in range(nb):
+        acc = z[i]
+        for j in range(p):
+            acc += G[i, j] * y[j]
+        xbar[i] = acc
+    for i in range(p):
+        a = y[i]
+        b = y[i]
+        for j in range(nb):
+            a -= Cbar[i, j] * xbar[j]
+        for j in range(4):
+            b -= C[i, j] * xbar[j]
+        innov[i] = a
+        resid[i] = b
+    return True
+
+
+@numba.njit(cache=True)
+def _predict_kernel(xbar, u, Sinv, K, innov, kp, d0, T, nsub, z_out):
+    """z_out = Sinv [f_d(xbar[:4], u); 0] + K innov (f_d: the plant's RK4 sample map)."""
+    nb, p = K.shape
+    x = xbar[:4].copy()
+    fd = np.empty(4)
+    rk4_step(x, u, 0.0, T, nsub, kp, d0, fd)
+    for i in range(nb):
+        acc = 0.0
+        for j in range(4):
+            acc += Sinv[i, j] * fd[j]
+        for j in range(p):
+            acc += K[i, j] * innov[j]
+        z_out[i] = acc
 
 
 class UIO:
@@ -26,19 +67,17 @@ class UIO:
     def __init__(self, design: Design, K: np.ndarray):
         self.design = design
         aug = design.aug
-        self.K = np.asarray(K, dtype=float)
-        self.G = aug.G
-        self.Sinv = aug.Sinv
-        self.Cbar = aug.Cbar
-        self.C = design.est.sensors.C
+        self.K = np.ascontiguousarray(K, dtype=float)
+        self.G = np.ascontiguousarray(aug.G)
+        self.Sinv = np.ascontiguousarray(aug.Sinv)
+        self.Cbar = np.ascontiguousarray(aug.Cbar)
+        self.C = np.ascontiguousarray(design.est.sensors.C)
         self.n_aug = aug.Cbar.shape[1]
         self.p = aug.Cbar.shape[0]
         self.q = self.n_aug - 4
         self._meas_state = [int(np.argmax(row)) for row in self.C]
         m = design.model
         self._kp, self._d0, self._T, self._nsub = m._p, m._d0, m.T, m.nsub
-        self._fd = np.empty(4)
-        self._ext = np.zeros(self.n_aug)
         self.reset()
 
     def reset(self) -> None:
@@ -51,19 +90,21 @@ class UIO:
     def correct(self, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Take the measurement y_k (order of measured_outputs); return (xhat, fhat, r)."""
         y = np.asarray(y, dtype=float)
-        if y.shape != (self.p,) or not np.all(np.isfinite(y)):
+        if y.shape != (self.p,):
             raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
         if self.z is None:
+            if not np.all(np.isfinite(y)):
+                raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
             # start from the first measurement (assumed fault-free), the operating point elsewhere
             for i, j in enumerate(self._meas_state):
                 self.xbar[j] = y[i]
             self.z = self.xbar - self.G @ y
-        self.xbar = self.z + self.G @ y
-        self.innovation = y - self.Cbar @ self.xbar
-        self.residual = y - self.C @ self.xbar[:4]
-        self._y = y
+        xbar, innov, resid = np.empty(self.n_aug), np.empty(self.p), np.empty(self.p)
+        if not _correct_kernel(self.z, y, self.G, self.Cbar, self.C, xbar, innov, resid):
+            raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
+        self.xbar, self.innovation, self.residual = xbar, innov, resid
         self._corrected = True
-        return self.xbar[:4], self.xbar[4:], self.residual
+        return xbar[:4], xbar[4:], resid
 
     def predict(self, u: float) -> None:
         """Propagate with the pump command u_k applied over [t_k, t_k+1)."""
@@ -71,9 +112,10 @@ class UIO:
             raise RuntimeError("predict() called before correct() for this sample")
         if not math.isfinite(u):
             raise ValueError(f"pump command must be finite, got {u!r}")
-        rk4_step(self.xbar[:4].copy(), float(u), 0.0, self._T, self._nsub, self._kp, self._d0, self._fd)
-        self._ext[:4] = self._fd
-        self.z = self.Sinv @ self._ext + self.K @ self.innovation
+        z = np.empty(self.n_aug)
+        _predict_kernel(self.xbar, float(u), self.Sinv, self.K, self.innovation, self._kp, self._d0, self._T,
+                        self._nsub, z)
+        self.z = z
         self._corrected = False
 
 
@@ -113,6 +155,17 @@ class ResidualGateParams:
                 "arm_after_s": float(self.arm_after_s)}
 
 
+@numba.njit(cache=True)
+def _gate_kernel(r, level, alpha, lo, hi, a_att, a_rel):
+    """Fast-attack / slow-release filter of |r| (in place on ``level``), then the alpha ramp."""
+    for i in range(level.shape[0]):
+        a = abs(r[i])
+        rate = a_att if a > level[i] else a_rel
+        level[i] = level[i] + rate * (a - level[i])
+        v = (level[i] - lo[i]) / (hi[i] - lo[i])
+        alpha[i] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+
+
 class ResidualGate:
     """Fault residual coefficient alpha per faulty channel, from the residual r_k (Eq. 40)."""
 
@@ -132,14 +185,13 @@ class ResidualGate:
 
     def step(self, r_faulty: np.ndarray) -> np.ndarray:
         """Update with the residual of each faulty channel; return alpha (0 = no compensation)."""
-        a = np.abs(np.asarray(r_faulty, dtype=float))
         self.k += 1
         if self.k <= self.arm_samples:
             return self.alpha
-        rate = np.where(a > self.level, self.a_att, self.a_rel)  # fast attack, slow release
-        self.level = self.level + rate * (a - self.level)
-        self.alpha = np.clip((self.level - self.lo) / (self.hi - self.lo), 0.0, 1.0)
-        return self.alpha
+        level, alpha = self.level.copy(), np.empty_like(self.level)
+        _gate_kernel(np.asarray(r_faulty, dtype=float), level, alpha, self.lo, self.hi, self.a_att, self.a_rel)
+        self.level, self.alpha = level, alpha
+        return alpha
 
     @property
     def detected(self) -> np.ndarray:

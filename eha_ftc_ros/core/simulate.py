@@ -185,26 +185,28 @@ def run(setup: Setup, ftc: bool, gate_calibration: bool = False) -> RunLog:
     L = {k: np.zeros((n, m)) for k, m in (("x", 4), ("y", 3), ("h", 3), ("xh", 4), ("fh", q), ("ft", q),
                                           ("r", p), ("al", q))}
     t_arr, xr, u_arr = np.zeros(n), np.zeros(n), np.zeros(n)
+    ridx = np.array([est.measured_outputs.index(s) for s in est.faulty_sensors])
+    Lx, Ly, Lh, Lxh, Lfh, Lr, Lal = L["x"], L["y"], L["h"], L["xh"], L["fh"], L["r"], L["al"]
     for k in range(n):
         t = k * T
         x = plant.x
         healthy = sensors.measure(x[0], x[2], x[3])
         y = faults.apply_array(t, healthy)
         xhat, fhat, r = uio.correct([y[i] for i in meas_idx])
-        alpha = gate.step(r[[est.measured_outputs.index(s) for s in est.faulty_sensors]])
+        alpha = gate.step(r[ridx])
         u = ctrl.step(t, y, fhat, alpha)
         uio.predict(u)
         t_arr[k], xr[k], u_arr[k] = t, ctrl.last["x_ref_m"], u
-        L["x"][k] = x
-        L["y"][k] = y
-        L["h"][k] = healthy
-        L["xh"][k] = xhat
-        L["fh"][k] = fhat
-        L["ft"][k] = [y[i] - healthy[i] for i in fidx]
-        L["r"][k] = r
-        L["al"][k] = alpha
+        Lx[k] = x
+        Ly[k] = y
+        Lh[k] = healthy
+        Lxh[k] = xhat
+        Lfh[k] = fhat
+        Lr[k] = r
+        Lal[k] = alpha
         if k < n - 1:
             plant.step(u)
+    L["ft"][:] = Ly[:, fidx] - Lh[:, fidx]   # injected fault = faulted - healthy
     return RunLog(t=t_arr, x=L["x"], x_ref=xr, y=L["y"], healthy=L["h"], xhat=L["xh"], fhat=L["fh"],
                   f_true=L["ft"], residual=L["r"], alpha=L["al"], u=u_arr,
                   faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc)

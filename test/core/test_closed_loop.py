@@ -3,7 +3,9 @@ import numpy as np
 from eha_ftc_ros.core import metrics
 from eha_ftc_ros.core.controller import ControllerParams, ReferenceParams
 from eha_ftc_ros.core.simulate import Scenario, load_setup, results_for, run
-from conftest import CONFIG
+from pathlib import Path
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 def _short(name, duration, **kw):

@@ -8,7 +8,9 @@ from eha_ftc_ros.core.analysis import IllPosedError
 from eha_ftc_ros.core.params import ConfigError, load_plant_config
 from eha_ftc_ros.core.synthesis import (EstimatorConfig, GainsError, SynthesisError, build_design, check_gains,
                                         load_gains, solve_lmi)
-from conftest import CONFIG
+from pathlib import Path
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 def test_rod_side_config_is_well_posed_and_lmi_verifies(plant_cfg):
