@@ -212,12 +212,32 @@ def run(setup: Setup, ftc: bool, gate_calibration: bool = False) -> RunLog:
                   faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc)
 
 
-def run_summary(log: RunLog, windows, settle_s: float = 0.5) -> dict:
+PIECEWISE_LINEAR_KINDS = ("paper_eq39", "bias", "ramp", "piecewise")
+
+
+def fault_change_times(fault_specs) -> list | None:
+    """Times after which the fault-estimate error is not scored (50 ms): None = detect the slope
+    changes of a piecewise-linear fault from the signal; for faults that follow the signal (stuck,
+    gain, noise, dropout, delay) the onset and end of each fault."""
+    if all(f.get("kind") in PIECEWISE_LINEAR_KINDS for f in fault_specs):
+        return None
+    out = []
+    for f in fault_specs:
+        on = float(f.get("onset_s", 0.0))
+        out.append(on)
+        dur = f.get("duration_s")
+        if dur is not None and math.isfinite(float(dur)):
+            out.append(on + float(dur))
+    return sorted(out)
+
+
+def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> dict:
     """Metrics of one run; the fault-estimate error is taken after the observer's start-up
     transient (``settle_s``, the residual gate's arm_after_s)."""
     out = metrics.run_metrics(log.t, log.x[:, 0], log.x_ref, windows)
     s = log.t >= settle_s
-    ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j])
+    bp = fault_change_times(list(fault_specs))
+    ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j], breakpoints=bp)
             for j in range(log.f_true.shape[1])]
     out["fault_estimate_max_error_pa"] = float(max(ferr)) if ferr else float("nan")
     out["fault_peak_pa"] = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
@@ -230,8 +250,8 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5) -> dict:
 
 def results_for(setup: Setup, no_ftc: RunLog, ftc: RunLog) -> dict:
     sc = setup.scenario
-    a = run_summary(no_ftc, sc.windows_s, setup.gate_params.arm_after_s)
-    b = run_summary(ftc, sc.windows_s, setup.gate_params.arm_after_s)
+    a = run_summary(no_ftc, sc.windows_s, setup.gate_params.arm_after_s, sc.faults)
+    b = run_summary(ftc, sc.windows_s, setup.gate_params.arm_after_s, sc.faults)
     extra = {"faulty_sensors": list(ftc.faulty_sensors), "measured_outputs": list(ftc.measured),
              "controller_mode": sc.controller_mode, "duration_s": sc.duration_s,
              "certificate": {k: v for k, v in setup.gains.get("certificate", {}).items()
