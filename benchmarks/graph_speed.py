@@ -1,13 +1,20 @@
-"""Lockstep speed of the node graph: steps/s of the four nodes as four processes (and, with
---in-process, on one executor in this process), against the offline simulate.run().
+"""Speed of the node graph (four processes): lockstep steps/s against the offline simulate.run(),
+and the real-time loop at 1 kHz (on-time fraction, sample -> command latency, CPU per node).
 
-    PYTHONPATH=. python benchmarks/graph_speed.py [--duration 5] [--in-process]
+    PYTHONPATH=. python benchmarks/graph_speed.py [--duration 5] [--rt-duration 25] [--quick]
+                                                  [--in-process] [--no-lockstep] [--no-realtime]
 
-steps/s is measured by the plant from sample 0 to the last sample (start-up excluded).
+Lockstep steps/s is measured by the plant from sample 0 to the last sample (start-up excluded).
+Realtime: the plant logs, per tick, when it published sample k and when the command stamped k
+arrived; "on time" = the command for k was there before the tick that produced k+1 (so it was
+applied over [t_k, t_k+1)).  Figures are taken from 1 s after the first on-time command (start-up
+and discovery excluded).  CPU per node = utime + stime from /proc/<pid>/stat over that window.
+Printed, not asserted.  See docs/interfaces.md "Performance" for the measured numbers.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import sys
 import tempfile
@@ -21,20 +28,74 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-def scenario(tmp: Path, duration: float) -> Path:
+def scenario(tmp: Path, duration: float, name: str = "bench") -> Path:
     doc = yaml.safe_load((REPO / "config" / "scenarios" / "paper.yaml").read_text())
     doc["duration_s"], doc["windows_s"] = duration, [[0.0, duration]]
-    p = tmp / "bench.yaml"
+    p = tmp / f"{name}.yaml"
     p.write_text(yaml.safe_dump(doc))
     return p
 
 
+def cpu_s(pid: int) -> float:
+    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def lockstep(sc, setup, tmp, n_ref, ref):
+    from eha_ftc_ros.cli.run_scenario import run_graph
+    log, wall = run_graph(sc, setup, True, random.randint(100, 230), tmp / "mp")
+    loop = float(np.load(tmp / "mp" / "plant.npz")["wall_s"])
+    diff = float(np.max(np.abs(log.x - ref.x)))
+    print(f"4 processes, lockstep : {n_ref / loop:8.0f} steps/s  ({n_ref} samples in {loop:.2f} s; "
+          f"{wall:.1f} s with start-up), max |x - x_offline| = {diff:.3g}")
+    return n_ref / loop
+
+
+def realtime(sc, tmp, seconds, rate_hz=1000.0):
+    """Run the graph in realtime for ``seconds`` of loop time; returns the figures."""
+    from eha_ftc_ros.cli.run_scenario import NODES, Graph
+    work = tmp / "rt"
+    params = {n: {"scenario": str(sc), "mode": "realtime"} for n in NODES}
+    params["plant"].update(rate_hz=rate_hz, log_path=str(work / "plant_rt.npz"))
+    g = Graph(params, random.randint(100, 230), work)
+    pids = {n: p.pid for n, (p, _) in g.procs.items()}
+    try:
+        time.sleep(6.0)  # imports + discovery (the late joiner can take ~3 s)
+        c0, t0 = {n: cpu_s(p) for n, p in pids.items()}, time.monotonic()
+        time.sleep(seconds)
+        c1, t1 = {n: cpu_s(p) for n, p in pids.items()}, time.monotonic()
+    finally:
+        g.stop(grace_s=5.0)
+    S = np.load(work / "plant_rt.npz")
+    fresh, t_pub, t_cmd = S["fresh"].astype(bool), S["t_pub_ns"], S["t_cmd_ns"]
+    first = int(np.argmax(fresh)) if fresh.any() else len(fresh)
+    # the window of the CPU measurement: ticks between t0 and t1 (perf_counter and monotonic share CLOCK_MONOTONIC)
+    sel = (t_pub >= t0 * 1e9) & (t_pub <= t1 * 1e9)
+    sel[: first + int(rate_hz)] = False
+    n = int(sel.sum())
+    lat = (t_cmd[sel & (t_cmd > 0)] - t_pub[sel & (t_cmd > 0)]) / 1e3
+    period = np.diff(t_pub[sel]) / 1e3
+    return {"ticks": n, "on_time": float(fresh[sel].mean()) if n else float("nan"),
+            "cmd_missing": float(np.mean(t_cmd[sel] == 0)) if n else float("nan"),
+            "lat_p50_us": float(np.percentile(lat, 50)) if len(lat) else float("nan"),
+            "lat_p99_us": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
+            "lat_max_us": float(lat.max()) if len(lat) else float("nan"),
+            "period_std_us": float(period.std()) if len(period) else float("nan"),
+            "cpu": {k: 100.0 * (c1[k] - c0[k]) / (t1 - t0) for k in pids}}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds (1 kHz samples)")
+    ap.add_argument("--duration", type=float, default=5.0, help="lockstep: simulated seconds (1 kHz samples)")
+    ap.add_argument("--rt-duration", type=float, default=25.0, help="realtime: seconds of the 1 kHz loop")
+    ap.add_argument("--quick", action="store_true", help="short runs: 2 s lockstep, 5 s realtime")
     ap.add_argument("--in-process", action="store_true", help="also time the four nodes on one executor")
+    ap.add_argument("--no-lockstep", action="store_true")
+    ap.add_argument("--no-realtime", action="store_true")
     args = ap.parse_args()
-    from eha_ftc_ros.cli.run_scenario import run_graph
+    if args.quick:
+        args.duration, args.rt_duration = 2.0, 5.0
+    os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_graph_speed_"))
     from eha_ftc_ros.core import simulate as S
     tmp = Path(tempfile.mkdtemp(prefix="graph_speed_"))
     sc = scenario(tmp, args.duration)
@@ -44,11 +105,9 @@ def main() -> int:
     off = time.perf_counter() - t0
     n = len(ref.t)
     print(f"offline simulate.run: {n / off:8.0f} steps/s")
-    log, wall = run_graph(sc, setup, True, random.randint(100, 230), tmp / "mp")
-    loop = float(np.load(tmp / "mp" / "plant.npz")["wall_s"])
-    diff = float(np.max(np.abs(log.x - ref.x)))
-    print(f"4 processes, lockstep : {n / loop:8.0f} steps/s  ({n} samples in {loop:.2f} s; "
-          f"{wall:.1f} s with start-up), max |x - x_offline| = {diff:.3g}")
+    rows = [("offline simulate.run", f"{n / off:.0f} steps/s")]
+    if not args.no_lockstep:
+        rows.append(("lockstep, 4 processes", f"{lockstep(sc, setup, tmp, n, ref):.0f} steps/s"))
     if args.in_process:
         sys.path.insert(0, str(REPO / "test" / "nodes"))
         from graph_util import Graph
@@ -61,6 +120,20 @@ def main() -> int:
         finally:
             g.close()
         print(f"1 process, 1 executor : {n / dt:8.0f} steps/s")
+        rows.append(("lockstep, 1 process", f"{n / dt:.0f} steps/s"))
+    if not args.no_realtime:
+        rt = realtime(scenario(tmp, 3600.0, "bench_rt"), tmp, args.rt_duration)
+        rows += [(f"realtime 1 kHz, {args.rt_duration:g} s: ticks", str(rt["ticks"])),
+                 ("  command before next sample", f"{100 * rt['on_time']:.2f} %  (goal >= 99.9 %)"),
+                 ("  no command for the sample", f"{100 * rt['cmd_missing']:.2f} %"),
+                 ("  sample -> command latency p50", f"{rt['lat_p50_us']:.0f} us"),
+                 ("  sample -> command latency p99", f"{rt['lat_p99_us']:.0f} us  (goal <= 500 us)"),
+                 ("  sample -> command latency max", f"{rt['lat_max_us']:.0f} us"),
+                 ("  tick period std", f"{rt['period_std_us']:.0f} us")]
+        rows += [(f"  CPU {k}", f"{v:.0f} %") for k, v in rt["cpu"].items()]
+        rows.append(("  CPU total (of 200 % on 2 cores)", f"{sum(rt['cpu'].values()):.0f} %"))
+    w = max(len(a) for a, _ in rows)
+    print("\n" + "\n".join(f"{a:<{w}}  {b}" for a, b in rows))
     return 0
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -20,13 +21,28 @@ from ..core.simulate import Scenario, Setup, initial_state, load_setup, package_
 FRAME_ID = "eha"
 MODES = ("lockstep", "realtime")
 DEPTH = 1000
+#: the combined sensor topics (geometry_msgs/Vector3Stamped: x = position m, y = head Pa, z = rod Pa)
+RAW_ALL = "/eha/sensors/raw/all"
+SENSORS_ALL = "/eha/sensors/all"
+#: |residual| beyond this (sensor units) = the estimator diverged and restarts
+DIVERGED = 1e8
+#: on-demand publishers re-check their subscriber count every this many samples
+ON_DEMAND_REFRESH = 100
 
-#: every EHA topic: reliable, keep last 1000 (a reader may lag 1 s of samples), transient local (a late-matched subscriber of the
-#: pipeline still receives the sample it waits for, so start order does not matter)
+#: lockstep /eha/* topics: reliable, keep last 1000 (a reader may lag 1 s of samples), transient local (a
+#: late-matched subscriber of the pipeline still receives the sample it waits for, so start order does not matter)
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: realtime /eha/* topics: only the newest sample matters (no backlog of stale samples)
+RT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
 DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def data_qos(mode: str) -> QoSProfile:
+    return QOS if mode == "lockstep" else RT_QOS
+
 
 T = ParameterType
 
@@ -69,6 +85,7 @@ def declare_common(node) -> dict:
     }
     if p["mode"] not in MODES:
         raise ValueError(f"parameter mode must be one of {MODES}, got {p['mode']!r}")
+
     if p["mode"] == "lockstep" and node.get_name() != "plant":
         node.set_parameters([Parameter("use_sim_time", value=True)])
     return p
@@ -139,6 +156,312 @@ def finite(x) -> bool:
     return isinstance(x, float) and math.isfinite(x)
 
 
+# ---------------------------------------------------------------------- bad inputs
+class BadInput(ValueError):
+    """A received message that cannot be used (non-finite, wrong length, wrong names, bad stamp)."""
+
+
+def sample_of(st: "Stamper", msg) -> int:
+    k = st.k_of(msg.header.stamp)
+    if k < 0:
+        raise BadInput(f"negative sample stamp {msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}")
+    return k
+
+
+def vec3(msg) -> tuple:
+    """(x, y, z) of a Vector3Stamped, all finite."""
+    v = msg.vector
+    x, y, z = v.x, v.y, v.z
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise BadInput(f"non-finite reading ({x!r}, {y!r}, {z!r})")
+    return x, y, z
+
+
+def joint_values(msg, names, field: str) -> list:
+    """``msg.<field>`` of a JointState whose ``name`` is exactly ``names``; all finite."""
+    if list(msg.name) != list(names):
+        raise BadInput(f"joint names {list(msg.name)} (expected {list(names)})")
+    vals = getattr(msg, field)
+    if len(vals) != len(names):
+        raise BadInput(f"{field} has {len(vals)} values (expected {len(names)})")
+    vals = list(vals)
+    for v in vals:
+        if not math.isfinite(v):
+            raise BadInput(f"non-finite {field} {vals}")
+    return vals
+
+
+def pressure(msg) -> float:
+    v = msg.fluid_pressure
+    if not math.isfinite(v):
+        raise BadInput(f"non-finite fluid_pressure {v!r}")
+    return v
+
+
+class Guard:
+    """Counts and reports rejected inputs of a node: throttled log, immediate (throttled) diagnostics.
+
+    ``wrap(topic, cb)`` returns a subscription callback that never raises: BadInput (and any
+    other exception of ``cb``) is reported and the message dropped; the node's state is unchanged.
+    """
+
+    LOG_PERIOD_S = 1.0
+    HOLD_S = 2.0
+
+    def __init__(self, node, on_report=None):
+        self.node = node
+        self.count = 0
+        self.since_report = 0
+        self.last = ""
+        self.on_report = on_report
+        self._t_log = -math.inf
+        self._t_diag = self._t_bad = -math.inf
+
+    def wrap(self, topic, cb):
+        if os.environ.get("EHA_TRACE"):  # profiling aid: (stamp ns, entry ns, exit ns) per callback -> DIR/*.npy
+            import atexit
+            import time
+            TR = []
+            nn = self.node.get_name()
+            atexit.register(lambda: np.save(os.environ["EHA_TRACE"] + f"/{nn}_{topic.replace('/', '_')}.npy", np.array(TR, dtype=np.int64)))
+            def traced(msg):
+                t0 = time.perf_counter_ns()
+                try:
+                    cb(msg)
+                except Exception as exc:
+                    self.bad(topic, str(exc))
+                if isinstance(msg, bytes):
+                    sec, nsec = struct.unpack_from("<iI", msg, 4)
+                else:
+                    sec, nsec = msg.header.stamp.sec, msg.header.stamp.nanosec
+                TR.append((sec * 1_000_000_000 + nsec, t0, time.perf_counter_ns()))
+            return traced
+        def guarded(msg):
+            try:
+                cb(msg)
+            except BadInput as exc:
+                self.bad(topic, str(exc))
+            except Exception as exc:  # noqa: BLE001 - a callback must never take the node down
+                self.bad(topic, f"{type(exc).__name__}: {exc}")
+        return guarded
+
+    def bad(self, topic, why):
+        import time
+        self.count += 1
+        self.since_report += 1
+        self.last = f"{topic}: {why}"
+        now = self._t_bad = time.monotonic()
+        if now - self._t_log >= self.LOG_PERIOD_S:
+            self._t_log = now
+            self.node.get_logger().warning(f"rejected input ({self.count} so far) on {self.last}; "
+                                           "keeping the last valid state")
+        if self.on_report is not None and now - self._t_diag >= self.LOG_PERIOD_S:
+            self._t_diag = now
+            self.on_report()
+
+    def status(self, level, message, values):
+        """Fold rejected inputs into a diagnostic status: level >= WARN while the last one is < HOLD_S old."""
+        import time
+        values["rejected_inputs"] = self.count
+        if self.since_report or time.monotonic() - self._t_bad < self.HOLD_S:
+            from diagnostic_msgs.msg import DiagnosticStatus
+            values["last_rejected_input"] = self.last
+            message = f"rejected {self.count} bad input(s) so far, last {self.last}; " + message
+            level = max(level, DiagnosticStatus.WARN)
+            self.since_report = 0
+        return level, message, values
+
+
+# ---------------------------------------------------------------------- the hot topics, pre-serialized
+#: geometry_msgs/Vector3Stamped in CDR little endian with frame_id "eha" (44 bytes); publishing and taking
+#: bytes skips rclpy's Python <-> C message conversion (~20 us per message and side, see docs Performance)
+_V3 = struct.Struct("<4siII4s3d")
+_CDR_LE = b"\x00\x01\x00\x00"
+
+
+class Vec3Out:
+    """Publishes samples (k, x, y, z) on a Vector3Stamped topic as serialized bytes."""
+
+    def __init__(self, pub, st: "Stamper"):
+        self.pub, self.T_ns, self.buf = pub, st.T_ns, bytearray(_V3.size)
+
+    def publish(self, k: int, v) -> None:
+        ns = k * self.T_ns
+        _V3.pack_into(self.buf, 0, _CDR_LE, ns // 1_000_000_000, ns % 1_000_000_000, 4, b"eha\0", v[0], v[1], v[2])
+        self.pub.publish(bytes(self.buf))
+
+
+def vec3_subscription(node, guard: "Guard", st: "Stamper", topic: str, cb, qos):
+    """Raw subscription to a Vector3Stamped topic; ``cb(k, (x, y, z))`` with validated, finite values."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import deserialize_message
+    T_ns, half = st.T_ns, st.half
+
+    def on_bytes(b):
+        if len(b) == _V3.size and b[:4] == _CDR_LE and b[12:16] == b"\x04\x00\x00\x00":
+            _, sec, nsec, _, _, x, y, z = _V3.unpack(b)
+        else:  # another layout (frame_id, endianness): the general path
+            m = deserialize_message(b, Vector3Stamped)
+            sec, nsec, x, y, z = m.header.stamp.sec, m.header.stamp.nanosec, m.vector.x, m.vector.y, m.vector.z
+        if sec < 0:
+            raise BadInput(f"negative sample stamp {sec}.{nsec:09d}")
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            raise BadInput(f"non-finite reading ({x!r}, {y!r}, {z!r})")
+        cb((sec * 1_000_000_000 + nsec + half) // T_ns, (x, y, z))
+    return node.create_subscription(Vector3Stamped, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+
+
+#: sensor_msgs/JointState name ["pump"], velocity [u], position = effort = [] (56 bytes)
+_PUMP = struct.Struct("<4siII4sII5s3xIIdI")
+
+
+class PumpOut:
+    """Publishes pump commands (k, u) on a JointState topic as serialized bytes."""
+
+    def __init__(self, pub, st: "Stamper"):
+        self.pub, self.T_ns, self.buf = pub, st.T_ns, bytearray(_PUMP.size)
+        self.topic_name = pub.topic_name
+
+    def publish(self, k: int, u: float) -> None:
+        ns = k * self.T_ns
+        _PUMP.pack_into(self.buf, 0, _CDR_LE, ns // 1_000_000_000, ns % 1_000_000_000, 4, b"eha\0", 1, 5, b"pump\0",
+                        0, 1, u, 0)
+        self.pub.publish(bytes(self.buf))
+
+
+def pump_subscription(node, guard: "Guard", st: "Stamper", topic: str, cb, qos):
+    """Raw subscription to a pump JointState topic; ``cb(k, u)`` with name == ["pump"] and one finite velocity."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    T_ns, half = st.T_ns, st.half
+    ref = _PUMP.pack(_CDR_LE, 0, 0, 4, b"eha\0", 1, 5, b"pump\0", 0, 1, 0.0, 0)
+
+    def on_bytes(b):
+        if len(b) == _PUMP.size and b[:4] == _CDR_LE and b[12:33] == ref[12:33] and b[36:44] == ref[36:44] \
+                and b[52:] == ref[52:]:
+            sec, nsec = struct.unpack_from("<iI", b, 4)
+            u = struct.unpack_from("<d", b, 44)[0]
+        else:  # another layout (frame_id, more joints, ...): the general path with full validation
+            m = deserialize_message(b, JointState)
+            sec, nsec = m.header.stamp.sec, m.header.stamp.nanosec
+            u = joint_values(m, ("pump",), "velocity")[0]
+        if sec < 0:
+            raise BadInput(f"negative sample stamp {sec}.{nsec:09d}")
+        if not math.isfinite(u):
+            raise BadInput(f"non-finite pump velocity {u!r}")
+        cb((sec * 1_000_000_000 + nsec + half) // T_ns, u)
+    return node.create_subscription(JointState, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+
+
+def _joint_struct(names, lengths):
+    """struct of a JointState (frame_id "eha", fixed names, fixed position/velocity/effort lengths) in CDR LE."""
+    fmt, off = ["<4s", "iI", "I4s"], 16           # offsets relative to the CDR body (after the 4-byte header)
+
+    def align(a):
+        nonlocal off
+        pad = (-off) % a
+        if pad:
+            fmt.append(f"{pad}x")
+        off += pad
+    fmt.append("I")
+    off += 4
+    for n in names:
+        align(4)
+        b = len(n.encode()) + 1
+        fmt.append(f"I{b}s")
+        off += 4 + b
+    for ln in lengths:
+        align(4)
+        fmt.append("I")
+        off += 4
+        if ln:
+            align(8)
+            fmt.append(f"{ln}d")
+            off += 8 * ln
+    return struct.Struct("".join(fmt))
+
+
+class JointOut:
+    """Publishes a JointState with fixed names and field lengths as serialized bytes."""
+
+    def __init__(self, pub, st: "Stamper", names, position=0, velocity=0, effort=0):
+        self.pub, self.T_ns = pub, st.T_ns
+        self.lengths = (position, velocity, effort)
+        self.S = _joint_struct(names, self.lengths)
+        self.head = [len(names)]
+        for n in names:
+            b = n.encode() + b"\0"
+            self.head += [len(b), b]
+        self.buf = bytearray(self.S.size)
+        self.topic_name = pub.topic_name
+
+    def publish(self, k: int, position=(), velocity=(), effort=()) -> None:
+        ns = k * self.T_ns
+        args = [_CDR_LE, ns // 1_000_000_000, ns % 1_000_000_000, 4, b"eha\0"] + self.head
+        for ln, v in zip(self.lengths, (position, velocity, effort)):
+            args.append(ln)
+            if ln:
+                args.extend(v)
+        self.S.pack_into(self.buf, 0, *args)
+        self.pub.publish(bytes(self.buf))
+
+
+def joint_subscription(node, guard: "Guard", st: "Stamper", topic: str, names, fields, cb, qos):
+    """Raw subscription to a JointState topic with exactly ``names``; ``cb(k, [values of each field])``,
+    every field of len(names) finite values (the fast path unpacks the bytes the JointOut layout gives)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    T_ns, half, n = st.T_ns, st.half, len(names)
+    lengths = tuple(n if f in fields else 0 for f in ("position", "velocity", "effort"))
+    S = _joint_struct(names, lengths)
+    head = [_CDR_LE, None, None, 4, b"eha\0", n]
+    for nm in names:
+        b = nm.encode() + b"\0"
+        head += [len(b), b]
+    const, slots, i = list(enumerate(head)), {}, len(head)
+    for f, ln in zip(("position", "velocity", "effort"), lengths):
+        const.append((i, ln))
+        if ln:
+            slots[f] = (i + 1, i + 1 + ln)
+        i += 1 + ln
+    const = [(j, e) for j, e in const if e is not None]
+    order = [slots[f] for f in fields]
+
+    def on_bytes(b):
+        if len(b) == S.size and b[:4] == _CDR_LE:
+            v = S.unpack(b)
+            fast = all(v[j] == e for j, e in const)
+        else:
+            fast = False
+        if fast:
+            sec, nsec = v[1], v[2]
+            vals = [list(v[a:z]) for a, z in order]
+            for x in vals:
+                for y in x:
+                    if not math.isfinite(y):
+                        raise BadInput(f"non-finite values {vals}")
+        else:  # another layout: the general path with full validation
+            m = deserialize_message(b, JointState)
+            sec, nsec = m.header.stamp.sec, m.header.stamp.nanosec
+            vals = [joint_values(m, names, f) for f in fields]
+        if sec < 0:
+            raise BadInput(f"negative sample stamp {sec}.{nsec:09d}")
+        cb((sec * 1_000_000_000 + nsec + half) // T_ns, vals)
+    return node.create_subscription(JointState, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+
+
+class OnDemand:
+    """Publishers that only publish while they have subscribers (count refreshed every ON_DEMAND_REFRESH samples)."""
+
+    def __init__(self, pubs):
+        self.pubs = list(pubs)
+        self.on = [False] * len(self.pubs)
+
+    def refresh(self):
+        self.on = [getattr(p, "pub", p).get_subscription_count() > 0 for p in self.pubs]
+        return self.on
+
+
 def run_node(cls, args=None):
     """main(): init, build the node, spin_once until it is done (lockstep end) or Ctrl-C."""
     import rclpy
@@ -152,6 +475,8 @@ def run_node(cls, args=None):
         node = cls()
         ex = make_executor()
         ex.add_node(node)
+        import gc
+        gc.freeze()  # the objects built so far are never collected: cheaper collections in the loop
         while rclpy.ok() and not node.done:
             ex.spin_once(timeout_sec=0.1)
         for pub in node.publishers:
@@ -162,9 +487,10 @@ def run_node(cls, args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # noqa: BLE001 - configuration errors: one line, exit 1
-        import sys
-        print(f"{cls.__name__}: {exc}", file=sys.stderr)
-        code = 1
+        if node is None or rclpy.ok():  # else a callback raced the shutdown (SIGINT/SIGTERM): a normal end
+            import sys
+            print(f"{cls.__name__}: {exc}", file=sys.stderr)
+            code = 1
     finally:
         if node is not None:
             try:

@@ -1,12 +1,13 @@
 """controller: faulted readings + /eha/estimate/alpha (fault estimate, alpha) -> core.controller.Controller
--> /eha/pump/command and /eha/reference, both stamped with the sample time they belong to."""
+-> /eha/pump/command and /eha/reference, both stamped with the sample time they belong to.
+Realtime: acts on each newest reading at once, with the newest estimate (normally of the previous
+sample: the estimator is then off the critical path); stale readings are dropped."""
 from __future__ import annotations
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import JointState
 
 from ..core.controller import Controller, ControllerParams
 from . import common as c
@@ -21,82 +22,84 @@ class ControllerNode(Node):
         s = self.setup = c.load(self.p)
         self.st = c.Stamper(s.plant_cfg.sample_period_s)
         self.n = c.n_samples(s)
-        est = s.design.est
+        self.faulty = tuple(s.design.est.faulty_sensors)
         self.ctrl = Controller(s.plant_cfg.plant, ControllerParams(**{**s.ctrl_params.__dict__, "ftc_enabled": self.ftc}),
-                               s.scenario.reference, self.st.T, est.faulty_sensors)
+                               s.scenario.reference, self.st.T, self.faulty)
         self.lockstep = self.p["mode"] == "lockstep"
-        self.done = False
-        self.logged = False
+        self.guard = c.Guard(self, lambda: self.publish_diag(self.k, self.last_u))
+        self.done = self.logged = False
         self.k = 0
-        self.buf = {}
+        self.y, self.est = {}, {}
         self.last_u = 0.0
+        self.no_est = ([0.0] * len(self.faulty), [0.0] * len(self.faulty))
         if self.lockstep:
-            self.L_xr = np.zeros(self.n)
-            self.L_u = np.zeros(self.n)
-        P = self.create_publisher
-        self.pub_cmd = P(JointState, "/eha/pump/command", c.QOS)
-        self.pub_ref = P(JointState, "/eha/reference", c.QOS)
+            self.L_xr, self.L_u = np.zeros(self.n), np.zeros(self.n)
+        P, q = self.create_publisher, c.data_qos(self.p["mode"])
+        self.pub_cmd = c.PumpOut(P(JointState, "/eha/pump/command", q), self.st)
+        self.od = c.OnDemand([P(JointState, "/eha/reference", q)])
         self.pub_diag = P(DiagnosticArray, "/diagnostics", c.DIAG_QOS)
-        S = self.create_subscription
-        self.subs = [S(JointState, "/eha/sensors/position", lambda m: self.on_in(m, 0, m.position[0]), c.QOS),
-                     S(FluidPressure, "/eha/sensors/head_pressure", lambda m: self.on_in(m, 1, m.fluid_pressure), c.QOS),
-                     S(FluidPressure, "/eha/sensors/rod_pressure", lambda m: self.on_in(m, 2, m.fluid_pressure), c.QOS),
-                     S(JointState, "/eha/estimate/alpha", lambda m: self.on_in(m, 3, (m.effort, m.position)), c.QOS)]
-        self.m_cmd = JointState(name=["pump"])
+        self.subs = [c.vec3_subscription(self, self.guard, self.st, c.SENSORS_ALL, self.on_y, q),
+                     c.joint_subscription(self, self.guard, self.st, "/eha/estimate/alpha", self.faulty,
+                                          ("effort", "position"), self.on_alpha, q)]
         self.m_ref = JointState(name=["piston"])
-        for m in (self.m_cmd, self.m_ref):
-            m.header.frame_id = c.FRAME_ID
+        self.m_ref.header.frame_id = c.FRAME_ID
 
-    def on_in(self, msg, i, value):
-        k = self.st.k_of(msg.header.stamp)
-        if k < self.k:
+    def on_y(self, k, y):
+        self.put(self.y, k, y)
+
+    def on_alpha(self, k, est):
+        fhat, alpha = est
+        if any(not 0.0 <= a <= 1.0 for a in alpha):
+            raise c.BadInput(f"alpha {alpha} outside [0, 1]")
+        self.put(self.est, k, (fhat, alpha))
+
+    def put(self, buf, k, value):
+        if k < self.k - (0 if self.lockstep else 1):  # realtime: a re-sent newest sample is redone
             return
-        b = self.buf.get(k)
-        if b is None:
-            b = self.buf[k] = [None, None, None, None, 0]
-        b[i] = value
-        b[4] += 1
-        if b[4] < 4:
-            return
+        buf[k] = value
+        if len(buf) > 64:  # one input stopped: forget its partner's oldest samples
+            del buf[min(buf)]
         if self.lockstep:
-            while self.k in self.buf and self.buf[self.k][4] == 4:
-                self.step(self.k, self.buf.pop(self.k))
-        else:
-            self.buf = {j: v for j, v in self.buf.items() if j > k}
-            self.step(k, b)
+            while self.k in self.y and self.k in self.est:
+                self.step(self.k, self.y.pop(self.k), self.est.pop(self.k))
+        elif buf is self.est:  # realtime: keep only the newest estimate
+            self.est = {k: value}
+        else:  # realtime: act on the newest reading with the newest estimate (normally of sample k - 1)
+            self.y = {}
+            self.step(k, value, self.est[max(self.est)] if self.est else self.no_est)
 
-    def step(self, k, b):
-        t = k * self.st.T
-        fhat, alpha = b[3]
-        u = self.ctrl.step(t, (b[0], b[1], b[2]), fhat, alpha)
-        self.last_u = u
+    def step(self, k, y, est):
+        fhat, alpha = est
+        u = self.last_u = self.ctrl.step(k * self.st.T, y, fhat, alpha)
         st = self.st
-        m = self.m_cmd
-        st.set(m.header, k)
-        m.velocity = [u]
-        self.pub_cmd.publish(m)
+        self.pub_cmd.publish(k, u)
         last = self.ctrl.last
-        if self.pub_ref.get_subscription_count():
+        if k < c.ON_DEMAND_REFRESH or k % c.ON_DEMAND_REFRESH == 0:
+            self.od.refresh()
+        if self.od.on[0]:
             m = self.m_ref
             st.set(m.header, k)
             m.position, m.velocity = [last["x_ref_m"]], [last["v_ref_m_s"]]
-            self.pub_ref.publish(m)
+            self.od.pubs[0].publish(m)
         if self.lockstep and k < self.n:
-            self.L_xr[k] = last["x_ref_m"]
-            self.L_u[k] = u
+            self.L_xr[k], self.L_u[k] = last["x_ref_m"], u
         self.k = k + 1
         if k % self.p["diagnostics_period_samples"] == 0:
-            d = DiagnosticArray()
-            st.set(d.header, k)
-            d.status = [c.status("eha/controller", DiagnosticStatus.OK, f"{self.ctrl.params.mode} control, "
-                                 f"FTC {'on' if self.ftc else 'off'}", {
-                                     "mode": self.ctrl.params.mode, "ftc_enabled": self.ftc, "pump_command_rad_s": u,
-                                     "x_ref_m": last["x_ref_m"], "force_ref_n": last["force_ref_n"],
-                                     "force_meas_n": last["force_meas_n"]})]
-            self.pub_diag.publish(d)
+            self.publish_diag(k, u)
         if self.lockstep and k >= self.n - 1:
             self.finish()
             self.done = self.p["exit_at_end"]
+
+    def publish_diag(self, k, u):
+        last = self.ctrl.last
+        d = DiagnosticArray()
+        self.st.set(d.header, k)
+        lvl, msg, vals = self.guard.status(
+            DiagnosticStatus.OK, f"{self.ctrl.params.mode} control, FTC {'on' if self.ftc else 'off'}",
+            {"mode": self.ctrl.params.mode, "ftc_enabled": self.ftc, "pump_command_rad_s": u,
+             **{key: last.get(key, float("nan")) for key in ("x_ref_m", "force_ref_n", "force_meas_n")}})
+        d.status = [c.status("eha/controller", lvl, msg, vals)]
+        self.pub_diag.publish(d)
 
     def finish(self):
         if self.lockstep and not self.logged and self.p["log_path"]:

@@ -1,16 +1,18 @@
 """plant: the simulated EHA (core.plant.Plant + core.sensors.SensorSuite), owner of the clock.
 
-Lockstep: publish /clock, raw sensors and truth for sample k, wait for /eha/pump/command
-stamped t_k, apply it, advance to k+1.  Realtime: a wall timer at rate_hz applies the latest
-command; the watchdog zeroes the pump after watchdog_samples samples without a fresh command.
+Lockstep: publish the raw readings (+ /clock, truth) of sample k, wait for /eha/pump/command
+stamped t_k, apply it, advance to k+1.  Realtime: a wall timer at rate_hz; each tick applies the
+command stamped for the sample published last (else the newest one held; 0 after
+watchdog_samples samples without a fresh command), advances, publishes /eha/pump/applied of
+that interval and the next sample.
 """
 from __future__ import annotations
 
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
@@ -18,6 +20,8 @@ from sensor_msgs.msg import FluidPressure, JointState
 from ..core.plant import Plant
 from ..core.sensors import SensorSuite
 from . import common as c
+
+MAX_STATS = 600_000  # realtime timing samples kept for log_path (10 min at 1 kHz)
 
 
 class PlantNode(Node):
@@ -33,55 +37,53 @@ class PlantNode(Node):
                                      "lockstep: extra 'topic:count' subscriber counts to wait for before sample 0",
                                      ptype=c.T.PARAMETER_STRING_ARRAY, read_only=True)
         s = self.setup = c.load(self.p)
-        sc = s.scenario
         self.st = c.Stamper(s.plant_cfg.sample_period_s)
         self.plant = Plant(s.true_plant, self.st.T, x0=c.initial_state(s))
-        self.sensors = SensorSuite.from_dict(sc.sensor_noise)
+        self.sensors = SensorSuite.from_dict(s.scenario.sensor_noise)
         self.n = c.n_samples(s)
         self.lockstep = self.p["mode"] == "lockstep"
-        self.done = False
+        self.guard = c.Guard(self, self.publish_diag)
+        self.done = self.started = self.logged = self.watchdog_tripped = False
         self.k = 0
-        self.u = 0.0
+        self.u = 0.0                  # newest valid command
+        self.k_u = -1                 # its sample
         self.since_cmd = 0
-        self.watchdog_tripped = False
-        self.started = False
-        self.logged = False
+        self.closed = self.lockstep   # realtime: the plant holds sample 0 until the first command arrives
         self.L_x = np.zeros((self.n, 4)) if self.lockstep else None
         self.L_u = np.zeros(self.n) if self.lockstep else None
+        self.S = {"k": [], "t_pub_ns": [], "t_cmd_ns": [], "applied": [], "fresh": []}
+        self.t_pub = self.t_cmd = 0
+        self.clock_on = True
 
-        P = self.create_publisher
+        P, q = self.create_publisher, c.data_qos(self.p["mode"])
+        self.pub_all = c.Vec3Out(P(Vector3Stamped, c.RAW_ALL, q), self.st)
         self.pub_clock = P(Clock, "/clock", c.CLOCK_QOS)
-        self.pub_raw = [P(JointState, "/eha/sensors/raw/position", c.QOS),
-                        P(FluidPressure, "/eha/sensors/raw/head_pressure", c.QOS),
-                        P(FluidPressure, "/eha/sensors/raw/rod_pressure", c.QOS)]
-        self.pub_truth = P(JointState, "/eha/truth/joint_state", c.QOS)
-        self.pub_tp = [P(FluidPressure, "/eha/truth/head_pressure", c.QOS),
-                       P(FluidPressure, "/eha/truth/rod_pressure", c.QOS)]
-        self.pub_applied = P(JointState, "/eha/pump/applied", c.QOS)
+        self.od = c.OnDemand([P(JointState, "/eha/sensors/raw/position", q),
+                              P(FluidPressure, "/eha/sensors/raw/head_pressure", q),
+                              P(FluidPressure, "/eha/sensors/raw/rod_pressure", q),
+                              P(JointState, "/eha/truth/joint_state", q),
+                              P(FluidPressure, "/eha/truth/head_pressure", q),
+                              P(FluidPressure, "/eha/truth/rod_pressure", q),
+                              c.PumpOut(P(JointState, "/eha/pump/applied", q), self.st)])
         self.pub_diag = P(DiagnosticArray, "/diagnostics", c.DIAG_QOS)
-        self.sub_cmd = self.create_subscription(JointState, "/eha/pump/command", self.on_command, c.QOS)
-
+        self.sub_cmd = c.pump_subscription(self, self.guard, self.st, "/eha/pump/command", self.on_command, q)
         self.m_clock = Clock()
-        self.m_pos = JointState(name=["piston"])
-        self.m_pos.header.frame_id = c.FRAME_ID
-        self.m_press = [FluidPressure(), FluidPressure(), FluidPressure(), FluidPressure()]
-        for m in self.m_press:
+        self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(), JointState(name=["piston"]),
+                     FluidPressure(), FluidPressure(), JointState(name=["pump"])]
+        for m in self.m_od:
             m.header.frame_id = c.FRAME_ID
-        self.m_truth = JointState(name=["piston"])
-        self.m_truth.header.frame_id = c.FRAME_ID
-        self.m_applied = JointState(name=["pump"])
-        self.m_applied.header.frame_id = c.FRAME_ID
         if self.lockstep:
             self.start_timer = self.create_timer(0.02, self.try_start)
         else:
             self.started = True
-            self.publish_sample(applied=0.0)
+            self.publish_sample()
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
-        self.get_logger().info(f"plant: scenario {sc.name}, mode {self.p['mode']}, T = {self.st.T} s")
+        self.get_logger().info(f"plant: scenario {s.scenario.name}, mode {self.p['mode']}, T = {self.st.T} s")
 
     # ------------------------------------------------------------------ lockstep
     def try_start(self):
-        if any(pub.get_subscription_count() < 1 for pub in self.pub_raw) or self.sub_cmd.get_publisher_count() < 1:
+        raw = self.pub_all.pub.get_subscription_count() > 0 or all(p.get_subscription_count() for p in self.od.pubs[:3])
+        if not raw or self.sub_cmd.get_publisher_count() < 1:
             return
         for item in self.wait_topics:
             if item:
@@ -93,19 +95,20 @@ class PlantNode(Node):
         self.t_start = time.monotonic()
         self.publish_sample()
 
-    def on_command(self, msg):
-        if not self.started:
+    def on_command(self, k, u):
+        if not self.started or k < self.k_u:
             return
-        k = self.st.k_of(msg.header.stamp)
-        u = msg.velocity[0]
         if not self.lockstep:
-            self.u = u
-            self.since_cmd = 0
+            self.closed = True
+            if k > self.k_u:
+                self.since_cmd = 0
+                if k == self.k and self.t_cmd == 0:
+                    self.t_cmd = time.perf_counter_ns()
+            self.u, self.k_u = u, k
             return
         if k != self.k or self.done:
             return
-        self.L_u[k] = u
-        self.u = u
+        self.L_u[k] = self.u = u
         if k < self.n - 1:
             self.plant.step(u)
             self.k = k + 1
@@ -116,6 +119,9 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ realtime
     def on_tick(self):
+        if not self.closed:  # re-send sample 0 (late joiners) until the loop is closed
+            self.publish_sample()
+            return
         self.since_cmd += 1
         stale = self.since_cmd > self.watchdog_samples
         if stale != self.watchdog_tripped:
@@ -125,45 +131,52 @@ class PlantNode(Node):
             else:
                 self.get_logger().info("watchdog: pump commands resumed")
             self.publish_diag()
+        k = self.k
         u = 0.0 if stale else self.u
+        fresh = self.k_u == k and not stale
+        if len(self.S["k"]) < MAX_STATS:
+            S = self.S
+            S["k"].append(k), S["t_pub_ns"].append(self.t_pub), S["t_cmd_ns"].append(self.t_cmd)
+            S["applied"].append(u), S["fresh"].append(fresh)
+        x_prev = self.plant.x.copy()
         self.plant.step(u)
-        self.k += 1
-        self.publish_sample(applied=u)
+        if not np.isfinite(self.plant.x.sum()):  # never publish a non-finite state: keep the last valid one
+            self.plant.x[:] = x_prev
+            self.guard.bad("plant", f"non-finite state after applying {u!r} rad/s at sample {k}; state held")
+        self.k = k + 1
+        self.t_cmd = 0
+        self.publish_sample()  # the critical message first, then the applied command of [t_k, t_k+1)
+        if self.od.on[6]:
+            self.od.pubs[6].publish(k, u)
 
     # ------------------------------------------------------------------ output
-    def publish_sample(self, applied=None):
-        k = self.k
+    def publish_sample(self):
+        k, st = self.k, self.st
         x = self.plant.x
         h = self.sensors.measure(x[0], x[2], x[3])
+        self.t_pub = time.perf_counter_ns()
+        self.pub_all.publish(k, h)
+        if self.lockstep or self.clock_on:  # realtime: only while /clock has subscribers
+            st.set_time(self.m_clock.clock, k)
+            self.pub_clock.publish(self.m_clock)
         if self.lockstep:
             self.L_x[k] = x
-        st = self.st
-        st.set_time(self.m_clock.clock, k)
-        self.pub_clock.publish(self.m_clock)
-        m = self.m_pos
-        st.set(m.header, k)
-        m.position = [h[0]]
-        self.pub_raw[0].publish(m)
-        for i in (1, 2):
-            mp = self.m_press[i - 1]
-            st.set(mp.header, k)
-            mp.fluid_pressure = h[i]
-            self.pub_raw[i].publish(mp)
-        if self.pub_truth.get_subscription_count():
-            t = self.m_truth
-            st.set(t.header, k)
-            t.position, t.velocity, t.effort = [x[0]], [x[1]], [self.plant.load_force_n()]
-            self.pub_truth.publish(t)
-        for i in (0, 1):
-            if self.pub_tp[i].get_subscription_count():
-                mp = self.m_press[2 + i]
-                st.set(mp.header, k)
-                mp.fluid_pressure = float(x[2 + i])
-                self.pub_tp[i].publish(mp)
-        if applied is not None and self.pub_applied.get_subscription_count():
-            st.set(self.m_applied.header, k)
-            self.m_applied.velocity = [applied]
-            self.pub_applied.publish(self.m_applied)
+        if k < c.ON_DEMAND_REFRESH or k % c.ON_DEMAND_REFRESH == 0:
+            self.od.refresh()
+            self.clock_on = self.pub_clock.get_subscription_count() > 0
+        on, pubs, ms = self.od.on, self.od.pubs, self.m_od
+        vals = (h[0], h[1], h[2], None, float(x[2]), float(x[3]))
+        for i in (0, 1, 2, 3, 4, 5):
+            if on[i]:
+                mi = ms[i]
+                st.set(mi.header, k)
+                if i == 0:
+                    mi.position = [h[0]]
+                elif i == 3:
+                    mi.position, mi.velocity, mi.effort = [x[0]], [x[1]], [self.plant.load_force_n()]
+                else:
+                    mi.fluid_pressure = vals[i]
+                pubs[i].publish(mi)
         if k % self.p["diagnostics_period_samples"] == 0:
             self.publish_diag()
 
@@ -172,22 +185,28 @@ class PlantNode(Node):
         self.st.set(d.header, self.k)
         if self.watchdog_tripped:
             lvl, msg = DiagnosticStatus.ERROR, "watchdog: no fresh pump command, pump stopped"
+        elif not self.closed:
+            lvl, msg = DiagnosticStatus.OK, "waiting for the first pump command (holding sample 0)"
         else:
             lvl, msg = DiagnosticStatus.OK, "running"
-        d.status = [c.status("eha/plant", lvl, msg, {
+        lvl, msg, vals = self.guard.status(lvl, msg, {
             "mode": self.p["mode"], "sample": self.k, "t_s": self.k * self.st.T,
             "pump_command_rad_s": 0.0 if self.watchdog_tripped else self.u,
-            "watchdog": "tripped" if self.watchdog_tripped else "ok",
-            "samples_since_command": self.since_cmd})]
+            "watchdog": "tripped" if self.watchdog_tripped else "ok", "samples_since_command": self.since_cmd})
+        d.status = [c.status("eha/plant", lvl, msg, vals)]
         self.pub_diag.publish(d)
 
     def finish(self):
-        if self.lockstep and not self.logged:
-            self.logged = True
-            wall = time.monotonic() - self.t_start if self.started else float("nan")
-            self.get_logger().info(f"{self.k + 1} samples in {wall:.3f} s: {(self.k + 1) / wall:.0f} steps/s")
-            c.save_npz(self.p["log_path"], t=np.arange(self.n) * self.st.T, x=self.L_x, u_applied=self.L_u,
-                       samples=np.array(self.k + 1), wall_s=np.array(wall))
+        if self.logged:
+            return
+        self.logged = True
+        if not self.lockstep:  # realtime timing of each tick, for benchmarks/graph_speed.py
+            c.save_npz(self.p["log_path"], **{k: np.array(v) for k, v in self.S.items()})
+            return
+        wall = time.monotonic() - self.t_start if self.started else float("nan")
+        self.get_logger().info(f"{self.k + 1} samples in {wall:.3f} s: {(self.k + 1) / wall:.0f} steps/s")
+        c.save_npz(self.p["log_path"], t=np.arange(self.n) * self.st.T, x=self.L_x, u_applied=self.L_u,
+                   samples=np.array(self.k + 1), wall_s=np.array(wall))
 
 
 def main(args=None):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.context import Context
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -23,7 +24,9 @@ from graph_util import next_domain, temp_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 JS, FP = "sensor_msgs/msg/JointState", "sensor_msgs/msg/FluidPressure"
+V3 = "geometry_msgs/msg/Vector3Stamped"
 CONTRACT = {
+    "/eha/sensors/raw/all": V3, "/eha/sensors/all": V3,
     "/eha/pump/command": JS, "/eha/sensors/raw/position": JS, "/eha/sensors/raw/head_pressure": FP,
     "/eha/sensors/raw/rod_pressure": FP, "/eha/sensors/position": JS, "/eha/sensors/head_pressure": FP,
     "/eha/sensors/rod_pressure": FP, "/eha/fault/injected/position": JS, "/eha/fault/injected/head_pressure": FP,
@@ -33,7 +36,7 @@ CONTRACT = {
     "/eha/estimate/residual": JS, "/eha/estimate/alpha": JS,
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock",
 }
-TYPES = {JS: JointState, FP: FluidPressure}
+TYPES = {JS: JointState, FP: FluidPressure, V3: Vector3Stamped}
 
 
 class Probe:
@@ -98,7 +101,7 @@ def test_topic_contract_multiprocess(tmp_path):
         f"'{w}'" for w in wait) + "]"}})
     try:
         assert probe.open_gate(), "probe's subscriptions never matched"
-        ok = probe.spin(lambda: all(len(probe.stamps[t]) >= n for t in data_topics), 60.0)
+        ok = probe.spin(lambda: all(len(probe.stamps[t]) >= n for t in list(data_topics) + ["/clock"]), 60.0)
         topics = dict(probe.node.get_topic_names_and_types())
         codes = g.wait(20.0)
     finally:
@@ -149,42 +152,64 @@ def test_run_scenario_matches_simulate(tmp_path):
     print(f"\nrun_scenario == simulate (results.json identical), {wall:.1f} s")
 
 
-@pytest.mark.skip(reason="issue 3 open: the real-time watchdog test is not yet passing (see the issue note)")
+def restart_node(g, tmp_path, domain, name, params):
+    """Start one node process again (same environment as run_scenario's Graph)."""
+    from eha_ftc_ros.cli.run_scenario import node_command, node_env
+    out = open(tmp_path / "logs" / f"{name}.restart.log", "w")
+    g.procs[name + "_2"] = (subprocess.Popen(node_command(name, params), env=node_env(domain), stdout=out,
+                                             stderr=subprocess.STDOUT, start_new_session=True), out)
+
+
+def plant_levels(probe):
+    return [(st.level, st.message) for m in probe.msgs["/diagnostics"] for st in m.status if st.name == "eha/plant"]
+
+
 def test_realtime_watchdog(tmp_path):
+    """Realtime at 500 Hz: closed loop runs, killing the controller stops the pump within
+    watchdog_samples (+ slack) and reports ERROR; a restarted controller brings it back to OK."""
     domain = next_domain()
     sc = temp_scenario(tmp_path, duration_s=25.0, faults=[])
     W = 20
     probe = Probe(domain, {"/eha/pump/applied": JointState, "/eha/pump/command": JointState,
-                           "/diagnostics": DiagnosticArray})
+                           "/diagnostics": DiagnosticArray}, qos=c.DIAG_QOS)  # reliable volatile: matches realtime
     g = start_graph(tmp_path, domain, sc, mode="realtime",
                     extra={"plant": {"watchdog_samples": W, "rate_hz": 500.0}})
     try:
-        def nonzero_run():
-            v = [m.velocity[0] for m in probe.msgs["/eha/pump/applied"][-200:]]
-            return len(v) == 200 and all(x != 0.0 for x in v) and len(probe.msgs["/eha/pump/command"]) > 50
+        def nonzero_run(since=0):
+            v = [m.velocity[0] for m in probe.msgs["/eha/pump/applied"][since:][-200:]]
+            return len(v) == 200 and all(x != 0.0 for x in v)
         assert probe.spin(lambda: all(s.get_publisher_count() > 0 for s in probe.subs), 30.0)
-        assert probe.spin(nonzero_run, 60.0), "no closed-loop commands reached the plant"
+        assert probe.spin(lambda: nonzero_run() and len(probe.msgs["/eha/pump/command"]) > 50, 60.0), \
+            "no closed-loop commands reached the plant"
         ctrl = g.procs["controller"][0]
         os.killpg(ctrl.pid, signal.SIGTERM)
         ctrl.wait(10)
         n_before = len(probe.msgs["/eha/pump/applied"])
 
         def error_seen():
-            return any(st.name == "eha/plant" and st.level == DiagnosticStatus.ERROR
-                       for m in probe.msgs["/diagnostics"] for st in m.status)
+            return any(lvl == DiagnosticStatus.ERROR for lvl, _ in plant_levels(probe))
         assert probe.spin(lambda: error_seen() and len(probe.msgs["/eha/pump/applied"]) > n_before + 3 * W, 20.0)
+        msgs = list(probe.msgs["/eha/pump/applied"])
+        cmds = list(probe.msgs["/eha/pump/command"])
+        errs = [msg for lvl, msg in plant_levels(probe) if lvl == DiagnosticStatus.ERROR]
+        # recovery: a new controller process joins, the plant reports OK and pumps again
+        n_rec, n_diag = len(probe.msgs["/eha/pump/applied"]), len(probe.msgs["/diagnostics"])
+        restart_node(g, tmp_path, domain, "controller", {"scenario": str(sc), "mode": "realtime"})
+        recovered = probe.spin(lambda: nonzero_run(n_rec) and any(
+            st.name == "eha/plant" and st.level == DiagnosticStatus.OK
+            for m in probe.msgs["/diagnostics"][n_diag:] for st in m.status
+            if st.values and dict((kv.key, kv.value) for kv in st.values).get("watchdog") == "ok"), 30.0)
     finally:
         g.stop()
-    msgs = probe.msgs["/eha/pump/applied"]
     v = np.array([m.velocity[0] for m in msgs])
     last_nz = int(np.max(np.nonzero(v)[0]))
     assert np.all(v[last_nz + 1:] == 0.0) and len(v) - last_nz > W
     # samples from the controller's last command to the first zero
-    k_of = lambda m: (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec) // 1_000_000  # noqa: E731
+    k_of = lambda m: (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec) // 1_000_000  # noqa: E731 (stamps are k T, T = 1 ms)
     k_zero = k_of(msgs[last_nz + 1])
-    k_cmd = max(k_of(m) for m in probe.msgs["/eha/pump/command"])
-    err = [st for m in probe.msgs["/diagnostics"] for st in m.status if st.level == DiagnosticStatus.ERROR]
+    k_cmd = max(k_of(m) for m in cmds)
     print(f"\nwatchdog: last command for sample {k_cmd}, pump zeroed from sample {k_zero} "
-          f"({k_zero - k_cmd} samples, watchdog_samples = {W}); diagnostics: {err[0].message}")
-    assert k_zero - k_cmd <= W + 10
-    assert "watchdog" in err[0].message
+          f"({k_zero - k_cmd} samples, watchdog_samples = {W}); diagnostics: {errs[0]}; recovered: {recovered}")
+    assert "watchdog" in errs[0]
+    assert W <= k_zero - k_cmd <= W + 10
+    assert recovered, "plant did not report OK / pump again after the controller restarted"

@@ -1,0 +1,125 @@
+"""Bad data never crashes a node: NaN / inf readings and commands, wrong array lengths and joint
+names are rejected with a diagnostics WARN and a log line; the node keeps its last valid state."""
+import math
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from eha_ftc_ros.nodes import common as c
+from graph_util import Graph, temp_scenario
+from test_graph_inprocess import POS, offline, run_graph
+
+NAN, INF = float("nan"), float("inf")
+
+
+def vec(k, x, y, z, frame="eha"):
+    m = Vector3Stamped()
+    m.header.frame_id = frame
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+    m.vector.x, m.vector.y, m.vector.z = x, y, z
+    return m
+
+
+def joint(k, names, **fields):
+    m = JointState(name=list(names), **fields)
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+    return m
+
+
+def bad_messages(k):
+    """(topic, message) pairs every node must reject."""
+    return [(c.RAW_ALL, vec(k, NAN, 1e5, 1e5)),
+            (c.RAW_ALL, vec(k, 0.0, INF, 1e5, frame="")),           # other CDR layout: general path
+            (c.SENSORS_ALL, vec(k, 0.0, 1e5, NAN)),
+            (c.SENSORS_ALL, vec(-k - 5, 0.0, 1e5, 1e5)),             # negative stamp
+            ("/eha/pump/command", joint(k, ["pump"], velocity=[NAN])),
+            ("/eha/pump/command", joint(k, ["pump"], velocity=[1.0, 2.0])),   # wrong length
+            ("/eha/pump/command", joint(k, ["motor"], velocity=[1.0])),       # wrong joint name
+            ("/eha/estimate/alpha", joint(k, ["rod_pressure"], position=[0.5])),  # effort missing
+            ("/eha/estimate/alpha", joint(k, ["rod_pressure"], position=[NAN], effort=[1.0])),
+            ("/eha/estimate/alpha", joint(k, ["head_pressure"], position=[0.0], effort=[0.0]))]
+
+
+def publish_bad(node, k, qos):
+    pubs = {}
+    for topic, msg in bad_messages(k):
+        if topic not in pubs:
+            pubs[topic] = node.create_publisher(type(msg), topic, qos)
+    return pubs
+
+
+def test_lockstep_rejects_bad_inputs_and_stays_exact(tmp_path):
+    """Bad messages stamped for samples of the run are dropped; the run is still bit-exact."""
+    sc = temp_scenario(tmp_path, duration_s=0.5)
+    diags = []
+    graph = {}
+
+    def inject(g, node):
+        graph["g"] = g
+        pubs = publish_bad(node, 0, c.QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, c.DIAG_QOS)
+        t_end = time.monotonic() + 10
+        while any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < t_end:
+            g.ex.spin_once(timeout_sec=0.05)
+        for k in (0, 3, 250):
+            for topic, msg in bad_messages(k):
+                pubs[topic].publish(msg)
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:
+            g.ex.spin_once(timeout_sec=0.05)
+        counts = {n: node_.guard.count for n, node_ in g.nodes.items()}
+        graph["counts"] = counts
+
+    col, _ = run_graph(sc, ftc=True, topics=(POS,), before_start=inject)
+    ref = offline(sc, True)
+    np.testing.assert_array_equal(col.array(POS[0])[1], ref.x[:, 0])
+    np.testing.assert_array_equal(graph["g"].nodes["estimator"].L["alpha"], ref.alpha)  # (the topic has our bad ones)
+    np.testing.assert_array_equal(graph["g"].nodes["controller"].L_u, ref.u)
+    counts = graph["counts"]
+    print(f"\nrejected inputs per node: {counts}")
+    assert counts["fault_injector"] >= 6 and counts["plant"] >= 9
+    assert counts["estimator"] >= 9 and counts["controller"] >= 12
+    warn = {st.name for m in diags for st in m.status
+            if st.level == DiagnosticStatus.WARN and "rejected" in st.message}
+    assert {"eha/plant", "eha/fault_injector", "eha/estimator", "eha/controller"} <= warn, warn
+
+
+def test_realtime_nan_reading_keeps_loop_running(tmp_path):
+    """Realtime (in-process, 250 Hz): a burst of NaN readings, commands and malformed estimates
+    on the live topics; every node reports it, keeps its state finite, and the loop goes on."""
+    sc = temp_scenario(tmp_path, duration_s=600.0, faults=[])
+    rt = {"mode": "realtime"}
+    g = Graph(sc, extra_params={"plant": {**rt, "rate_hz": 250.0, "watchdog_samples": 50},
+                                "estimator": rt, "controller": rt, "fault_injector": rt})
+    try:
+        node = Node("bad_publisher", context=g.ctx)
+        g.ex.add_node(node)
+        diags = []
+        node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, c.DIAG_QOS)
+        pubs = publish_bad(node, 0, c.RT_QOS)
+        plant, ctrl = g.nodes["plant"], g.nodes["controller"]
+        g.spin_until(lambda: plant.closed and plant.k > 100 and all(p.get_subscription_count() for p in pubs.values()),
+                     30.0)
+        k0 = plant.k
+        for i in range(20):
+            for topic, msg in bad_messages(plant.k):
+                pubs[topic].publish(msg)
+            g.ex.spin_once(timeout_sec=0.01)
+        t_end = time.monotonic() + 2.0
+        g.spin_until(lambda: time.monotonic() > t_end, 5.0)
+        counts = {n: nd.guard.count for n, nd in g.nodes.items()}
+        print(f"\nrealtime: rejected inputs per node {counts}; plant advanced {plant.k - k0} samples, "
+              f"watchdog {'tripped' if plant.watchdog_tripped else 'ok'}, last command {ctrl.last_u:.1f} rad/s")
+        assert all(v > 0 for v in counts.values()), counts
+        assert plant.k - k0 > 200 and not plant.watchdog_tripped
+        assert np.all(np.isfinite(plant.plant.x)) and math.isfinite(plant.u) and ctrl.k > k0
+        assert np.all(np.isfinite(g.nodes["estimator"].uio.xbar))
+        warn = {st.name for m in diags for st in m.status if st.level >= DiagnosticStatus.WARN
+                and "rejected" in st.message}
+        assert {"eha/plant", "eha/fault_injector", "eha/estimator", "eha/controller"} <= warn, warn
+    finally:
+        g.close()
