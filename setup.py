@@ -15,6 +15,8 @@ EXECUTABLES = {
     "controller": "eha_ftc_ros.nodes.controller_node:main",
     "run_scenario": "eha_ftc_ros.cli.run_scenario:main",
     "record": "eha_ftc_ros.bag.record_node:main",
+    "replay": "eha_ftc_ros.cli.replay:main",
+    "analyze": "eha_ftc_ros.cli.analyze:main",
 }
 
 setup(

@@ -17,20 +17,41 @@ Parameters (node ``recorder``):
 * ``diagnostics_period_s`` (double, 1.0): period of the ``/diagnostics`` status
   ``recorder`` (``messages_written``, ``bytes_written``, ``topics``).
 * ``use_sim_time``: receive (log) times come from the node clock, so ``/clock`` if set.
+* ``log_time`` (string, ``receive``): ``receive`` = log time is the receive time on the
+  node clock (what ``ros2 bag record`` does); ``header`` = log time is the message's own
+  ``header.stamp`` (or the ``builtin_interfaces/Time`` that starts it, as in
+  ``rosgraph_msgs/Clock``), read from the first 8 CDR bytes without deserialising; types
+  that do not start with a stamp keep the receive time. For lockstep runs this makes the
+  bag's time line the simulated time (t_k = k T), so ``ros2 bag play`` replays at 1 kHz.
+* ``expect_topics`` (string array of ``topic`` or ``topic:count``) and ``ready_topic``
+  (string): once every expected topic is subscribed and matched to at least ``count``
+  (default 1) publishers, and ``ready_grace_s`` (double, 0.3) more seconds have passed,
+  the recorder creates a subscription on ``ready_topic`` (type std_msgs/Empty) -- a
+  "ready" flag other nodes see with ``count_subscribers`` (the plant's lockstep
+  ``wait_for_subscribers`` gate).
+* ``attachments`` (string array): files stored in the MCAP as attachments (e.g. the
+  scenario and config YAML of a run, so ``analyze`` needs nothing but the bag);
+  ``NAME=PATH`` stores PATH under the name NAME.
+* ``custom_data`` (string array of ``key=value``): the bag's ``custom_data`` metadata.
 
 Messages are taken serialized (``raw=True``) and written as received; the log time is the
 receive time on the node clock, the publish time the DDS source timestamp. Subscriptions
 are RELIABLE (BEST_EFFORT if any publisher is best effort), KEEP_LAST 1000, TRANSIENT_LOCAL
-if every publisher is; ``/clock`` is BEST_EFFORT KEEP_LAST 100. The publishers' offered
-QoS is stored as the channel's ``offered_qos_profiles``. SIGINT or SIGTERM closes the bag
-(footer, summary, ``metadata.yaml``).
+if every publisher is; ``/clock`` likewise (KEEP_LAST 1000; BEST_EFFORT KEEP_LAST 100
+if a publisher is best effort). The publishers' offered QoS is stored as the channel's
+``offered_qos_profiles``. SIGINT or SIGTERM stops recording: the messages already
+received by DDS are drained (spun until nothing new arrives for ``drain_s``, 0.3 s),
+then the bag is closed (footer, summary, ``metadata.yaml``).
 """
 
 from __future__ import annotations
 
 import datetime
 import importlib
+import os
 import signal
+import struct
+import time
 import sys
 import threading
 from pathlib import Path
@@ -67,6 +88,48 @@ def _declare(node: Node, name: str, value, ptype: int, description: str):
         return None
 
 
+_STAMP_LE = struct.Struct("<iI")
+_STAMP_TYPES = ("std_msgs/Header", "std_msgs/msg/Header", "builtin_interfaces/Time",
+                "builtin_interfaces/msg/Time")
+_stamp_cache: Dict[str, bool] = {}
+
+
+def _starts_with_stamp(type_name: str) -> bool:
+    """True if the first field of ``type_name`` is a std_msgs/Header or builtin Time."""
+    if type_name in _stamp_cache:
+        return _stamp_cache[type_name]
+    result = False
+    try:
+        from eha_ftc_ros.bag.rosbag2_mcap import message_definition
+        _enc, text = message_definition(type_name)
+        for line in text.splitlines():
+            line = line.split("#", 1)[0].strip()
+            if not line:
+                continue
+            field_type = line.split()[0]
+            result = field_type in _STAMP_TYPES or field_type == "Header"
+            break
+    except Exception:
+        result = False
+    _stamp_cache[type_name] = result
+    return result
+
+
+def _parse_counts(items) -> Dict[str, int]:
+    """['topic', 'topic:count', ...] -> {topic: count}."""
+    out: Dict[str, int] = {}
+    for item in items or []:
+        item = str(item).strip()
+        if not item:
+            continue
+        topic, sep, count = item.rpartition(":")
+        if sep and count.isdigit():
+            out[topic] = int(count)
+        else:
+            out[item] = 1
+    return out
+
+
 def _import_type(type_name: str):
     package, sub, name = type_name.split("/")
     return getattr(importlib.import_module(f"{package}.{sub}"), name)
@@ -85,8 +148,12 @@ class Recorder:
                  discovery_period_s: Optional[float] = None,
                  flush_period_s: Optional[float] = None,
                  diagnostics_period_s: Optional[float] = None,
-                 context=None, compression: str = "zstd", chunk_size: int = 1024 * 1024):
+                 context=None, compression: str = "zstd", chunk_size: int = 1024 * 1024,
+                 log_time: Optional[str] = None, expect_topics: Optional[Sequence[str]] = None,
+                 ready_topic: Optional[str] = None, attachments: Optional[Sequence[str]] = None,
+                 custom_data: Optional[Dict[str, str]] = None, message_info: bool = True):
         self._own_node = node is None
+        self.message_info = bool(message_info)  # False with rclpy's EventsExecutor
         self.node = node if node is not None else Node("recorder", context=context)
         n = self.node
         # an empty list literal would be typed BYTE_ARRAY: declare by type, without default
@@ -101,6 +168,48 @@ class Recorder:
                            "max time a message stays in memory before reaching the file")
         p_diag = _declare(n, "diagnostics_period_s", 1.0, ParameterType.PARAMETER_DOUBLE,
                           "period of the /diagnostics status")
+        p_logt = _declare(n, "log_time", "receive", ParameterType.PARAMETER_STRING,
+                          "log time: receive (node clock) or header (message stamp)")
+        p_expect = _declare(n, "expect_topics", Parameter.Type.STRING_ARRAY,
+                            ParameterType.PARAMETER_STRING_ARRAY,
+                            "topics (topic or topic:count) to be matched before ready_topic")
+        p_ready = _declare(n, "ready_topic", "", ParameterType.PARAMETER_STRING,
+                           "subscribed (std_msgs/Empty) once every expect_topics is matched")
+        p_grace = _declare(n, "ready_grace_s", 0.3, ParameterType.PARAMETER_DOUBLE,
+                           "extra wait after the last expected match before ready")
+        p_att = _declare(n, "attachments", Parameter.Type.STRING_ARRAY,
+                         ParameterType.PARAMETER_STRING_ARRAY,
+                         "files to store as MCAP attachments ([NAME=]PATH)")
+        p_custom = _declare(n, "custom_data", Parameter.Type.STRING_ARRAY,
+                            ParameterType.PARAMETER_STRING_ARRAY,
+                            "key=value entries of the bag's custom_data")
+        self.log_time = str(log_time or p_logt or "receive")
+        if self.log_time not in ("receive", "header"):
+            raise BagError(f"log_time must be 'receive' or 'header', got {self.log_time!r}")
+        self.expect = _parse_counts(expect_topics if expect_topics is not None
+                                    else (p_expect or []))
+        self.ready_topic = str(ready_topic if ready_topic is not None else (p_ready or ""))
+        self.ready_grace_s = float(p_grace)
+        self.ready = False
+        self._ready_since: Optional[float] = None
+        self._ready_sub = None
+        if custom_data is None:
+            custom_data = {}
+            for item in p_custom or []:
+                key, sep, value = str(item).partition("=")
+                if not sep or not key:
+                    raise BagError(f"custom_data entry {item!r} is not key=value")
+                custom_data[key] = value
+        att_list = list(attachments if attachments is not None else (p_att or []))
+        att_files = []
+        for item in att_list:
+            name, sep, path = str(item).partition("=")
+            if not sep:
+                name, path = Path(item).name, item
+            try:
+                att_files.append((name, Path(path).read_bytes()))
+            except OSError as err:
+                raise BagError(f"attachment {path!r} cannot be read: {err}") from None
         self.topics_filter: List[str] = list(topics if topics is not None else (p_topics or []))
         self.output = str(output or p_output or default_output())
         self.discovery_period_s = float(discovery_period_s or p_disc)
@@ -108,8 +217,12 @@ class Recorder:
         self.diagnostics_period_s = float(diagnostics_period_s or p_diag)
 
         self._lock = threading.RLock()
-        self.writer = BagWriter(self.output, compression=compression, chunk_size=chunk_size)
+        self.writer = BagWriter(self.output, compression=compression, chunk_size=chunk_size,
+                                custom_data=custom_data)
+        for name, data in att_files:
+            self.writer.add_attachment(name, data)
         self._subs: Dict[str, object] = {}
+        self._stamped: Dict[str, bool] = {}
         self._sub_reliability: Dict[str, ReliabilityPolicy] = {}
         self._skipped: Dict[str, str] = {}
         self.closed = False
@@ -121,6 +234,8 @@ class Recorder:
             n.create_timer(self.flush_period_s, self._flush),
             n.create_timer(self.diagnostics_period_s, self.publish_diagnostics),
         ]
+        if self.ready_topic:
+            self._timers.append(n.create_timer(0.05, self.check_ready))
         n.get_logger().info(f"recording to {self.writer.path}")
         self.discover()
 
@@ -170,6 +285,29 @@ class Recorder:
                     f"topic {topic} has several types {types}; recording {type_name}")
             self._subscribe(topic, type_name, infos)
 
+    def check_ready(self) -> bool:
+        """Create the ``ready_topic`` subscription once every expected topic is matched."""
+        if self.ready or self.closed:
+            return self.ready
+        self.discover()
+        for topic, count in self.expect.items():
+            sub = self._subs.get(topic)
+            if sub is None or sub.get_publisher_count() < count:
+                self._ready_since = None
+                return False
+        now = time.monotonic()
+        if self._ready_since is None:
+            self._ready_since = now
+        if now - self._ready_since < self.ready_grace_s:
+            return False
+        from std_msgs.msg import Empty
+        self._ready_sub = self.node.create_subscription(
+            Empty, self.ready_topic, lambda _m: None, 10)
+        self.ready = True
+        self.node.get_logger().info(
+            f"ready: {len(self.expect)} expected topics matched; subscribed {self.ready_topic}")
+        return True
+
     def _publishers(self, topic: str):
         try:
             return self.node.get_publishers_info_by_topic(topic)
@@ -177,12 +315,12 @@ class Recorder:
             return []
 
     def _request_qos(self, topic: str, infos) -> QoSProfile:
-        if topic == "/clock":
+        offers = [i.qos_profile for i in infos]
+        reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
+        if topic == "/clock" and not reliable:
             return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CLOCK_DEPTH,
                               reliability=ReliabilityPolicy.BEST_EFFORT,
                               durability=DurabilityPolicy.VOLATILE)
-        offers = [i.qos_profile for i in infos]
-        reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
         transient = bool(offers) and all(
             q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
         return QoSProfile(
@@ -223,20 +361,35 @@ class Recorder:
     def _create_sub(self, topic: str, msg_type, qos: QoSProfile) -> None:
         writer = self.writer
         clock = self.node.get_clock()
+        type_name = writer.topics().get(topic, "")
+        stamped = self.log_time == "header" and _starts_with_stamp(type_name)
+        unpack = _STAMP_LE.unpack_from
 
-        def callback(data, info):
-            now = clock.now().nanoseconds
-            publish, seq = None, 0
+        def callback(data, info=None):
+            if stamped and len(data) >= 12 and data[1] == 1:
+                sec, nsec = unpack(data, 4)
+                log = sec * 1_000_000_000 + nsec
+                received = clock.now().nanoseconds
+                if log < 0:
+                    log = received
+            else:
+                log = received = clock.now().nanoseconds
+            publish, seq = received, 0
             if isinstance(info, dict):
-                publish = info.get("source_timestamp") or None
+                publish = info.get("source_timestamp") or received
                 seq = info.get("publication_sequence_number") or 0
             with self._lock:
                 if self.closed:
                     return
                 try:
-                    writer.write(topic, data, now, publish, seq)
+                    writer.write(topic, data, log, publish, seq)
                 except BagError:
                     pass
+
+        if not self.message_info:
+            # rclpy's EventsExecutor cannot pass message info (SystemError): one-argument form
+            def callback(data, _cb=callback):  # noqa: F811
+                _cb(data, None)
 
         self._subs[topic] = self.node.create_subscription(msg_type, topic, callback, qos,
                                                           raw=True)
@@ -264,7 +417,12 @@ class Recorder:
     def diagnostics(self):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
         arr = DiagnosticArray()
-        arr.header.stamp = self.node.get_clock().now().to_msg()
+        if self.log_time == "header":
+            # keep the bag on one time line: stamp with the newest log time written so far
+            ns = self.writer._end_ns or 0
+            arr.header.stamp.sec, arr.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        else:
+            arr.header.stamp = self.node.get_clock().now().to_msg()
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name="recorder",
                                   message=f"recording to {self.writer.path}",
                                   hardware_id="")
@@ -327,6 +485,41 @@ class Recorder:
         self.close()
 
 
+def _make_executor(context):
+    """EventsExecutor (several times faster callbacks) if this rclpy has it."""
+    if os.environ.get("EHA_RECORDER_EXECUTOR", "events") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except Exception:  # noqa: BLE001
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
+def _is_events(executor) -> bool:
+    return type(executor).__name__ == "EventsExecutor"
+
+
+def drain(executor, recorder: "Recorder", quiet_s: float = 0.3, max_s: float = 10.0) -> None:
+    """Spin until no message was written for ``quiet_s`` (at most ``max_s``)."""
+    if recorder is None or quiet_s <= 0:
+        return
+    t_end = time.monotonic() + max_s
+    last = recorder.message_count
+    quiet_since = time.monotonic()
+    while time.monotonic() < t_end:
+        try:
+            executor.spin_once(timeout_sec=0.02)
+        except Exception:  # noqa: BLE001 - context shut down
+            return
+        now = time.monotonic()
+        if recorder.message_count != last:
+            last, quiet_since = recorder.message_count, now
+        elif now - quiet_since >= quiet_s:
+            return
+
+
 def main(args: Optional[List[str]] = None) -> int:
     """Console script ``record``: record until SIGINT/SIGTERM, then close the bag."""
     stop = threading.Event()
@@ -338,14 +531,13 @@ def main(args: Optional[List[str]] = None) -> int:
     context = rclpy.context.Context()
     rclpy.init(args=args, context=context,
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    from rclpy.executors import SingleThreadedExecutor
     recorder = None
-    executor = SingleThreadedExecutor(context=context)
+    executor = _make_executor(context)
     code = 0
     try:
         node = Node("recorder", context=context)
         try:
-            recorder = Recorder(node)
+            recorder = Recorder(node, message_info=not _is_events(executor))
         except BagError as err:
             node.get_logger().error(str(err))
             node.destroy_node()
@@ -353,6 +545,10 @@ def main(args: Optional[List[str]] = None) -> int:
         executor.add_node(node)
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)
+        drain(executor, recorder, float(_declare(node, "drain_s", 0.3,
+                                                 ParameterType.PARAMETER_DOUBLE,
+                                                 "spin this long without new messages "
+                                                 "before closing on a signal")))
     finally:
         if recorder is not None:
             recorder.close()

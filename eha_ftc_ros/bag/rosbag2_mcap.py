@@ -63,6 +63,7 @@ __all__ = [
     "BagError",
     "BagReader",
     "BagWriter",
+    "copy_bag",
     "SEPARATOR",
     "default_qos_profiles",
     "message_definition",
@@ -462,6 +463,16 @@ class BagWriter:
                 self._start_ns = log_time_ns
             if self._end_ns is None or log_time_ns > self._end_ns:
                 self._end_ns = log_time_ns
+
+    def add_attachment(self, name: str, data: Union[bytes, str],
+                       media_type: str = "application/x-yaml",
+                       log_time_ns: int = 0) -> None:
+        """Store a file (e.g. the scenario YAML of a run) as an MCAP attachment."""
+        with self._lock:
+            self._check_open()
+            payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+            self._writer.add_attachment(create_time=int(log_time_ns), log_time=int(log_time_ns),
+                                        name=str(name), media_type=media_type, data=payload)
 
     def flush_chunk(self) -> None:
         """Write the chunk in progress to the file now (bounds what a crash can lose)."""
@@ -877,6 +888,22 @@ class BagReader:
                 yield topic, log_time, msg
         return gen()
 
+    def attachments(self) -> Dict[str, bytes]:
+        """name -> data of the MCAP attachments of every file (complete files only)."""
+        from mcap.reader import SeekingReader
+        out: Dict[str, bytes] = {}
+        for f in self._files:
+            if not f.complete:
+                continue
+            try:
+                with open(f.path, "rb") as fh:
+                    for att in SeekingReader(fh).iter_attachments():
+                        out[att.name] = bytes(att.data)
+            except Exception as err:
+                raise BagError(f"{str(f.path)!r}: cannot read its attachments "
+                               f"({type(err).__name__}: {err})") from None
+        return out
+
     def __enter__(self) -> "BagReader":
         return self
 
@@ -943,6 +970,36 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     report["messages"] = writer.message_count
     report["counts"] = dict(writer.counts)
     return report
+
+
+def copy_bag(src: PathLike, dst: PathLike, topics: Optional[Iterable[str]] = None, *,
+             compression: str = "zstd", chunk_size: int = 4 * DEFAULT_CHUNK_SIZE,
+             custom_data: Optional[Dict] = None) -> Dict[str, int]:
+    """Copy the bag ``src`` to the new bag ``dst``, optionally only ``topics``, re-chunked
+    (larger chunks compress better), with schemas, QoS metadata, times and attachments.
+    Returns the per-topic counts written."""
+    reader = BagReader(src)
+    wanted = reader._check_topics(list(topics)) if topics is not None else None
+    cd = dict((reader.metadata or {}).get("custom_data") or {})
+    cd.update(custom_data or {})
+    types = reader.topics()
+    writer = BagWriter(dst, compression=compression, chunk_size=chunk_size, custom_data=cd)
+    try:
+        for name, data in reader.attachments().items():
+            writer.add_attachment(name, data)
+        for topic, type_name in types.items():
+            if wanted is not None and topic not in wanted:
+                continue
+            meta = reader.channel_metadata(topic)
+            encoding, text = reader.schema(type_name)
+            writer.add_topic(topic, type_name, meta.get("offered_qos_profiles", ""),
+                             type_description_hash=meta.get("topic_type_hash", ""),
+                             schema_text=text, schema_encoding=encoding)
+        for topic, _type, log_ns, pub_ns, data in reader.messages_with_publish_time(wanted):
+            writer.write(topic, data, log_ns, pub_ns)
+    finally:
+        writer.close()
+    return dict(writer.counts)
 
 
 # --------------------------------------------------------------------------------------

@@ -4,12 +4,21 @@ write results.json (same schema and values as ``simulate``) and the figures.
 
 Each node writes its samples to an .npz at the end of the run (parameter log_path); the logs
 are merged into core.simulate.RunLog objects, so results_for gives exactly simulate's numbers.
+
+Each run is recorded (unless --no-record) by a fifth process, the ``record`` node, into a
+rosbag2 MCAP bag directory: DIR/bags/no_ftc/ (metadata.yaml + no_ftc_0.mcap) and
+DIR/bags/ftc/. The plant starts sample 0 only when the recorder reports that it has
+subscribed to, and matched, every topic of the graph (the recorder's ready_topic and the
+plant's wait_for_subscribers), so the bag holds every message of the run. The bag's log
+times are the samples' header stamps (t_k = k T), and it carries the scenario and config
+YAML as attachments, so ``analyze DIR/bags`` needs nothing else.
 """
 from __future__ import annotations
 
 import argparse
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,6 +29,47 @@ from pathlib import Path
 import numpy as np
 
 NODES = ("plant", "fault_injector", "estimator", "controller")
+RECORDER = "recorder"
+READY_TOPIC = "/eha_ftc_ros/recorder_ready"
+
+
+def expected_topics(setup) -> list:
+    """Every topic the lockstep graph publishes, as the recorder's expect_topics
+    (``topic:count`` = matched publishers; /diagnostics: the four nodes + the recorder)."""
+    est = setup.design.est
+    sensors = ("position", "head_pressure", "rod_pressure")
+    topics = ["/clock", "/diagnostics:5"]
+    topics += [f"/eha/sensors/raw/{s}" for s in sensors]
+    topics += ["/eha/truth/joint_state", "/eha/truth/head_pressure", "/eha/truth/rod_pressure"]
+    topics += [f"/eha/sensors/{s}" for s in sensors]
+    topics += [f"/eha/fault/injected/{s}" for s in sensors]
+    topics += ["/eha/estimate/alpha", "/eha/estimate/joint_state", "/eha/estimate/head_pressure",
+               "/eha/estimate/rod_pressure", "/eha/estimate/residual"]
+    topics += [f"/eha/estimate/fault/{s}" for s in est.faulty_sensors]
+    topics += ["/eha/pump/command", "/eha/reference"]
+    return topics
+
+
+def bag_attachments(scenario: Path, config_dir) -> list:
+    """NAME=PATH entries: the scenario and the config YAML (what analyze needs)."""
+    from ..core.simulate import package_config_dir
+    cdir = Path(config_dir) if config_dir else package_config_dir()
+    items = [f"scenario.yaml={Path(scenario).resolve()}"]
+    items += [f"config/{f.name}={f.resolve()}" for f in sorted(cdir.glob("*.yaml"))]
+    return items
+
+
+def recorder_command(params: dict, console_scripts: bool = False) -> list:
+    exe = ["record"] if console_scripts else [sys.executable, "-m", "eha_ftc_ros.bag.record_node"]
+    return exe + _ros_args(params)
+
+
+def _ros_args(params: dict) -> list:
+    args = ["--ros-args"]
+    for k, v in params.items():
+        v = str(v).lower() if isinstance(v, bool) else str(v)
+        args += ["-p", f"{k}:={v}"]
+    return args
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -35,28 +85,54 @@ def node_env(domain_id: int) -> dict:
 
 def node_command(name: str, params: dict, console_scripts: bool = False) -> list:
     exe = [name] if console_scripts else [sys.executable, "-m", f"eha_ftc_ros.nodes.{name}_node"]
-    args = ["--ros-args"]
-    for k, v in params.items():
-        v = str(v).lower() if isinstance(v, bool) else str(v)
-        args += ["-p", f"{k}:={v}"]
-    return exe + args
+    return exe + _ros_args(params)
 
 
 class Graph:
-    """The four node processes, each in its own process group (terminate, then kill)."""
+    """The four node processes (and the recorder), each in its own process group
+    (terminate, then kill)."""
 
-    def __init__(self, params_of: dict, domain_id: int, log_dir: Path, console_scripts=False):
+    def __init__(self, params_of: dict, domain_id: int, log_dir: Path, console_scripts=False,
+                 recorder_params=None):
         self.procs = {}
+        self.recorder = None
         env = node_env(domain_id)
         log_dir.mkdir(parents=True, exist_ok=True)
+        if recorder_params is not None:
+            out = open(log_dir / f"{RECORDER}.log", "w")
+            self.recorder = (subprocess.Popen(recorder_command(recorder_params, console_scripts), env=env,
+                                              stdout=out, stderr=subprocess.STDOUT, start_new_session=True), out)
         for name in NODES:
             out = open(log_dir / f"{name}.log", "w")
             self.procs[name] = (subprocess.Popen(node_command(name, params_of[name], console_scripts), env=env,
                                                  stdout=out, stderr=subprocess.STDOUT, start_new_session=True), out)
 
+    def stop_recorder(self, timeout_s: float = 30.0):
+        """SIGINT the recorder (it drains and closes the bag); its exit code, None if killed."""
+        if self.recorder is None:
+            return 0
+        p, out = self.recorder
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                p.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+                out.close()
+                return None
+        out.close()
+        return p.returncode
+
     def wait(self, timeout_s: float) -> dict:
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end:
+            if self.recorder is not None and self.recorder[0].poll() not in (None, 0):
+                return {**{n: p.poll() for n, (p, _) in self.procs.items()},
+                        RECORDER: self.recorder[0].poll()}
             codes = {n: p.poll() for n, (p, _) in self.procs.items()}
             if all(c is not None for c in codes.values()):
                 return codes
@@ -66,6 +142,9 @@ class Graph:
         return {n: p.poll() for n, (p, _) in self.procs.items()}
 
     def stop(self, grace_s: float = 3.0) -> None:
+        if self.recorder is not None:
+            self.procs[RECORDER] = self.recorder
+            self.recorder = None
         for p, _ in self.procs.values():
             if p.poll() is None:
                 try:
@@ -105,8 +184,11 @@ def merge_logs(setup, log_dir: Path, ftc: bool):
 
 
 def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, config_dir=None,
-              console_scripts=False, timeout_s=None):
-    """One lockstep run through the four processes; returns (RunLog, wall seconds)."""
+              console_scripts=False, timeout_s=None, bag_dir=None):
+    """One lockstep run through the four processes; returns (RunLog, wall seconds).
+
+    ``bag_dir``: record the run into this bag directory (replaced if it exists) with the
+    recorder as a fifth process; the plant starts only when the recorder is ready."""
     common = {"scenario": str(scenario), "mode": "lockstep"}
     if config_dir:
         common["config_dir"] = str(config_dir)
@@ -116,11 +198,26 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
         params[n]["use_sim_time"] = True
     for n in NODES:
         (work / f"{n}.npz").unlink(missing_ok=True)
+    rec = None
+    if bag_dir is not None:
+        bag_dir = Path(bag_dir)
+        if bag_dir.exists():
+            shutil.rmtree(bag_dir)
+        bag_dir.parent.mkdir(parents=True, exist_ok=True)
+        tag = "ftc" if ftc else "no_ftc"
+        rec = {"output": str(bag_dir), "log_time": "header", "expect_topics": expected_topics(setup),
+               "ready_topic": READY_TOPIC, "attachments": bag_attachments(scenario, config_dir),
+               "custom_data": [f"run={tag}", f"ftc_enabled={str(ftc).lower()}",
+                               f"scenario={setup.scenario.name}", "mode=lockstep"],
+               "use_sim_time": False}
+        params["plant"]["wait_for_subscribers"] = [f"{READY_TOPIC}:1"]
     timeout_s = timeout_s or 60.0 + 2.0 * setup.scenario.duration_s
     t0 = time.monotonic()
-    g = Graph(params, domain_id, work, console_scripts)
+    g = Graph(params, domain_id, work, console_scripts, recorder_params=rec)
     try:
         codes = g.wait(timeout_s)
+        if rec is not None and all(c == 0 for c in codes.values()):
+            codes[RECORDER] = g.stop_recorder()
     finally:
         g.stop()
     wall = time.monotonic() - t0
@@ -144,6 +241,8 @@ def main(argv=None) -> int:
                     help="start the nodes as console scripts (plant, ...) instead of python -m")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--timeout", type=float, default=None, help="seconds per run before giving up")
+    ap.add_argument("--no-record", action="store_true",
+                    help="do not record the runs (default: DIR/bags/no_ftc and DIR/bags/ftc)")
     args = ap.parse_args(argv)
     try:
         sc = Scenario.from_yaml(args.scenario)
@@ -162,10 +261,12 @@ def main(argv=None) -> int:
     try:
         for ftc in (False, True):
             tag = "ftc" if ftc else "no_ftc"
+            bag = None if args.no_record else out / "bags" / tag
             log, wall = run_graph(Path(args.scenario).resolve(), setup, ftc, domain, out / "logs" / tag,
-                                  args.config_dir, args.console_scripts, args.timeout)
+                                  args.config_dir, args.console_scripts, args.timeout, bag_dir=bag)
             n = len(log.t)
-            print(f"{tag}: {n} samples in {wall:.1f} s through the node graph (domain {domain})")
+            print(f"{tag}: {n} samples in {wall:.1f} s through the node graph (domain {domain})"
+                  + (f", recorded to {bag}" if bag else ""))
             log.to_npz(out / f"{tag}.npz")
             logs[tag] = log
     except KeyboardInterrupt:

@@ -1,0 +1,201 @@
+"""Rebuild a ``core.simulate.RunLog`` (and its Setup) from a recorded run bag, offline.
+
+No ROS graph is needed: messages are deserialised with ``rclpy.serialization`` only (no
+DDS). Samples are keyed by ``header.stamp`` (t_k = k T), not by log time, so the result
+does not depend on the order in which the recorder received them.
+
+Topics used (docs/interfaces.md):
+
+================================  ===========================================
+RunLog field                      topic
+================================  ===========================================
+x[:, 0], x[:, 1]                  /eha/truth/joint_state position, velocity
+x[:, 2], x[:, 3]                  /eha/truth/head_pressure, /eha/truth/rod_pressure
+y                                 /eha/sensors/{position,head_pressure,rod_pressure}
+healthy                           /eha/sensors/raw/{...}
+x_ref                             /eha/reference position
+xhat                              /eha/estimate/joint_state + estimate/{head,rod}_pressure
+fhat, alpha                       /eha/estimate/alpha effort, position
+residual                          /eha/estimate/residual effort
+u                                 /eha/pump/command velocity
+f_true                            y - healthy on the faulty sensors (as run_scenario does)
+================================  ===========================================
+"""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Dict, Iterable, List, Optional, Tuple
+
+import numpy as np
+import yaml
+
+from .rosbag2_mcap import BagError, BagReader
+
+SENSORS = ("position", "head_pressure", "rod_pressure")
+
+# topic -> list of (column name, extractor) ; extractor(msg) -> float
+_FIELDS = {
+    "/eha/truth/joint_state": (("x0", lambda m: m.position[0]), ("x1", lambda m: m.velocity[0])),
+    "/eha/truth/head_pressure": (("x2", lambda m: m.fluid_pressure),),
+    "/eha/truth/rod_pressure": (("x3", lambda m: m.fluid_pressure),),
+    "/eha/sensors/position": (("y0", lambda m: m.position[0]),),
+    "/eha/sensors/head_pressure": (("y1", lambda m: m.fluid_pressure),),
+    "/eha/sensors/rod_pressure": (("y2", lambda m: m.fluid_pressure),),
+    "/eha/sensors/raw/position": (("h0", lambda m: m.position[0]),),
+    "/eha/sensors/raw/head_pressure": (("h1", lambda m: m.fluid_pressure),),
+    "/eha/sensors/raw/rod_pressure": (("h2", lambda m: m.fluid_pressure),),
+    "/eha/reference": (("xr", lambda m: m.position[0]),),
+    "/eha/estimate/joint_state": (("xh0", lambda m: m.position[0]), ("xh1", lambda m: m.velocity[0])),
+    "/eha/estimate/head_pressure": (("xh2", lambda m: m.fluid_pressure),),
+    "/eha/estimate/rod_pressure": (("xh3", lambda m: m.fluid_pressure),),
+    "/eha/estimate/alpha": (("alpha", lambda m: tuple(m.position)), ("fhat", lambda m: tuple(m.effort))),
+    "/eha/estimate/residual": (("residual", lambda m: tuple(m.effort)),),
+    "/eha/pump/command": (("u", lambda m: m.velocity[0]),),
+}
+RUNLOG_TOPICS = tuple(_FIELDS)
+
+
+def stamp_ns(msg) -> int:
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
+def open_bag(path) -> BagReader:
+    """BagReader with the errors a user can act on (missing, truncated, not MCAP)."""
+    return BagReader(path)
+
+
+def bag_custom_data(reader: BagReader) -> Dict[str, str]:
+    meta = reader.metadata or {}
+    return dict(meta.get("custom_data") or {})
+
+
+def bag_is_ftc(reader: BagReader) -> Optional[bool]:
+    """FTC on/off from the bag's custom_data (``ftc_enabled``/``run``), or None if unknown."""
+    cd = bag_custom_data(reader)
+    if "ftc_enabled" in cd:
+        return str(cd["ftc_enabled"]).lower() == "true"
+    if cd.get("run") in ("ftc", "no_ftc"):
+        return cd["run"] == "ftc"
+    # fall back to the controller's diagnostics (values ftc_enabled)
+    try:
+        for _topic, _t, msg in reader.decoded("/diagnostics"):
+            for st in msg.status:
+                if st.name == "eha/controller":
+                    for kv in st.values:
+                        if kv.key == "ftc_enabled":
+                            return kv.value.lower() == "true"
+    except BagError:
+        pass
+    return None
+
+
+def setup_from_bag(reader: BagReader, scenario: Optional[str] = None, config_dir: Optional[str] = None,
+                   workdir: Optional[Path] = None):
+    """(Setup, Scenario) for a bag: from ``scenario``/``config_dir`` if given, else from the
+    scenario and config YAML the recorder attached (run_scenario attaches them)."""
+    from ..core.simulate import Scenario, load_setup
+    att = reader.attachments() if (scenario is None or config_dir is None) else {}
+    work = Path(workdir or tempfile.mkdtemp(prefix="eha_bag_setup_"))
+    work.mkdir(parents=True, exist_ok=True)
+    if scenario is None:
+        data = att.get("scenario.yaml")
+        if data is None:
+            raise BagError(f"bag {str(reader.path)!r} carries no scenario.yaml attachment (not "
+                           "recorded by run_scenario?): pass --scenario SCENARIO.yaml")
+        scenario = work / "scenario.yaml"
+        scenario.write_bytes(data)
+    if config_dir is None:
+        cfg = {k[len("config/"):]: v for k, v in att.items() if k.startswith("config/")}
+        if cfg:
+            config_dir = work / "config"
+            config_dir.mkdir(parents=True, exist_ok=True)
+            for name, data in cfg.items():
+                (config_dir / Path(name).name).write_bytes(data)
+    sc = Scenario.from_yaml(scenario)
+    return load_setup(sc, config_dir), sc
+
+
+def _collect(reader: BagReader, topics: Iterable[str], T_ns: int) -> Tuple[Dict[str, Dict[int, object]], List[str]]:
+    """column -> {k: value} for the given topics; also the list of duplicate stamps seen."""
+    cols: Dict[str, Dict[int, object]] = {}
+    dup: List[str] = []
+    topics = list(topics)
+    half = T_ns // 2
+    extract = {t: _FIELDS[t] for t in topics}
+    for name in (c for t in topics for c, _ in _FIELDS[t]):
+        cols[name] = {}
+    for topic, _log, msg in reader.decoded(topics):
+        k = (stamp_ns(msg) + half) // T_ns
+        for name, fn in extract[topic]:
+            col = cols[name]
+            if k in col and len(dup) < 10:
+                dup.append(f"{topic} k={k}")
+            col[k] = fn(msg)
+    return cols, dup
+
+
+def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True):
+    """The RunLog of one recorded run (see the module docstring for the topics).
+
+    ``strict``: every sample 0..n-1 of the scenario must be on every topic (a lockstep
+    bag); otherwise the samples present on all topics are used.
+    """
+    from ..core.faults import SENSOR_NAMES
+    from ..core.simulate import RunLog
+    est = setup.design.est
+    T = setup.plant_cfg.sample_period_s
+    T_ns = int(round(T * 1e9))
+    have = reader.topics()
+    missing = [t for t in RUNLOG_TOPICS if t not in have]
+    if missing:
+        raise BagError(f"bag {str(reader.path)!r} lacks topic(s) {missing} needed to rebuild the run "
+                       "(record every /eha/** topic, e.g. with run_scenario)")
+    cols, dup = _collect(reader, RUNLOG_TOPICS, T_ns)
+    if dup:
+        raise BagError(f"bag {str(reader.path)!r} has several messages for one sample: {dup}")
+    n = int(round(setup.scenario.duration_s / T)) + 1
+    keys = None
+    for name, col in cols.items():
+        keys = set(col) if keys is None else keys & set(col)
+    keys = sorted(keys or [])
+    if strict:
+        want = list(range(n))
+        if keys != want:
+            short = {name: n - len(col) for name, col in cols.items() if len(col) != n}
+            raise BagError(f"bag {str(reader.path)!r} is not a complete lockstep run of {n} samples: "
+                           f"missing samples per column {short} (pass strict=False / --partial)")
+    if not keys:
+        raise BagError(f"bag {str(reader.path)!r} has no sample present on every needed topic")
+    ks = np.array(keys, dtype=np.int64)
+
+    def col(name):
+        c = cols[name]
+        return np.array([c[k] for k in keys], dtype=float)
+
+    x = np.stack([col("x0"), col("x1"), col("x2"), col("x3")], axis=1)
+    y = np.stack([col("y0"), col("y1"), col("y2")], axis=1)
+    h = np.stack([col("h0"), col("h1"), col("h2")], axis=1)
+    xhat = np.stack([col("xh0"), col("xh1"), col("xh2"), col("xh3")], axis=1)
+    q, p = len(est.faulty_sensors), len(est.measured_outputs)
+    fhat, alpha, residual = col("fhat"), col("alpha"), col("residual")
+    fhat, alpha, residual = fhat.reshape(len(keys), q), alpha.reshape(len(keys), q), residual.reshape(len(keys), p)
+    fidx = [SENSOR_NAMES.index(s) for s in est.faulty_sensors]
+    f_true = np.stack([y[:, i] - h[:, i] for i in fidx], axis=1) if fidx else np.zeros((len(keys), 0))
+    return RunLog(t=ks * T, x=x, x_ref=col("xr"), y=y, healthy=h, xhat=xhat, fhat=fhat, f_true=f_true,
+                  residual=residual, alpha=alpha, u=col("u"), faulty_sensors=tuple(est.faulty_sensors),
+                  measured=tuple(est.measured_outputs), ftc=ftc)
+
+
+def load_run(path, scenario=None, config_dir=None, strict=True, ftc: Optional[bool] = None):
+    """(RunLog, Setup, reader) of the bag at ``path``."""
+    reader = open_bag(path)
+    setup, _sc = setup_from_bag(reader, scenario, config_dir)
+    if ftc is None:
+        ftc = bag_is_ftc(reader)
+    return runlog_from_bag(reader, setup, bool(ftc), strict=strict), setup, reader
+
+
+def yaml_text(data) -> str:
+    return yaml.safe_dump(data, sort_keys=False)

@@ -1,0 +1,149 @@
+"""analyze: the metrics table (Table 1/2 analogue, per window), results.json and the figures of
+``simulate``, computed from recorded bags alone (no ROS graph, no DDS).
+
+    analyze DIR/bags --out DIR2              # run_scenario's bags (DIR/bags/no_ftc + ftc)
+    analyze BAG_NO_FTC BAG_FTC --out DIR2    # two run bags: results.json as simulate writes it
+    analyze BAG --out DIR2                   # one run: its per-run metrics (results.json
+                                             # {"scenario", ..., "run", "metrics"}) and figures
+
+The scenario and the config come from the YAML the recorder attached to the bag
+(run_scenario attaches them); --scenario / --config-dir override them. Outputs are written
+to a temporary directory and moved into --out only when complete. Exit codes: 0 ok,
+2 bad input (missing / corrupt / truncated bag, a needed topic missing, bad scenario).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _resolve_inputs(paths):
+    """[(tag or None, bag path)]: expands a run_scenario bags/ (or out) directory."""
+    if len(paths) == 1:
+        p = Path(paths[0])
+        for base in (p, p / "bags"):
+            if (base / "no_ftc").is_dir() and (base / "ftc").is_dir():
+                return [("no_ftc", base / "no_ftc"), ("ftc", base / "ftc")]
+        return [(None, p)]
+    if len(paths) == 2:
+        return [("no_ftc", Path(paths[0])), ("ftc", Path(paths[1]))]
+    raise ValueError("give one bag, two bags (no FTC, FTC) or a run_scenario bags directory")
+
+
+def publish_outputs(tmp: Path, out: Path) -> None:
+    """Move every entry of ``tmp`` into ``out`` (replacing), then remove ``tmp``."""
+    out.mkdir(parents=True, exist_ok=True)
+    for entry in tmp.iterdir():
+        dst = out / entry.name
+        if dst.is_dir() and not dst.is_symlink():
+            shutil.rmtree(dst)
+        elif dst.exists():
+            dst.unlink()
+        os.replace(entry, dst)
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=False, quiet=False) -> dict:
+    """Do the work of the CLI; returns the results dict. Raises BagError / ConfigError."""
+    from ..bag.runlog import bag_is_ftc, open_bag, runlog_from_bag, setup_from_bag
+    from ..core import metrics
+    from ..core.simulate import results_for, run_summary
+    inputs = _resolve_inputs(paths)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.analyze.", dir=out.parent))
+    try:
+        logs, setup, sc = {}, None, None
+        readers = [(tag, open_bag(p)) for tag, p in inputs]  # all bags checked before any work
+        for tag, reader in readers:
+            if setup is None:
+                setup, sc = setup_from_bag(reader, scenario, config_dir, workdir=tmp / ".setup")
+            ftc = bag_is_ftc(reader) if tag is None else tag == "ftc"
+            if tag is None:
+                tag = "ftc" if ftc else "no_ftc"
+            logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not partial)
+        shutil.rmtree(tmp / ".setup", ignore_errors=True)
+        if len(inputs) == 2:
+            res = results_for(setup, logs["no_ftc"], logs["ftc"])
+            text = metrics.format_table(res)
+        else:
+            (tag, log), = logs.items()
+            summary = run_summary(log, sc.windows_s, setup.gate_params.arm_after_s)
+            res = metrics.to_json_types({
+                "scenario": sc.name, "sample_period_s": setup.plant_cfg.sample_period_s,
+                "windows_s": sc.windows_s, "run": tag, "ftc_enabled": log.ftc,
+                "metrics": summary, "faulty_sensors": list(log.faulty_sensors),
+                "measured_outputs": list(log.measured), "duration_s": sc.duration_s,
+                "bag": str(inputs[0][1])})
+            text = format_single(res)
+        metrics.write_results(tmp / "results.json", res)
+        (tmp / "table.txt").write_text(text + "\n")
+        if figures:
+            from ..core.figures import FIGURES, figure, make_figures
+            if len(inputs) == 2:
+                make_figures(logs["no_ftc"], logs["ftc"], tmp / "figures", sc.name)
+            else:
+                (tag, log), = logs.items()
+                (tmp / "figures").mkdir()
+                label = "with FTC" if log.ftc else "without FTC"
+                for kind in FIGURES:
+                    figure(log, kind, f"{sc.name}, {label}", tmp / "figures" / f"{tag}_{kind}.png")
+        publish_outputs(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if not quiet:
+        print(text)
+    return res
+
+
+def format_single(res: dict) -> str:
+    m = res["metrics"]
+    lines = [f"scenario: {res['scenario']}  run: {res['run']}  (T = {res['sample_period_s']} s)",
+             f"{'window [s]':>13} | {'max |e| [mm]':>12}", "-" * 30]
+    for (lo, hi), e in zip(res["windows_s"], m["e_max_mm"]):
+        lines.append(f"{f'{lo:g}-{hi:g}':>13} | {e:12.5f}")
+    lines.append("-" * 30)
+    lines.append(f"mean |e| [mm]: {m['mean_abs_error_mm']:.5f}   rmse [mm]: {m['rmse_mm']:.5f}")
+    fe = m.get("fault_estimate_max_error_pa")
+    dd = m.get("detection_delay_s")
+    lines.append(f"fault estimate max error [Pa]: {'n/a' if fe is None else f'{fe:.1f}'}   "
+                 f"detection delay [s]: {'n/a' if dd is None else f'{dd:.3f}'}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="analyze", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bags", nargs="+", help="bag directory/.mcap (one run), two bags (no FTC, FTC), "
+                    "or run_scenario's DIR/bags")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--scenario", default=None, help="scenario YAML (default: the one attached to the bag)")
+    ap.add_argument("--config-dir", default=None, help="config directory (default: attached to the bag)")
+    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--partial", action="store_true",
+                    help="accept bags that miss samples (realtime runs): use the samples on every topic")
+    args = ap.parse_args(argv)
+    from ..bag.rosbag2_mcap import BagError
+    from ..core.params import ConfigError
+    try:
+        from ..core.analysis import IllPosedError
+    except ImportError:  # pragma: no cover
+        IllPosedError = ConfigError
+    t0 = time.perf_counter()
+    try:
+        analyze(args.bags, args.out, args.scenario, args.config_dir, not args.no_figures, args.partial)
+    except (BagError, ConfigError, IllPosedError, ValueError, OSError) as exc:
+        print(f"analyze: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {Path(args.out) / 'results.json'} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

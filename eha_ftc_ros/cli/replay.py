@@ -1,0 +1,485 @@
+"""replay: play a recorded bag back onto the ROS graph, or re-run the estimator on it offline.
+
+Publishing (a ``replay`` node; messages are published serialized, exactly the recorded CDR
+bytes, on publishers of the recorded type with the recorded QoS)::
+
+    replay BAG                              # original timing (log time)
+    replay BAG --rate 0.5                   # half speed
+    replay BAG --fast                       # as fast as possible, lockstep-safe (see below)
+    replay BAG --topics /eha/sensors/rod_pressure /eha/pump/command
+    replay BAG --remap /eha/pump/command:=/eha/pump/command_recorded
+    replay BAG --start-offset 5.0 --loop --clock
+
+``--fast``: publish in log-time order without sleeping; first wait until every publisher
+has a matched subscriber (or the ``--wait-for TOPIC[:N]`` list), and keep the subscribers
+from being overrun: every ``--ack-every`` distinct log times wait until all readers
+acknowledged (reliable QoS), and with ``--pace-topic TOPIC`` stay at most ``--window``
+samples (header stamps) ahead of the newest stamp received on that topic (e.g. the fresh
+estimator's ``/eha/estimate/alpha``). ``--clock`` publishes ``/clock`` = log time before
+each new log time (the bag's own /clock is then not replayed).
+
+Open-loop estimator (offline, no ROS graph; the core UIO and ResidualGate the estimator
+node runs, on the recorded sensor readings and pump commands)::
+
+    replay --open-loop BAG --out DIR [--gains other_gains.yaml] [--scenario S] [--config-dir D]
+
+writes DIR/open_loop.json (max / RMS difference of the fault estimate and of each state
+estimate against the recorded /eha/estimate/*, detection delays), DIR/open_loop.txt (the
+table) and DIR/open_loop.png. With the gains of the recording the difference is exactly 0.
+
+Exit codes: 0 ok, 2 bad input (missing / corrupt / truncated bag, topic not in the bag,
+unknown type, bad gains), 130 interrupted. Outputs are written to a temporary directory
+and moved into place only when complete.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+# --------------------------------------------------------------------------------------
+# open loop
+# --------------------------------------------------------------------------------------
+
+def load_other_gains(setup, gains):
+    """(design, gains) for a gains file made with other design settings than the recording's
+    (e.g. ``synthesize_gains --phi 0.01``): the LMI settings are taken from the file's
+    certificate (lipschitz_phi, rho_max); the model, the sensors and the scaling must match."""
+    import dataclasses
+    from ..core.params import ConfigError, read_ros_params
+    from ..core.synthesis import GainsError, build_design, check_gains
+    path = Path(gains)
+    if not path.is_file():
+        raise ConfigError(f"gains file {str(path)!r} not found")
+    sec = read_ros_params(path, "estimator")
+    try:
+        return setup.design, check_gains(sec, setup.design, str(path))
+    except GainsError as first:
+        est = setup.design.est
+        for k in ("measured_outputs", "faulty_sensors"):
+            if k in sec and tuple(sec[k]) != tuple(getattr(est, k)):
+                raise ConfigError(f"{path}: gains are for {k} {list(sec[k])}, the recording used "
+                                  f"{list(getattr(est, k))}") from None
+        cert = sec.get("certificate") or {}
+        over = {k: float(cert[k]) for k in ("lipschitz_phi", "rho_max") if k in cert}
+        try:
+            design = build_design(setup.plant_cfg, dataclasses.replace(est, **over))
+            return design, check_gains(sec, design, str(path))
+        except GainsError:
+            raise first from None
+
+
+def open_loop(bag, gains=None, scenario=None, config_dir=None):
+    """Re-run UIO + ResidualGate on a bag's recorded readings and commands.
+
+    Returns (report dict, recorded RunLog, new estimates dict with xhat/fhat/alpha/residual).
+    """
+    from ..bag.runlog import load_run
+    from ..core.estimator import UIO, ResidualGate
+    from ..core.faults import SENSOR_NAMES
+    from ..core.simulate import gate_params_from, run_summary
+    from ..core.synthesis import load_gains
+    log, setup, _reader = load_run(bag, scenario, config_dir)
+    est = setup.design.est
+    design = setup.design
+    if gains is not None:
+        design, g = load_other_gains(setup, gains)
+        gate_p = gate_params_from(g, str(gains))
+    else:
+        g, gate_p = setup.gains, setup.gate_params
+    T = setup.plant_cfg.sample_period_s
+    uio = UIO(design, g["K"])
+    gate = ResidualGate(gate_p, T)
+    meas_idx = [SENSOR_NAMES.index(s) for s in est.measured_outputs]
+    gate_idx = [list(est.measured_outputs).index(s) for s in est.faulty_sensors]
+    n = len(log.t)
+    q, p = len(est.faulty_sensors), len(est.measured_outputs)
+    new = {"xhat": np.zeros((n, 4)), "fhat": np.zeros((n, q)), "alpha": np.zeros((n, q)),
+           "residual": np.zeros((n, p))}
+    for k in range(n):
+        xhat, fhat, r = uio.correct([log.y[k, i] for i in meas_idx])
+        alpha = gate.step(r[gate_idx])
+        new["xhat"][k], new["fhat"][k], new["residual"][k], new["alpha"][k] = xhat, fhat, r, alpha
+        uio.predict(log.u[k])
+    settle = gate_p.arm_after_s
+    s = log.t >= settle
+
+    def stats(a, b):
+        d = (a - b)[s] if s.any() else a - b
+        return {"max_abs": float(np.max(np.abs(d))) if d.size else 0.0,
+                "rms": float(np.sqrt(np.mean(d ** 2))) if d.size else 0.0}
+
+    diffs = {}
+    for j, name in enumerate(est.faulty_sensors):
+        diffs[f"fault_estimate_{name}_pa"] = stats(new["fhat"][:, j], log.fhat[:, j])
+        diffs[f"alpha_{name}"] = stats(new["alpha"][:, j], log.alpha[:, j])
+    for j, name in enumerate(("position_m", "velocity_m_s", "head_pressure_pa", "rod_pressure_pa")):
+        diffs[f"state_{name}"] = stats(new["xhat"][:, j], log.xhat[:, j])
+    # the same difference over the whole run, start-up transient included: exactly 0 for same gains
+    whole = max(float(np.max(np.abs(new[k] - getattr(log, k)))) if new[k].size else 0.0
+                for k in ("xhat", "fhat", "alpha", "residual"))
+    from ..core.simulate import RunLog
+    new_log = RunLog(**{**log.__dict__, "xhat": new["xhat"], "fhat": new["fhat"], "alpha": new["alpha"],
+                        "residual": new["residual"]})
+    rec_m = run_summary(log, setup.scenario.windows_s, settle)
+    new_m = run_summary(new_log, setup.scenario.windows_s, settle)
+    report = {
+        "bag": str(bag), "gains": str(gains) if gains else "recorded (scenario config)",
+        "samples": n, "compared_from_s": settle, "max_abs_difference_whole_run": whole,
+        "differences": diffs,
+        "recorded": {"detection_delay_s": rec_m["detection_delay_s"],
+                     "fault_estimate_max_error_pa": rec_m["fault_estimate_max_error_pa"]},
+        "replayed": {"detection_delay_s": new_m["detection_delay_s"],
+                     "fault_estimate_max_error_pa": new_m["fault_estimate_max_error_pa"]},
+    }
+    return report, log, new
+
+
+def open_loop_table(rep: dict) -> str:
+    lines = [f"open-loop estimator replay of {rep['bag']} ({rep['samples']} samples), gains: {rep['gains']}",
+             f"differences new - recorded, from t >= {rep['compared_from_s']:g} s:",
+             f"{'quantity':>34} | {'max |diff|':>12} {'RMS diff':>12}", "-" * 62]
+    for k, v in rep["differences"].items():
+        lines.append(f"{k:>34} | {v['max_abs']:12.5g} {v['rms']:12.5g}")
+    lines.append("-" * 62)
+    lines.append(f"max |diff| over the whole run (all estimates): {rep['max_abs_difference_whole_run']:.5g}")
+
+    def fmt(v, spec):
+        return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+    for tag in ("recorded", "replayed"):
+        r = rep[tag]
+        lines.append(f"{tag:>9}: detection delay {fmt(r['detection_delay_s'], '.3f')} s, "
+                     f"fault estimate max error {fmt(r['fault_estimate_max_error_pa'], '.1f')} Pa")
+    return "\n".join(lines)
+
+
+def open_loop_plot(log, new, path: Path, title: str) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    t = log.t
+    for j, name in enumerate(log.faulty_sensors):
+        axes[0].plot(t, log.f_true[:, j], "g-", lw=1.4, label=f"injected ({name})")
+        axes[0].plot(t, log.fhat[:, j], "b-", lw=1.0, label="recorded estimate")
+        axes[0].plot(t, new["fhat"][:, j], "r--", lw=1.0, label="replayed estimate")
+        axes[1].plot(t, new["fhat"][:, j] - log.fhat[:, j], "r-", lw=1.0, label=f"fault estimate ({name})")
+        axes[2].plot(t, log.alpha[:, j], "b-", lw=1.0, label="recorded alpha")
+        axes[2].plot(t, new["alpha"][:, j], "r--", lw=1.0, label="replayed alpha")
+    axes[1].plot(t, (new["xhat"][:, 0] - log.xhat[:, 0]) * 1e6, "k-", lw=0.8, label="position [um]")
+    m = t >= 0.5
+    for ax, arrs in ((axes[0], [log.f_true, log.fhat, new["fhat"]]),
+                     (axes[1], [new["fhat"] - log.fhat, (new["xhat"][:, :1] - log.xhat[:, :1]) * 1e6])):
+        if m.any():
+            v = np.concatenate([np.ravel(a[m]) for a in arrs])
+            lo, hi = float(np.min(v)), float(np.max(v))
+            pad = 0.1 * max(hi - lo, 1e-9)
+            ax.set_ylim(lo - pad, hi + pad)
+    axes[0].set_ylabel("fault [Pa]")
+    axes[1].set_ylabel("new - recorded")
+    axes[2].set_ylabel("alpha")
+    axes[2].set_xlabel("time [s]")
+    axes[0].set_title(title)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_open_loop(args) -> int:
+    import json
+    from .analyze import publish_outputs
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rep, log, new = open_loop(args.bag, args.gains, args.scenario, args.config_dir)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.replay.", dir=out.parent))
+    try:
+        from ..core.metrics import to_json_types
+        (tmp / "open_loop.json").write_text(json.dumps(to_json_types(rep), indent=2, allow_nan=False) + "\n")
+        text = open_loop_table(rep)
+        (tmp / "open_loop.txt").write_text(text + "\n")
+        np.savez_compressed(tmp / "open_loop.npz", t=log.t, **{f"new_{k}": v for k, v in new.items()},
+                            rec_xhat=log.xhat, rec_fhat=log.fhat, rec_alpha=log.alpha, f_true=log.f_true)
+        if not args.no_figures:
+            open_loop_plot(log, new, tmp / "open_loop.png", f"open-loop replay, gains: {Path(str(rep['gains'])).name}")
+        publish_outputs(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    print(text)
+    print(f"wrote {out / 'open_loop.json'}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------
+# publishing
+# --------------------------------------------------------------------------------------
+
+def _qos_from_profiles(profiles):
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    p = profiles[0] if profiles else {}
+    rel = ReliabilityPolicy.BEST_EFFORT if str(p.get("reliability", "reliable")) == "best_effort" \
+        else ReliabilityPolicy.RELIABLE
+    dur = DurabilityPolicy.TRANSIENT_LOCAL if str(p.get("durability", "volatile")) == "transient_local" \
+        else DurabilityPolicy.VOLATILE
+    depth = int(p.get("depth", 10) or 10)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(depth, 1), reliability=rel, durability=dur)
+
+
+def parse_remaps(items):
+    out = {}
+    for item in items or []:
+        old, sep, new = item.partition(":=")
+        if not sep or not old.startswith("/") or not new.startswith("/"):
+            raise ValueError(f"--remap {item!r}: expected /old:=/new")
+        out[old] = new
+    return out
+
+
+class Player:
+    """Publishes a bag's messages on a node (see the module docstring)."""
+
+    def __init__(self, reader, node, topics=None, remap=None, clock=False, qos_override=None):
+        from rosgraph_msgs.msg import Clock
+        self.reader = reader
+        self.node = node
+        all_topics = reader.topics()
+        wanted = list(topics) if topics else list(all_topics)
+        reader._check_topics(wanted)  # BagError if a topic is not in the bag
+        if clock and "/clock" in wanted:
+            wanted.remove("/clock")
+        self.topics = wanted
+        self.remap = dict(remap or {})
+        self.pubs = {}
+        for t in wanted:
+            cls = reader.message_class(all_topics[t])  # BagError for an unknown type
+            qos = qos_override or _qos_from_profiles(reader.qos_profiles(t))
+            self.pubs[t] = node.create_publisher(cls, self.remap.get(t, t), qos)
+        self.clock_pub = None
+        if clock:
+            from rclpy.qos import QoSProfile, ReliabilityPolicy
+            self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(
+                depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+            self._clock = Clock()
+        self.published = {t: 0 for t in wanted}
+
+    def publish_clock(self, ns: int) -> None:
+        if self.clock_pub is not None:
+            self._clock.clock.sec, self._clock.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+            self.clock_pub.publish(self._clock)
+
+    def wait_matched(self, wait_for, spin, timeout_s: float) -> None:
+        t_end = time.monotonic() + timeout_s
+        while True:
+            pubs = {**self.pubs, "/clock": self.clock_pub} if self.clock_pub is not None else self.pubs
+            pending = [f"{t} ({pubs[t].get_subscription_count()}/{n})" for t, n in wait_for.items()
+                       if pubs[t].get_subscription_count() < n]
+            if not pending:
+                return
+            if time.monotonic() > t_end:
+                raise TimeoutError(f"no matched subscriber within {timeout_s:g} s on: {', '.join(pending)}")
+            spin(0.02)
+
+    def play(self, start_ns=None, rate=1.0, fast=False, spin=None, stop=None, ack_every=200,
+             pace=None, window=100):
+        """One pass over the bag. ``pace``: callable -> newest stamp (ns) of the consumer."""
+        from rclpy.duration import Duration
+        spin = spin or (lambda _t: None)
+        first = None
+        wall0 = time.monotonic()
+        last_log = None
+        distinct = 0
+        for topic, _type, log_ns, data in self.reader.messages(self.topics, start_ns):
+            if stop is not None and stop():
+                return False
+            if first is None:
+                first = log_ns
+            if log_ns != last_log:
+                if fast:
+                    distinct += 1
+                    if ack_every and distinct % ack_every == 0:
+                        for pub in self.pubs.values():
+                            pub.wait_for_all_acked(Duration(seconds=5.0))
+                    if pace is not None:
+                        t_end = time.monotonic() + 30.0
+                        while log_ns - pace() > window * 1_000_000 and time.monotonic() < t_end:
+                            if stop is not None and stop():
+                                return False
+                            spin(0.001)
+                else:
+                    target = wall0 + (log_ns - first) / 1e9 / rate
+                    while True:
+                        dt = target - time.monotonic()
+                        if dt <= 0:
+                            break
+                        spin(min(dt, 0.05))
+                self.publish_clock(log_ns)
+                last_log = log_ns
+            self.pubs[topic].publish(data)
+            self.published[topic] += 1
+        for pub in self.pubs.values():
+            try:
+                pub.wait_for_all_acked(Duration(seconds=5.0))
+            except Exception:  # noqa: BLE001
+                pass
+        return True
+
+
+def run_publish(args) -> int:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..bag.rosbag2_mcap import BagReader
+    reader = BagReader(args.bag)
+    remap = parse_remaps(args.remap)
+    os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_replay_"))
+    stop = {"flag": False}
+
+    def on_signal(_s, _f):
+        stop["flag"] = True
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    ctx = Context()
+    rclpy.init(args=args.ros_args or [], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    ex = SingleThreadedExecutor(context=ctx)
+    node = rclpy.create_node("replay", context=ctx)
+    ex.add_node(node)
+    try:
+        player = Player(reader, node, args.topics, remap, args.clock)
+
+        def spin(t):
+            ex.spin_once(timeout_sec=t)
+        newest = {"ns": -1}
+        pace = None
+        if args.pace_topic:
+            from std_msgs.msg import Header  # noqa: F401
+            types = reader.topics()
+            pace_type = types.get(args.pace_topic)
+            if pace_type is None:
+                # not in the bag: assume a stamped sensor_msgs/JointState (e.g. /eha/estimate/alpha)
+                pace_type = "sensor_msgs/msg/JointState"
+            cls = reader.message_class(pace_type)
+            from rclpy.qos import QoSProfile, ReliabilityPolicy
+            node.create_subscription(cls, args.pace_topic, lambda m: newest.__setitem__(
+                "ns", max(newest["ns"], m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)),
+                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+            pace = lambda: newest["ns"]  # noqa: E731
+        if args.fast or args.wait_for:
+            wait_for = {}
+            for item in args.wait_for or []:
+                t, _, n = item.rpartition(":")
+                if not (n.isdigit() and t):
+                    t, n = item, "1"
+                wait_for[remap_back(t, remap)] = int(n)
+            if not wait_for:
+                wait_for = {t: 1 for t in player.topics}
+            unknown = [t for t in wait_for if t not in player.pubs and not (t == "/clock" and player.clock_pub)]
+            if unknown:
+                raise ValueError(f"--wait-for topic(s) {unknown} are not replayed")
+            player.wait_matched(wait_for, spin, args.wait_timeout)
+        start_ns = None
+        if args.start_offset:
+            meta = reader.metadata or {}
+            t0 = (meta.get("starting_time") or {}).get("nanoseconds_since_epoch")
+            if t0 is None:
+                t0 = next(iter(reader.messages(player.topics)))[2]
+            start_ns = int(t0) + int(round(args.start_offset * 1e9))
+        loops = 0
+        t_begin = time.monotonic()
+        while True:
+            done = player.play(start_ns, args.rate, args.fast, spin, lambda: stop["flag"],
+                               args.ack_every, pace, args.window)
+            loops += 1
+            if not done or not args.loop or (args.loop_count and loops >= args.loop_count):
+                break
+        wall = time.monotonic() - t_begin
+        total = sum(player.published.values())
+        print(f"replay: published {total} messages on {len(player.pubs)} topics in {wall:.2f} s "
+              f"({loops} pass{'es' if loops != 1 else ''})")
+        return 130 if stop["flag"] else 0
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        ctx.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def remap_back(topic, remap):
+    for old, new in remap.items():
+        if new == topic:
+            return old
+    return topic
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="replay", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bag", help="bag directory or .mcap file")
+    ap.add_argument("--open-loop", action="store_true",
+                    help="offline: re-run the estimator on the recorded readings and compare (needs --out)")
+    ap.add_argument("--gains", default=None, help="open loop: gains YAML (synthesize_gains output)")
+    ap.add_argument("--scenario", default=None, help="open loop: scenario YAML (default: attached to the bag)")
+    ap.add_argument("--config-dir", default=None, help="open loop: config dir (default: attached to the bag)")
+    ap.add_argument("--out", default=None, help="open loop: output directory")
+    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--rate", type=float, default=1.0, help="playback rate factor (default 1)")
+    ap.add_argument("--fast", action="store_true", help="as fast as possible, in log-time order, lockstep-safe")
+    ap.add_argument("--topics", nargs="+", default=None, help="only these topics")
+    ap.add_argument("--remap", nargs="+", default=None, metavar="OLD:=NEW", help="publish OLD on NEW")
+    ap.add_argument("--start-offset", type=float, default=0.0, help="skip the first S seconds of the bag")
+    ap.add_argument("--loop", action="store_true", help="play again and again (until Ctrl-C)")
+    ap.add_argument("--loop-count", type=int, default=0, help="with --loop: stop after N passes (0 = never)")
+    ap.add_argument("--clock", action="store_true", help="publish /clock from the log time")
+    ap.add_argument("--wait-for", nargs="+", default=None, metavar="TOPIC[:N]",
+                    help="wait for N matched subscribers on these topics before playing")
+    ap.add_argument("--wait-timeout", type=float, default=30.0)
+    ap.add_argument("--pace-topic", default=None, help="--fast: consumer topic whose stamps pace the replay")
+    ap.add_argument("--window", type=int, default=100, help="--pace-topic: max samples ahead (default 100)")
+    ap.add_argument("--ack-every", type=int, default=200,
+                    help="--fast: wait for all readers' acks every N log times (0 = never)")
+    ap.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None)
+    args = ap.parse_args(argv)
+    from ..bag.rosbag2_mcap import BagError
+    from ..core.params import ConfigError
+    if args.ros_args is not None:
+        args.ros_args = ["--ros-args"] + args.ros_args
+    if not (args.rate > 0 and math.isfinite(args.rate)):
+        print(f"replay: error: --rate must be > 0, got {args.rate}", file=sys.stderr)
+        return 2
+    if args.start_offset < 0:
+        print(f"replay: error: --start-offset must be >= 0, got {args.start_offset}", file=sys.stderr)
+        return 2
+    try:
+        if args.open_loop:
+            if not args.out:
+                print("replay: error: --open-loop needs --out DIR", file=sys.stderr)
+                return 2
+            return run_open_loop(args)
+        return run_publish(args)
+    except (BagError, ConfigError, ValueError, OSError, KeyError) as exc:
+        print(f"replay: error: {exc}", file=sys.stderr)
+        return 2
+    except TimeoutError as exc:
+        print(f"replay: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

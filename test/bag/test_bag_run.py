@@ -1,0 +1,385 @@
+"""Recorded run bags end to end: run_scenario records both runs (no message lost), analyze
+agrees with simulate, open-loop replay, replay onto the graph, bad input, and compatibility
+evidence (mcap + mcap_ros2, rosbags, schema text) on a real run bag.
+
+One short lockstep scenario (1.2 s, a rod-pressure bias from 0.7 s) is run once per module.
+"""
+import json
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_run_"))
+
+from eha_ftc_ros.bag.rosbag2_mcap import SEPARATOR, BagReader, BagWriter, message_definition  # noqa: E402
+
+DURATION = 1.2
+N = int(round(DURATION / 0.001)) + 1
+PER_SAMPLE = [
+    "/clock", "/eha/sensors/raw/position", "/eha/sensors/raw/head_pressure", "/eha/sensors/raw/rod_pressure",
+    "/eha/truth/joint_state", "/eha/truth/head_pressure", "/eha/truth/rod_pressure",
+    "/eha/sensors/position", "/eha/sensors/head_pressure", "/eha/sensors/rod_pressure",
+    "/eha/fault/injected/position", "/eha/fault/injected/head_pressure", "/eha/fault/injected/rod_pressure",
+    "/eha/estimate/alpha", "/eha/estimate/joint_state", "/eha/estimate/head_pressure",
+    "/eha/estimate/rod_pressure", "/eha/estimate/fault/rod_pressure", "/eha/estimate/residual",
+    "/eha/pump/command", "/eha/reference",
+]
+
+
+def env_for(domain):
+    env = os.environ.copy()
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return env
+
+
+def run_cli(module, args, domain=None, timeout=120):
+    return subprocess.run([sys.executable, "-m", module] + [str(a) for a in args], cwd=str(REPO),
+                          env=env_for(domain or random.randint(100, 230)), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def work():
+    d = Path(tempfile.mkdtemp(prefix="bag_run_"))
+    doc = yaml.safe_load((REPO / "config" / "scenarios" / "paper.yaml").read_text())
+    doc.update(name="bag_test", duration_s=DURATION, windows_s=[[0.0, 0.7], [0.7, DURATION]],
+               faults=[{"kind": "bias", "sensor": "rod_pressure", "onset_s": 0.7, "duration_s": 0.3,
+                        "magnitude": 6000.0}])
+    (d / "scenario.yaml").write_text(yaml.safe_dump(doc))
+    yield d
+    shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def run(work):
+    """run_scenario (records by default) + simulate on the same scenario."""
+    from eha_ftc_ros.cli import run_scenario, simulate
+    out = work / "graph"
+    code = run_scenario.main([str(work / "scenario.yaml"), "--out", str(out), "--no-figures",
+                              "--domain-id", str(random.randint(100, 230))])
+    assert code == 0
+    assert simulate.main([str(work / "scenario.yaml"), "--out", str(work / "sim"), "--no-figures"]) == 0
+    return out
+
+
+# ------------------------------------------------------------------------------ recording
+def test_run_scenario_records_both_runs_without_loss(run):
+    for tag in ("no_ftc", "ftc"):
+        bag = run / "bags" / tag
+        assert {p.name for p in bag.iterdir()} == {"metadata.yaml", f"{tag}_0.mcap"}
+        reader = BagReader(bag)
+        assert reader.complete
+        counts = reader.counts()
+        for topic in PER_SAMPLE:
+            assert counts.get(topic) == N, (tag, topic, counts.get(topic))
+        # /diagnostics: every node at k % 100 == 0 (plus the recorder's own status)
+        names = [st.name for _, _, m in reader.decoded("/diagnostics") for st in m.status]
+        for node in ("eha/plant", "eha/fault_injector", "eha/estimator", "eha/controller"):
+            assert names.count(node) == len(range(0, N, 100)), node
+        meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert meta["custom_data"]["run"] == tag
+        assert meta["message_count"] == sum(counts.values())
+        # log time = header stamp = k T: the bag's time line is the simulated time
+        assert meta["starting_time"]["nanoseconds_since_epoch"] == 0
+        assert meta["duration"]["nanoseconds"] == (N - 1) * 1_000_000
+        assert {"scenario.yaml", "config/uio_gains.yaml"} <= set(reader.attachments())
+
+
+def test_bag_values_equal_node_logs(run):
+    """Every recorded value equals what the node published (its own .npz log)."""
+    from eha_ftc_ros.bag.runlog import load_run
+    log, _setup, _r = load_run(run / "bags" / "ftc")
+    logs = run / "logs" / "ftc"
+    P, I, E, C = (np.load(logs / f"{n}.npz") for n in ("plant", "fault_injector", "estimator", "controller"))
+    assert log.ftc is True
+    np.testing.assert_array_equal(log.t, P["t"])
+    np.testing.assert_array_equal(log.x, P["x"])
+    np.testing.assert_array_equal(log.y, I["y"])
+    np.testing.assert_array_equal(log.healthy, I["healthy"])
+    for k in ("xhat", "fhat", "alpha", "residual"):
+        np.testing.assert_array_equal(getattr(log, k), E[k])
+    np.testing.assert_array_equal(log.x_ref, C["x_ref"])
+    np.testing.assert_array_equal(log.u, C["u"])
+    np.testing.assert_array_equal(log.u, P["u_applied"])
+
+
+# ------------------------------------------------------------------------------ analyze
+def _assert_same(a, b, path="results"):
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _assert_same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert abs(a - b) <= 1e-12 * max(1.0, abs(b)), (path, a, b)
+    else:
+        assert a == b, (path, a, b)
+
+
+def test_analyze_agrees_with_simulate(run, work):
+    from eha_ftc_ros.cli import analyze
+    out = work / "analyzed"
+    assert analyze.main([str(run / "bags"), "--out", str(out)]) == 0
+    got = json.loads((out / "results.json").read_text())
+    sim = json.loads((work / "sim" / "results.json").read_text())
+    _assert_same(got, sim)
+    assert got == sim  # in fact bit-identical
+    figs = sorted(p.name for p in (out / "figures").iterdir())
+    assert "position_error_comparison.png" in figs and "ftc_fault.png" in figs and len(figs) == 13
+    assert "window [s]" in (out / "table.txt").read_text()
+    # two bags given explicitly: the same
+    out2 = work / "analyzed2"
+    assert analyze.main([str(run / "bags" / "no_ftc"), str(run / "bags" / "ftc"), "--out", str(out2),
+                         "--no-figures"]) == 0
+    assert json.loads((out2 / "results.json").read_text()) == sim
+    # one bag: that run's metrics, equal to simulate.run_summary
+    from eha_ftc_ros.core import simulate as S
+    out3 = work / "analyzed_single"
+    assert analyze.main([str(run / "bags" / "ftc"), "--out", str(out3), "--no-figures"]) == 0
+    single = json.loads((out3 / "results.json").read_text())
+    setup = S.load_setup(S.Scenario.from_yaml(work / "scenario.yaml"))
+    ref = S.run_summary(S.run(setup, True), setup.scenario.windows_s, setup.gate_params.arm_after_s)
+    assert single["run"] == "ftc"
+    _assert_same(single["metrics"], json.loads(json.dumps(S.metrics.to_json_types(ref))))
+
+
+# ------------------------------------------------------------------------------ open loop
+def test_open_loop_same_gains_is_exactly_zero(run, work):
+    from eha_ftc_ros.cli.replay import open_loop
+    rep, log, new = open_loop(run / "bags" / "ftc")
+    assert rep["max_abs_difference_whole_run"] == 0.0
+    assert all(v["max_abs"] == 0.0 and v["rms"] == 0.0 for v in rep["differences"].values())
+    for k in ("xhat", "fhat", "alpha", "residual"):
+        np.testing.assert_array_equal(new[k], getattr(log, k))
+    assert rep["recorded"]["detection_delay_s"] == rep["replayed"]["detection_delay_s"] is not None
+
+
+def test_open_loop_other_gains_table_and_plot(run, work):
+    g = work / "g.yaml"
+    r = run_cli("eha_ftc_ros.cli.synthesize_gains", ["--phi", "0.01", "--out", g])
+    assert r.returncode == 0, r.stderr
+    out = work / "open_loop"
+    r = run_cli("eha_ftc_ros.cli.replay", ["--open-loop", run / "bags" / "ftc", "--gains", g, "--out", out])
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((out / "open_loop.json").read_text())
+    d = rep["differences"]["fault_estimate_rod_pressure_pa"]
+    assert d["max_abs"] > 0 and d["rms"] > 0
+    assert rep["differences"]["state_position_m"]["max_abs"] > 0
+    assert rep["replayed"]["detection_delay_s"] is not None
+    assert "detection delay" in r.stdout and "max |diff|" in r.stdout
+    assert (out / "open_loop.png").stat().st_size > 10_000
+    assert sorted(p.name for p in out.iterdir()) == ["open_loop.json", "open_loop.npz", "open_loop.png",
+                                                     "open_loop.txt"]
+
+
+# ------------------------------------------------------------------------------ bad input
+def _bad_bags(tmp: Path, good: Path):
+    corrupt = tmp / "corrupt.mcap"
+    corrupt.write_bytes(b"this is not an mcap file" * 100)
+    data = (good / "ftc_0.mcap").read_bytes()
+    truncated = tmp / "truncated" / "truncated_0.mcap"
+    truncated.parent.mkdir()
+    truncated.write_bytes(data[: len(data) // 2])
+    from mcap.reader import make_reader
+    with open(good / "ftc_0.mcap", "rb") as f:
+        chunk = max(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_length)
+    flipped = bytearray(data)
+    mid = chunk.chunk_start_offset + chunk.chunk_length // 2  # inside the compressed records
+    flipped[mid:mid + 64] = bytes(b ^ 0xFF for b in flipped[mid:mid + 64])
+    damaged = tmp / "damaged.mcap"
+    damaged.write_bytes(bytes(flipped))
+    unknown = tmp / "unknown_type"
+    with BagWriter(unknown) as w:
+        w.add_topic("/eha/x", "nosuch_pkg/msg/Thing", schema_text="float64 x\n")
+        w.write("/eha/x", b"\x00\x01\x00\x00" + bytes(8), 0)
+    return {"missing": tmp / "missing_bag", "corrupt": corrupt, "truncated": truncated.parent,
+            "damaged": damaged, "unknown_type": unknown}
+
+
+def test_bad_input_exit_2_and_nothing_written(run, tmp_path):
+    bags = _bad_bags(tmp_path, run / "bags" / "ftc")
+    for name, bag in bags.items():
+        clis = [("eha_ftc_ros.cli.analyze", [bag])]
+        if name in ("missing", "truncated"):
+            clis.append(("eha_ftc_ros.cli.replay", ["--open-loop", bag]))
+        for module, args in clis:
+            out = tmp_path / f"out_{name}_{module.rsplit('.', 1)[1]}"
+            r = run_cli(module, args + ["--out", out, "--no-figures"])
+            assert r.returncode == 2, (name, module, r.stdout, r.stderr)
+            assert "error:" in r.stderr and "Traceback" not in r.stderr, (name, r.stderr)
+            assert not out.exists(), (name, module)
+            assert not [p for p in tmp_path.iterdir() if p.name.startswith(f".{out.name}")], name
+    # publishing: bad bag, topic not in the bag, unknown type
+    good = run / "bags" / "ftc"
+    cases = {"missing": [bags["missing"]], "truncated": [bags["truncated"]], "corrupt": [bags["corrupt"]],
+             "topic": [good, "--topics", "/eha/not_there"], "type": [bags["unknown_type"]]}
+    for name, args in cases.items():
+        r = run_cli("eha_ftc_ros.cli.replay", args)
+        assert r.returncode == 2, (name, r.stdout, r.stderr)
+        assert "error:" in r.stderr and "Traceback" not in r.stderr, (name, r.stderr)
+        if name == "topic":
+            assert "/eha/not_there" in r.stderr
+        if name == "type":
+            assert "nosuch_pkg/msg/Thing" in r.stderr
+
+
+# ------------------------------------------------------------------------------ replay onto the graph
+def test_replay_fast_remap_clock_offset_rate(run):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import FluidPressure, JointState
+    bag = run / "bags" / "ftc"
+    recorded = [m.velocity[0] for _, _, m in BagReader(bag).decoded("/eha/pump/command")]
+    rod = [m.fluid_pressure for _, _, m in BagReader(bag).decoded("/eha/sensors/rod_pressure")]
+    domain = random.randint(100, 230)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    ex = SingleThreadedExecutor(context=ctx)
+    node = rclpy.create_node("replay_sink", context=ctx)
+    ex.add_node(node)
+    # --fast needs a consumer that cannot be overrun: KEEP_ALL (or pacing with --pace-topic)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    got = {"cmd": [], "rod": [], "clock": []}
+    node.create_subscription(JointState, "/replayed/command", lambda m: got["cmd"].append(m.velocity[0]), qos)
+    node.create_subscription(FluidPressure, "/eha/sensors/rod_pressure",
+                             lambda m: got["rod"].append(m.fluid_pressure), qos)
+    node.create_subscription(Clock, "/clock", lambda m: got["clock"].append(m.clock.sec * 10**9 + m.clock.nanosec),
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        def play(args):
+            proc = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.replay", str(bag)] + args,
+                                    cwd=str(REPO), env=env_for(domain), stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+            t0 = time.monotonic()
+            while proc.poll() is None and time.monotonic() - t0 < 60:
+                ex.spin_once(timeout_sec=0.01)
+            total, quiet = -1, time.monotonic()
+            while time.monotonic() - quiet < 0.3 and time.monotonic() - t0 < 60:  # drain
+                ex.spin_once(timeout_sec=0.01)
+                now_total = sum(len(v) for v in got.values())
+                if now_total != total:
+                    total, quiet = now_total, time.monotonic()
+            out, err = proc.communicate(timeout=5)
+            assert proc.returncode == 0, err
+            return out
+
+        play(["--fast", "--topics", "/eha/pump/command", "/eha/sensors/rod_pressure", "--remap",
+              "/eha/pump/command:=/replayed/command", "--clock", "--wait-for", "/replayed/command",
+              "/eha/sensors/rod_pressure", "/clock"])
+        assert got["cmd"] == recorded and got["rod"] == rod  # every message, in order, same values
+        assert got["clock"] == [k * 1_000_000 for k in range(N)]
+        for v in got.values():
+            v.clear()
+        # original timing at rate 4 from 0.6 s on: 0.6 s of bag in ~0.15 s
+        t0 = time.monotonic()
+        out = play(["--rate", "4", "--start-offset", "0.6", "--topics", "/eha/pump/command", "--remap",
+                    "/eha/pump/command:=/replayed/command", "--wait-for", "/replayed/command"])
+        assert got["cmd"] == recorded[600:]
+        assert time.monotonic() - t0 > 0.14
+        assert "published" in out
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        ctx.try_shutdown()
+
+
+# ------------------------------------------------------------------------------ compatibility evidence
+def _ros_equal(mcap_obj, ros_msg, path="msg"):
+    """A decoded mcap_ros2 / rosbags object equals the rclpy message, field by field."""
+    fields = ros_msg.get_fields_and_field_types()
+    for name in fields:
+        a, b = getattr(mcap_obj, name), getattr(ros_msg, name)
+        if hasattr(b, "get_fields_and_field_types"):
+            _ros_equal(a, b, f"{path}.{name}")
+        elif isinstance(b, (list, tuple)) and b and hasattr(b[0], "get_fields_and_field_types"):
+            assert len(a) == len(b), f"{path}.{name}"
+            for i, (x, y) in enumerate(zip(a, b)):
+                _ros_equal(x, y, f"{path}.{name}[{i}]")
+        else:
+            if isinstance(b, bytes) and len(b) == 1:  # ROS byte: rclpy gives bytes, the others int
+                b = b[0]
+            if isinstance(b, (str, int, float, bool)):
+                assert a == b, f"{path}.{name}: {a!r} != {b!r}"
+            else:
+                assert list(np.ravel(a)) == list(np.ravel(b)), f"{path}.{name}: {a!r} != {b!r}"
+
+
+def test_every_message_decodes_with_mcap_ros2_and_equals_rclpy(run):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    bag = run / "bags" / "ftc"
+    ros = [(t, m) for t, _, m in BagReader(bag).decoded()]
+    with open(bag / "ftc_0.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        dec = [(ch.topic, obj) for _s, ch, _m, obj in reader.iter_decoded_messages(log_time_order=True)]
+    assert len(dec) == len(ros) == sum(BagReader(bag).counts().values())
+    for (t1, a), (t2, b) in zip(dec, ros):
+        assert t1 == t2
+        _ros_equal(a, b, t1)
+
+
+def test_rosbags_reader_same_counts_and_values(run):
+    from rosbags.highlevel import AnyReader
+    bag = run / "bags" / "ftc"
+    ours = BagReader(bag)
+    counts = ours.counts()
+    ros = {}
+    for t, _, m in ours.decoded():
+        ros.setdefault(t, []).append(m)
+    with AnyReader([bag]) as ar:
+        got = {}
+        for conn, _ts, raw in ar.messages(connections=ar.connections):
+            got.setdefault(conn.topic, []).append(ar.deserialize(raw, conn.msgtype))
+        assert {c.topic: c.msgcount for c in ar.connections} == counts
+        assert {c.topic: c.msgtype for c in ar.connections} == ours.topics()
+    for topic, msgs in ros.items():
+        assert len(got[topic]) == len(msgs), topic
+        for a, b in zip(got[topic], msgs):
+            _ros_equal(a, b, topic)
+
+
+def test_schema_text_of_every_type_in_a_run_bag(run):
+    from mcap.reader import make_reader
+    bag = run / "bags" / "ftc"
+    with open(bag / "ftc_0.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert all(ch.schema_id != 0 and ch.message_encoding == "cdr" and "offered_qos_profiles" in ch.metadata
+               for ch in summary.channels.values())
+    types = {s.name: s for s in summary.schemas.values()}
+    assert set(types) >= {"rosgraph_msgs/msg/Clock", "sensor_msgs/msg/JointState", "sensor_msgs/msg/FluidPressure",
+                          "diagnostic_msgs/msg/DiagnosticArray"}
+    for name, schema in types.items():
+        assert schema.encoding == "ros2msg"
+        text = schema.data.decode()
+        assert text == message_definition(name)[1]
+        pkg, _, typ = name.split("/")
+        root = (Path(sys.prefix) / "share" / pkg / "msg" / f"{typ}.msg").read_text()
+        assert text.startswith(root)
+        blocks = text[len(root):].split("\n" + SEPARATOR + "\n")[1:]
+        headers = [b.split("\n", 1)[0] for b in blocks]
+        assert all(h.startswith("MSG: ") and "/msg/" not in h for h in headers), headers
+        for h, b in zip(headers, blocks):
+            dpkg, dtyp = h[5:].split("/")
+            assert b.split("\n", 1)[1] == (Path(sys.prefix) / "share" / dpkg / "msg" / f"{dtyp}.msg").read_text()
+        if name not in ("rosgraph_msgs/msg/Clock",):
+            assert "MSG: std_msgs/Header" in headers and "MSG: builtin_interfaces/Time" in headers
