@@ -65,7 +65,12 @@ def recorder_command(params: dict, console_scripts: bool = False) -> list:
 
 
 def _ros_args(params: dict) -> list:
+    """``--ros-args`` for a node; the key ``params_file`` becomes ``--params-file FILE``."""
     args = ["--ros-args"]
+    params = dict(params)
+    if params.get("params_file"):
+        args += ["--params-file", str(params.pop("params_file"))]
+    params.pop("params_file", None)
     for k, v in params.items():
         v = str(v).lower() if isinstance(v, bool) else str(v)
         args += ["-p", f"{k}:={v}"]
@@ -194,6 +199,9 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
         common["config_dir"] = str(config_dir)
     params = {n: {**common, "log_path": str(work / f"{n}.npz")} for n in NODES}
     params["controller"]["ftc_enabled"] = ftc
+    # the estimator takes its gains as ROS parameters, exactly as `ros2 run ... --params-file` does
+    from ..core.simulate import gains_file_for
+    params["estimator"]["params_file"] = str(gains_file_for(setup.scenario, config_dir))
     for n in ("fault_injector", "estimator", "controller"):
         params[n]["use_sim_time"] = True
     for n in NODES:

@@ -23,7 +23,7 @@ from .faults import SENSOR_NAMES, FaultSet
 from .params import ConfigError, PlantConfig, PlantParams, load_plant_config, read_ros_params
 from .plant import Plant, equilibrium
 from .sensors import SensorSuite
-from .synthesis import Design, EstimatorConfig, build_design, load_estimator_config, load_gains
+from .synthesis import Design, EstimatorConfig, build_design, check_gains, load_estimator_config, load_gains
 
 SCENARIO_KEYS = {"name", "description", "duration_s", "reference", "faults", "sensor_noise",
                  "plant_overrides", "estimator", "controller_mode", "windows_s", "config"}
@@ -99,7 +99,17 @@ class Setup:
     scenario: Scenario
 
 
-def load_setup(scenario: Scenario, config_dir: str | Path | None = None) -> Setup:
+def gains_file_for(scenario: Scenario, config_dir: str | Path | None = None) -> Path:
+    """The gains file a scenario uses (``estimator.gains``, default uio_gains.yaml)."""
+    cdir = Path(config_dir) if config_dir else package_config_dir()
+    return cdir / scenario.estimator.get("gains", "uio_gains.yaml")
+
+
+def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: dict | None = None,
+               gains_source: str = "estimator parameters") -> Setup:
+    """Resolve a scenario against the config files.  ``gains``: the estimator's ros__parameters
+    (e.g. from ``--params-file uio_gains.yaml``) to use instead of the scenario's gains file;
+    they are checked against the configuration exactly as a file is."""
     cdir = Path(config_dir) if config_dir else package_config_dir()
     plant_cfg = load_plant_config(cdir / "eha_params.yaml")
     est_over = dict(scenario.estimator)
@@ -107,8 +117,13 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None) -> Setu
     gains_file = cdir / est_over.pop("gains", "uio_gains.yaml")
     est = load_estimator_config(est_file, **est_over)
     design = build_design(plant_cfg, est)
-    gains = load_gains(gains_file, design)
-    gate = gate_params_from(gains, str(gains_file))
+    if gains is None:
+        gains = load_gains(gains_file, design)
+        where = str(gains_file)
+    else:
+        gains = check_gains(gains, design, gains_source)
+        where = gains_source
+    gate = gate_params_from(gains, where)
     ctrl, _ = load_controller_config(cdir / "controller.yaml")
     ctrl = ControllerParams(**{**ctrl.__dict__, "mode": scenario.controller_mode})
     try:

@@ -91,8 +91,63 @@ def declare_common(node) -> dict:
     return p
 
 
-def load(p: dict) -> Setup:
-    return load_setup(Scenario.from_yaml(p["scenario"]), p["config_dir"] or None)
+#: estimator parameters that a gains file (synthesize_gains, ``--params-file``) sets: name -> (type, description)
+GAIN_PARAMS = {
+    "measured_outputs": (Parameter.Type.STRING_ARRAY, "sensors the gains were designed for"),
+    "faulty_sensors": (Parameter.Type.STRING_ARRAY, "faultable sensors the gains were designed for"),
+    "gains.K": (Parameter.Type.DOUBLE_ARRAY, "observer gain K, row-major, physical units"),
+    "gains.K_rows": (Parameter.Type.INTEGER, "rows of K (n + q)"),
+    "gains.K_cols": (Parameter.Type.INTEGER, "columns of K (p)"),
+    "gains.K_scaled": (Parameter.Type.DOUBLE_ARRAY, "K in the LMI's scaled coordinates"),
+    "certificate.config_hash": (Parameter.Type.STRING, "hash of the plant + estimator config of the gains"),
+    "certificate.rho_N": (Parameter.Type.DOUBLE, "spectral radius of N certified by synthesize_gains"),
+    "residual_gate.threshold_low": (Parameter.Type.DOUBLE_ARRAY, "alpha = 0 below this filtered |r| (per faulty sensor)"),
+    "residual_gate.threshold_high": (Parameter.Type.DOUBLE_ARRAY, "alpha = 1 above this filtered |r|"),
+    "residual_gate.filter_time_constant_s": (Parameter.Type.DOUBLE, "attack time constant of the |r| filter"),
+    "residual_gate.release_time_constant_s": (Parameter.Type.DOUBLE, "release time constant of the |r| filter"),
+    "residual_gate.arm_after_s": (Parameter.Type.DOUBLE, "alpha stays 0 for this long after start"),
+}
+
+
+def declare_gains(node) -> dict | None:
+    """Declare the gains parameters; return them as the nested ros__parameters mapping of a gains
+    file when ``--params-file uio_gains.yaml`` set them, or None (then the scenario's gains file
+    under config_dir is used)."""
+    vals = {}
+    for name, (ptype, doc) in GAIN_PARAMS.items():
+        d = ParameterDescriptor(description=doc, read_only=True, type=ptype.value)
+        vals[name] = node.declare_parameter(name, ptype, d).value
+    if vals["gains.K"] is None:
+        return None
+    missing = [k for k, v in vals.items() if v is None and k != "gains.K_scaled"]
+    if missing:
+        raise ValueError(f"gains parameters incomplete (missing {missing}): pass the whole file "
+                         "that synthesize_gains wrote with --params-file")
+    out: dict = {}
+    for name, v in vals.items():
+        parts = name.split(".")
+        tgt = out
+        for part in parts[:-1]:
+            tgt = tgt.setdefault(part, {})
+        tgt[parts[-1]] = list(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v
+    return out
+
+
+def load(p: dict, gains: dict | None = None) -> Setup:
+    """Setup from the scenario and config_dir; ``gains`` (from declare_gains) overrides the
+    scenario's gains file and must belong to the same configuration (hash, shape, rho(N))."""
+    sc = Scenario.from_yaml(p["scenario"])
+    if gains is not None:
+        over = {k: tuple(gains[k]) for k in ("measured_outputs", "faulty_sensors")}
+        mine = {k: tuple(sc.estimator.get(k, ())) or None for k in over}
+        setup = load_setup(sc, p["config_dir"] or None, gains=gains, gains_source="--params-file gains")
+        est = setup.design.est
+        if (tuple(est.measured_outputs), tuple(est.faulty_sensors)) != (over["measured_outputs"], over["faulty_sensors"]):
+            raise ValueError(f"gains are for measured={list(over['measured_outputs'])} faulty="
+                             f"{list(over['faulty_sensors'])}, the scenario runs measured="
+                             f"{list(est.measured_outputs)} faulty={list(est.faulty_sensors)} ({mine})")
+        return setup
+    return load_setup(sc, p["config_dir"] or None)
 
 
 def n_samples(setup: Setup) -> int:

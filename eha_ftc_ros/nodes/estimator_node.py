@@ -20,7 +20,10 @@ class EstimatorNode(Node):
     def __init__(self, **kw):
         super().__init__("estimator", **kw)
         self.p = c.declare_common(self)
-        s = self.setup = c.load(self.p)
+        gains = c.declare_gains(self)  # from --params-file config/uio_gains.yaml, else config_dir's file
+        s = self.setup = c.load(self.p, gains)
+        self.get_logger().info("gains: " + ("--params-file (hash %s...)" % gains["certificate"]["config_hash"][:12]
+                                           if gains else "scenario's gains file in config_dir"))
         est = s.design.est
         self.measured, self.faulty = tuple(est.measured_outputs), tuple(est.faulty_sensors)
         self.idx = [SENSOR_NAMES.index(x) for x in self.measured]
