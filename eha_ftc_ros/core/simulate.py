@@ -8,6 +8,7 @@ Per sample k (t_k = k T), exactly the order the lockstep node graph uses:
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -131,6 +132,20 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: 
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
     return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario)
+
+
+def with_model(setup: Setup, model: PlantParams, rebuild_estimator: bool = True) -> Setup:
+    """The setup with another plant *model*.  For the estimator (``rebuild_estimator``) the design is
+    rebuilt and the gains are checked against it again (they carry the hash of the model they were
+    made for); the controller only needs the model itself."""
+    if model == setup.plant_cfg.plant:
+        return setup
+    plant_cfg = PlantConfig(model, setup.plant_cfg.sample_period_s)
+    if not rebuild_estimator:
+        return dataclasses.replace(setup, plant_cfg=plant_cfg)
+    design = build_design(plant_cfg, setup.design.est)
+    gains = check_gains(setup.gains, design, "gains (with the plant model set by parameters)")
+    return dataclasses.replace(setup, plant_cfg=plant_cfg, design=design, gains=gains)
 
 
 def scenario_overrides(p: PlantParams, over: dict) -> dict:

@@ -150,6 +150,38 @@ def load(p: dict, gains: dict | None = None) -> Setup:
     return load_setup(sc, p["config_dir"] or None)
 
 
+def declare_plant_params(node, setup: Setup, true_plant: bool, estimator: bool = False) -> Setup:
+    """Declare every physical parameter as ``plant.<name>`` (description, unit in the name, range),
+    defaulting to config/eha_params.yaml (plus the scenario's plant_overrides for the simulated
+    plant).  Values set with ``-p`` or ``--params-file`` take effect: for the plant node they change
+    the simulated plant; for the estimator and controller they change the model, and gains that
+    were not made for that model are refused."""
+    import dataclasses
+
+    from ..core.params import ConfigError, PlantParams
+    from ..core.simulate import with_model
+    base = setup.true_plant if true_plant else setup.plant_cfg.plant
+    vals = {}
+    for f in dataclasses.fields(PlantParams):
+        lo, hi = f.metadata["range"]
+        v = getattr(base, f.name)
+        if f.name == "substeps":
+            vals[f.name] = declare(node, "plant." + f.name, int(v), f.metadata["doc"], ptype=T.PARAMETER_INTEGER,
+                                   int_range=(int(lo), int(hi)), read_only=True)
+        else:
+            vals[f.name] = declare(node, "plant." + f.name, float(v), f.metadata["doc"], ptype=T.PARAMETER_DOUBLE,
+                                   float_range=(lo, hi), read_only=True)
+    try:
+        params = PlantParams(**vals)
+    except ConfigError as exc:
+        raise ValueError(f"plant parameters: {exc}") from None
+    if params == base:
+        return setup
+    if true_plant:
+        return dataclasses.replace(setup, true_plant=params)
+    return with_model(setup, params, rebuild_estimator=estimator)
+
+
 def n_samples(setup: Setup) -> int:
     return int(round(setup.scenario.duration_s / setup.plant_cfg.sample_period_s)) + 1
 

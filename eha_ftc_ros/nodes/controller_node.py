@@ -19,7 +19,7 @@ class ControllerNode(Node):
         self.p = c.declare_common(self)
         self.ftc = c.declare(self, "ftc_enabled", True, "subtract alpha x fault estimate from the faulty sensors",
                              ptype=c.T.PARAMETER_BOOL, read_only=True)
-        s = self.setup = c.load(self.p)
+        s = self.setup = c.declare_plant_params(self, c.load(self.p), true_plant=False)
         self.st = c.Stamper(s.plant_cfg.sample_period_s)
         self.n = c.n_samples(s)
         self.faulty = tuple(s.design.est.faulty_sensors)

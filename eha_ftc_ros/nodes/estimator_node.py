@@ -21,7 +21,7 @@ class EstimatorNode(Node):
         super().__init__("estimator", **kw)
         self.p = c.declare_common(self)
         gains = c.declare_gains(self)  # from --params-file config/uio_gains.yaml, else config_dir's file
-        s = self.setup = c.load(self.p, gains)
+        s = self.setup = c.declare_plant_params(self, c.load(self.p, gains), true_plant=False, estimator=True)
         self.get_logger().info("gains: " + ("--params-file (hash %s...)" % gains["certificate"]["config_hash"][:12]
                                            if gains else "scenario's gains file in config_dir"))
         est = s.design.est

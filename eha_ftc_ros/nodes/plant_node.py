@@ -36,7 +36,7 @@ class PlantNode(Node):
         self.wait_topics = c.declare(self, "wait_for_subscribers", [""],
                                      "lockstep: extra 'topic:count' subscriber counts to wait for before sample 0",
                                      ptype=c.T.PARAMETER_STRING_ARRAY, read_only=True)
-        s = self.setup = c.load(self.p)
+        s = self.setup = c.declare_plant_params(self, c.load(self.p), true_plant=True)
         self.st = c.Stamper(s.plant_cfg.sample_period_s)
         self.plant = Plant(s.true_plant, self.st.T, x0=c.initial_state(s))
         self.sensors = SensorSuite.from_dict(s.scenario.sensor_noise)
