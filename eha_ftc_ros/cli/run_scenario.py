@@ -150,26 +150,26 @@ class Graph:
         if self.recorder is not None:
             self.procs[RECORDER] = self.recorder
             self.recorder = None
-        for p, _ in self.procs.values():
-            if p.poll() is None:
-                try:
-                    os.killpg(p.pid, signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
+        self._signal_running(signal.SIGTERM)
         t_end = time.monotonic() + grace_s
         for p, _ in self.procs.values():
             try:
                 p.wait(max(0.0, t_end - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
+        self._signal_running(signal.SIGKILL)
         for p, out in self.procs.values():
+            p.wait()
+            out.close()
+
+    def _signal_running(self, sig) -> None:
+        """Send ``sig`` to the process group of every process still running."""
+        for p, _ in self.procs.values():
             if p.poll() is None:
                 try:
-                    os.killpg(p.pid, signal.SIGKILL)
+                    os.killpg(p.pid, sig)
                 except ProcessLookupError:
                     pass
-                p.wait()
-            out.close()
 
 
 def merge_logs(setup, log_dir: Path, ftc: bool):

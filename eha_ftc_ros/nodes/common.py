@@ -209,6 +209,14 @@ class Stamper:
         return (stamp.sec * 1_000_000_000 + stamp.nanosec + self.half) // self.T_ns
 
 
+def save_lockstep_log(node, **arrays) -> None:
+    """A lockstep node's finish(): write its samples to ``log_path`` once (finish may run twice:
+    at the last sample and at shutdown)."""
+    if node.lockstep and not node.logged and node.p["log_path"]:
+        node.logged = True
+        save_npz(node.p["log_path"], **arrays)
+
+
 def save_npz(path: str, **arrays) -> None:
     if not path:
         return

@@ -102,9 +102,7 @@ class ControllerNode(Node):
         self.pub_diag.publish(d)
 
     def finish(self):
-        if self.lockstep and not self.logged and self.p["log_path"]:
-            self.logged = True
-            c.save_npz(self.p["log_path"], x_ref=self.L_xr, u=self.L_u)
+        c.save_lockstep_log(self, x_ref=self.L_xr, u=self.L_u)
 
 
 def main(args=None):

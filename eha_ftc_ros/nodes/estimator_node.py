@@ -54,7 +54,6 @@ class EstimatorNode(Node):
                               P(JointState, "/eha/estimate/residual", Q)]
                              + [P(FluidPressure, f"/eha/estimate/fault/{x}", Q) for x in self.faulty])
         self.pub_diag = P(DiagnosticArray, "/diagnostics", c.DIAG_QOS)
-        S, g = self.create_subscription, self.guard.wrap
         self.subs = [c.vec3_subscription(self, self.guard, self.st, c.SENSORS_ALL, self.on_meas, Q)]
         if self.lockstep:
             self.subs.append(c.pump_subscription(self, self.guard, self.st, "/eha/pump/command", self.on_command, Q))
@@ -165,9 +164,8 @@ class EstimatorNode(Node):
         self.pub_diag.publish(d)
 
     def finish(self):
-        if self.lockstep and not self.logged and self.p["log_path"]:
-            self.logged = True
-            c.save_npz(self.p["log_path"], **self.L)
+        if self.lockstep:
+            c.save_lockstep_log(self, **self.L)
 
 
 def main(args=None):

@@ -173,9 +173,7 @@ class FaultInjectorNode(Node):
         return resp
 
     def finish(self):
-        if self.lockstep and not self.logged and self.p["log_path"]:
-            self.logged = True
-            c.save_npz(self.p["log_path"], healthy=self.L_h, y=self.L_y)
+        c.save_lockstep_log(self, healthy=self.L_h, y=self.L_y)
 
 
 def main(args=None):

@@ -2,12 +2,11 @@
 agrees with simulate, open-loop replay, replay onto the graph, bad input, and compatibility
 evidence (mcap + mcap_ros2, rosbags, schema text) on a real run bag.
 
-One short lockstep scenario (1.2 s, a rod-pressure bias from 0.7 s) is run once per module.
+The short lockstep run they use is the session fixture of conftest.py.
 """
 import json
 import os
 import random
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -15,7 +14,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[2]
@@ -24,8 +22,6 @@ os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_run_"))
 
 from eha_ftc_ros.bag.rosbag2_mcap import SEPARATOR, BagReader, BagWriter, message_definition  # noqa: E402
 
-DURATION = 1.2
-N = int(round(DURATION / 0.001)) + 1
 PER_SAMPLE = [
     "/clock", "/eha/sensors/raw/position", "/eha/sensors/raw/head_pressure", "/eha/sensors/raw/rod_pressure",
     "/eha/truth/joint_state", "/eha/truth/head_pressure", "/eha/truth/rod_pressure",
@@ -38,10 +34,9 @@ PER_SAMPLE = [
 
 
 def env_for(domain):
-    env = os.environ.copy()
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    return env
+    """The environment run_scenario gives its node processes (domain, PYTHONPATH, logs)."""
+    from eha_ftc_ros.cli.run_scenario import node_env
+    return node_env(domain)
 
 
 def run_cli(module, args, domain=None, timeout=120):
@@ -50,32 +45,8 @@ def run_cli(module, args, domain=None, timeout=120):
                           timeout=timeout)
 
 
-@pytest.fixture(scope="module")
-def work():
-    d = Path(tempfile.mkdtemp(prefix="bag_run_"))
-    doc = yaml.safe_load((REPO / "config" / "scenarios" / "paper.yaml").read_text())
-    doc.update(name="bag_test", duration_s=DURATION, windows_s=[[0.0, 0.7], [0.7, DURATION]],
-               faults=[{"kind": "bias", "sensor": "rod_pressure", "onset_s": 0.7, "duration_s": 0.3,
-                        "magnitude": 6000.0}])
-    (d / "scenario.yaml").write_text(yaml.safe_dump(doc))
-    yield d
-    shutil.rmtree(d, ignore_errors=True)
-
-
-@pytest.fixture(scope="module")
-def run(work):
-    """run_scenario (records by default) + simulate on the same scenario."""
-    from eha_ftc_ros.cli import run_scenario, simulate
-    out = work / "graph"
-    code = run_scenario.main([str(work / "scenario.yaml"), "--out", str(out), "--no-figures",
-                              "--domain-id", str(random.randint(100, 230))])
-    assert code == 0
-    assert simulate.main([str(work / "scenario.yaml"), "--out", str(work / "sim"), "--no-figures"]) == 0
-    return out
-
-
 # ------------------------------------------------------------------------------ recording
-def test_run_scenario_records_both_runs_without_loss(run):
+def test_run_scenario_records_both_runs_without_loss(run, n_samples):
     for tag in ("no_ftc", "ftc"):
         bag = run / "bags" / tag
         assert {p.name for p in bag.iterdir()} == {"metadata.yaml", f"{tag}_0.mcap"}
@@ -83,17 +54,17 @@ def test_run_scenario_records_both_runs_without_loss(run):
         assert reader.complete
         counts = reader.counts()
         for topic in PER_SAMPLE:
-            assert counts.get(topic) == N, (tag, topic, counts.get(topic))
+            assert counts.get(topic) == n_samples, (tag, topic, counts.get(topic))
         # /diagnostics: every node at k % 100 == 0 (plus the recorder's own status)
         names = [st.name for _, _, m in reader.decoded("/diagnostics") for st in m.status]
         for node in ("eha/plant", "eha/fault_injector", "eha/estimator", "eha/controller"):
-            assert names.count(node) == len(range(0, N, 100)), node
+            assert names.count(node) == len(range(0, n_samples, 100)), node
         meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         assert meta["custom_data"]["run"] == tag
         assert meta["message_count"] == sum(counts.values())
         # log time = header stamp = k T: the bag's time line is the simulated time
         assert meta["starting_time"]["nanoseconds_since_epoch"] == 0
-        assert meta["duration"]["nanoseconds"] == (N - 1) * 1_000_000
+        assert meta["duration"]["nanoseconds"] == (n_samples - 1) * 1_000_000
         assert {"scenario.yaml", "config/uio_gains.yaml"} <= set(reader.attachments())
 
 
@@ -239,7 +210,7 @@ def test_bad_input_exit_2_and_nothing_written(run, tmp_path):
 
 
 # ------------------------------------------------------------------------------ replay onto the graph
-def test_replay_fast_remap_clock_offset_rate(run):
+def test_replay_fast_remap_clock_offset_rate(run, n_samples):
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -286,7 +257,7 @@ def test_replay_fast_remap_clock_offset_rate(run):
               "/eha/pump/command:=/replayed/command", "--clock", "--wait-for", "/replayed/command",
               "/eha/sensors/rod_pressure", "/clock"])
         assert got["cmd"] == recorded and got["rod"] == rod  # every message, in order, same values
-        assert got["clock"] == [k * 1_000_000 for k in range(N)]
+        assert got["clock"] == [k * 1_000_000 for k in range(n_samples)]
         for v in got.values():
             v.clear()
         # original timing at rate 4 from 0.6 s on: 0.6 s of bag in ~0.15 s

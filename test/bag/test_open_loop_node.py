@@ -11,13 +11,11 @@ recorded ones.
 - bad input (gains of another sensor configuration, a bag without the pump commands):
   exit 2, a clear message, nothing written.
 
-One short lockstep scenario (1.2 s, a rod-pressure bias from 0.7 s) is run once per module,
-as in test_bag_run.py.
+The recorded run is the session fixture of conftest.py, shared with test_bag_run.py.
 """
 import json
 import os
 import random
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -25,51 +23,24 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_open_loop_node_"))
 
-DURATION = 1.2
-N = int(round(DURATION / 0.001)) + 1
 #: distinct ROS domains for the runs of this module
 DOMAINS = iter(random.sample(range(100, 231), 10))
 
 
 def env_for(domain):
-    env = os.environ.copy()
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    return env
+    """The environment run_scenario gives its node processes (domain, PYTHONPATH, logs)."""
+    from eha_ftc_ros.cli.run_scenario import node_env
+    return node_env(domain)
 
 
 def run_cli(module, args, timeout=120):
     return subprocess.run([sys.executable, "-m", module] + [str(a) for a in args], cwd=str(REPO),
                           env=env_for(next(DOMAINS)), capture_output=True, text=True, timeout=timeout)
-
-
-@pytest.fixture(scope="module")
-def work():
-    d = Path(tempfile.mkdtemp(prefix="open_loop_node_"))
-    doc = yaml.safe_load((REPO / "config" / "scenarios" / "paper.yaml").read_text())
-    doc.update(name="open_loop_node_test", duration_s=DURATION, windows_s=[[0.0, 0.7], [0.7, DURATION]],
-               faults=[{"kind": "bias", "sensor": "rod_pressure", "onset_s": 0.7, "duration_s": 0.3,
-                        "magnitude": 6000.0}])
-    (d / "scenario.yaml").write_text(yaml.safe_dump(doc))
-    yield d
-    shutil.rmtree(d, ignore_errors=True)
-
-
-@pytest.fixture(scope="module")
-def run(work):
-    """run_scenario records both runs; the tests use DIR/bags/ftc."""
-    from eha_ftc_ros.cli import run_scenario
-    out = work / "graph"
-    code = run_scenario.main([str(work / "scenario.yaml"), "--out", str(out), "--no-figures",
-                              "--domain-id", str(next(DOMAINS))])
-    assert code == 0
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -80,12 +51,12 @@ def other_gains(work):
     return g
 
 
-def test_node_same_gains_is_exactly_zero(run):
+def test_node_same_gains_is_exactly_zero(run, n_samples):
     from eha_ftc_ros.cli.replay import open_loop_node
     rep, log, new = open_loop_node(run / "bags" / "ftc", domain_id=next(DOMAINS))
-    assert rep["samples"] == N
+    assert rep["samples"] == n_samples
     assert rep["estimator"].startswith("estimator node")
-    assert rep["node"]["samples_fed"] == N
+    assert rep["node"]["samples_fed"] == n_samples
     assert rep["node"]["inputs"] == ["/eha/sensors/all", "/eha/pump/command"]
     assert rep["node"]["estimator_overrides"] == {}
     assert rep["max_abs_difference_whole_run"] == 0.0
@@ -99,7 +70,7 @@ def test_node_same_gains_is_exactly_zero(run):
     assert rep["replayed"]["detection_delay_s"] is not None
 
 
-def test_node_other_gains_table_json_plot(run, work, other_gains):
+def test_node_other_gains_table_json_plot(run, work, other_gains, n_samples):
     from eha_ftc_ros.cli.replay import open_loop
     out = work / "open_loop_node_other"
     r = run_cli("eha_ftc_ros.cli.replay", ["--open-loop", "--node", run / "bags" / "ftc", "--gains", other_gains,
@@ -108,7 +79,7 @@ def test_node_other_gains_table_json_plot(run, work, other_gains):
     rep = json.loads((out / "open_loop.json").read_text())
     assert rep["estimator"].startswith("estimator node")
     assert rep["node"]["estimator_overrides"] == {"lipschitz_phi": 0.01}
-    assert rep["node"]["samples_fed"] == N
+    assert rep["node"]["samples_fed"] == n_samples
     d = rep["differences"]
     assert d["fault_estimate_rod_pressure_pa"]["max_abs"] > 0 and d["fault_estimate_rod_pressure_pa"]["rms"] > 0
     assert d["state_position_m"]["max_abs"] > 0
