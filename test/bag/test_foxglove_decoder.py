@@ -12,10 +12,25 @@ TOOL = ROOT / "tools" / "foxglove_check"
 BAG = ROOT / "bags" / "paper_ftc" / "paper_ftc_0.mcap"
 
 
-@pytest.mark.skipif(shutil.which("node") is None or not (TOOL / "node_modules").is_dir(),
-                    reason="Foxglove JS libraries not installed (cd tools/foxglove_check && npm install)")
-def test_example_bag_decodes_with_foxglove_libraries():
-    r = subprocess.run(["node", str(TOOL / "check.mjs"), str(BAG)], capture_output=True, text=True, timeout=300)
+needs_foxglove = pytest.mark.skipif(
+    shutil.which("node") is None or not (TOOL / "node_modules").is_dir(),
+    reason="Foxglove JS libraries not installed (cd tools/foxglove_check && npm install)")
+
+
+def _check(mcap_file):
+    r = subprocess.run(["node", str(TOOL / "check.mjs"), str(mcap_file)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
-    assert "RESULT: OK" in r.stdout
-    assert "400016" in r.stdout.replace(",", "")
+    assert "RESULT: OK" in r.stdout and "decode errors: 0; round-trip mismatches: 0" in r.stdout
+    return r.stdout
+
+
+@needs_foxglove
+def test_example_bag_decodes_with_foxglove_libraries():
+    assert "400016" in _check(BAG).replace(",", "")
+
+
+@needs_foxglove
+def test_fresh_run_bag_with_diagnostics_decodes_with_foxglove_libraries(run):
+    """A bag the recorder just wrote in run_scenario: every topic, /diagnostics and /clock included."""
+    out = _check(run / "bags" / "ftc" / "ftc_0.mcap")
+    assert "/diagnostics" in out

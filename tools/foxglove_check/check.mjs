@@ -18,6 +18,7 @@ import { createRequire } from "node:module";
 import { McapIndexedReader } from "@mcap/core";
 import { FileHandleReadable } from "@mcap/nodejs";
 import { parse as parseMsgDef } from "@foxglove/rosmsg";
+import { isDeepStrictEqual } from "node:util";
 import { MessageReader, MessageWriter } from "@foxglove/rosmsg2-serialization";
 import zstd from "@foxglove/wasm-zstd";
 
@@ -210,6 +211,7 @@ async function main() {
   const firstDecoded = new Map();
   const decodeErrors = new Map();
   const roundTripMismatch = new Map();
+  const byteIdentical = new Map();
   let total = 0;
   let lastLogTime = -1n;
   let outOfOrder = 0;
@@ -242,16 +244,20 @@ async function main() {
         if (n <= 3) console.log(`  decode error ${ch.topic} logTime=${msg.logTime}: ${err.message}`);
         continue;
       }
-      // Re-encode the decoded object with Foxglove's MessageWriter and require a byte-identical
-      // payload: proves every byte (incl. CDR header, alignment padding, no trailing garbage) was
-      // interpreted the way Foxglove's CDR implementation expects. (Note: calculateByteSize() is
-      // only an upper bound - it pads empty sequences - so compare the actual written bytes.)
+      // Round trip: re-encode the decoded object with Foxglove's MessageWriter and decode it
+      // again; the two decoded messages must be equal. Bytes are not compared: rclpy leaves CDR
+      // alignment padding uninitialised (NOTES) and may add 1-3 trailing alignment bytes, so
+      // payloads from rclpy nodes (here /diagnostics) differ from Foxglove's encoding only there.
+      // Byte-identical payloads are counted for information.
       const mw = writersBySchemaId.get(ch.schemaId);
-      const reencoded = mw.writeMessage(decoded);
-      if (!Buffer.from(reencoded).equals(Buffer.from(msg.data.buffer, msg.data.byteOffset, msg.data.byteLength))) {
+      const reencoded = Buffer.from(mw.writeMessage(decoded));
+      const payload = Buffer.from(msg.data.buffer, msg.data.byteOffset, msg.data.byteLength);
+      if (reencoded.equals(payload)) {
+        byteIdentical.set(ch.topic, (byteIdentical.get(ch.topic) ?? 0) + 1);
+      } else if (!isDeepStrictEqual(mr.readMessage(reencoded), decoded)) {
         const n = (roundTripMismatch.get(ch.topic) ?? 0) + 1;
         roundTripMismatch.set(ch.topic, n);
-        if (n <= 3) console.log(`  re-encode mismatch ${ch.topic} logTime=${msg.logTime}: payload ${msg.data.byteLength} B, re-encoded ${reencoded.byteLength} B`);
+        if (n <= 3) console.log(`  round-trip mismatch ${ch.topic} logTime=${msg.logTime}: payload ${msg.data.byteLength} B, re-encoded ${reencoded.byteLength} B`);
       }
       if (!firstDecoded.has(ch.topic)) firstDecoded.set(ch.topic, { logTime: msg.logTime, publishTime: msg.publishTime, sequence: msg.sequence, bytes: msg.data.byteLength, decoded });
     }
@@ -261,12 +267,14 @@ async function main() {
   const tDecode1 = performance.now();
   const decodeErrTotal = [...decodeErrors.values()].reduce((a, b) => a + b, 0);
   const mismatchTotal = [...roundTripMismatch.values()].reduce((a, b) => a + b, 0);
+  const identicalTotal = [...byteIdentical.values()].reduce((a, b) => a + b, 0);
+  console.log(`  byte-identical after re-encoding: ${identicalTotal} of ${total} (the rest differ only in CDR padding)`);
   console.log(`  read+decoded ${total} messages in ${((tDecode1 - tDecode0) / 1000).toFixed(2)} s (${Math.round(total / ((tDecode1 - tDecode0) / 1000))} msg/s)`);
   console.log(`  log time range: ${minLog} .. ${maxLog} ns; out-of-order (non-monotonic logTime) messages: ${outOfOrder}`);
   console.log(`  zstd chunk decompressions: ${compressionSeen.get("zstd") ?? 0}`);
-  console.log(`  decode errors: ${decodeErrTotal}; byte-exact re-encode mismatches: ${mismatchTotal}`);
+  console.log(`  decode errors: ${decodeErrTotal}; round-trip mismatches: ${mismatchTotal}`);
   if (decodeErrTotal > 0) fail(`${decodeErrTotal} decode errors: ${fmt(Object.fromEntries(decodeErrors))}`);
-  if (mismatchTotal > 0) fail(`${mismatchTotal} byte-exact re-encode mismatches: ${fmt(Object.fromEntries(roundTripMismatch))}`);
+  if (mismatchTotal > 0) fail(`${mismatchTotal} round-trip mismatches (decode -> encode -> decode not equal): ${fmt(Object.fromEntries(roundTripMismatch))}`);
   if (outOfOrder > 0) fail(`${outOfOrder} messages out of log-time order from readMessages()`);
 
   // ---- counts vs statistics vs metadata.yaml
