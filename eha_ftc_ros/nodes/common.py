@@ -564,7 +564,7 @@ def run_node(cls, args=None):
     from rclpy.duration import Duration
     os.environ.setdefault("ROS_LOG_DIR", os.path.join(os.environ.get("HOME") or "/tmp", ".ros", "log"))
     rclpy.init(args=args)
-    node = None
+    node = ex = None
     code = 0
     try:
         node = cls()
@@ -592,6 +592,11 @@ def run_node(cls, args=None):
                 node.finish()
             except Exception:  # noqa: BLE001
                 pass
+            if ex is not None:  # release the node from the executor before destroying it
+                try:
+                    ex.shutdown(timeout_sec=1.0)
+                except Exception:  # noqa: BLE001
+                    pass
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
