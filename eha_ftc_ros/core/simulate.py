@@ -64,13 +64,20 @@ class Scenario:
             raise ConfigError(f"scenario {path}: file not found") from None
         except yaml.YAMLError as exc:
             raise ConfigError(f"scenario {path}: not valid YAML ({exc})") from None
+        return cls.from_dict(doc, path)
+
+    @classmethod
+    def from_dict(cls, doc: Any, path: str | Path | None = None) -> "Scenario":
+        """A scenario from its YAML mapping (validated; errors name ``path`` or the scenario)."""
+        where = str(path) if path is not None else str(doc.get("name", "(unnamed)") if isinstance(doc, dict) else "(unnamed)")
+        path = Path(path) if path is not None else None
         if not isinstance(doc, dict):
-            raise ConfigError(f"scenario {path}: expected a mapping")
+            raise ConfigError(f"scenario {where}: expected a mapping")
         unknown = sorted(set(doc) - SCENARIO_KEYS)
         if unknown:
-            raise ConfigError(f"scenario {path}: unknown key(s) {unknown}")
+            raise ConfigError(f"scenario {where}: unknown key(s) {unknown}")
         try:
-            sc = cls(name=str(doc.get("name", path.stem)), duration_s=float(doc.get("duration_s", 25.0)),
+            sc = cls(name=str(doc.get("name", path.stem if path else "scenario")), duration_s=float(doc.get("duration_s", 25.0)),
                      reference=ReferenceParams(**doc.get("reference", {})), faults=list(doc.get("faults") or []),
                      sensor_noise=dict(doc.get("sensor_noise") or {}),
                      plant_overrides=dict(doc.get("plant_overrides") or {}),
@@ -79,9 +86,9 @@ class Scenario:
                      windows_s=[list(map(float, w)) for w in doc.get("windows_s", metrics.PAPER_WINDOWS_S)],
                      path=path)
         except (TypeError, ValueError) as exc:
-            raise ConfigError(f"scenario {path}: {exc}") from None
+            raise ConfigError(f"scenario {where}: {exc}") from None
         if not (math.isfinite(sc.duration_s) and 0 < sc.duration_s <= 3600):
-            raise ConfigError(f"scenario {path}: duration_s must be in (0, 3600], got {sc.duration_s}")
+            raise ConfigError(f"scenario {where}: duration_s must be in (0, 3600], got {sc.duration_s}")
         FaultSet.from_specs(sc.faults)        # validate now, with a clear message
         SensorSuite.from_dict(sc.sensor_noise)
         return sc
