@@ -1,46 +1,47 @@
-"""synthesize_gains: solve the UIO LMI offline, verify it, calibrate the residual gate on a
-fault-free run, and write the estimator's gains as a ROS 2 parameter file."""
+"""synthesize_gains: solve the estimator's robust LMI offline over the certified region, verify it on
+a denser grid, calibrate the residual gate and the divergence monitor by a Monte Carlo of
+fault-free runs over the declared envelope and uncertainty, and write the estimator's gains as a
+ROS 2 parameter file (written atomically; nothing is written when any step fails)."""
 from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
-
-import numpy as np
+import time
 
 from ..core.analysis import IllPosedError
+from ..core.calibration import CalibrationError, calibrate, load_envelope, load_uncertainty
+from ..core.controller import load_controller_config
 from ..core.params import ConfigError, load_plant_config, read_ros_params
-from ..core.simulate import Scenario, Setup, package_config_dir, run
-from ..core.controller import ControllerParams, ReferenceParams, load_controller_config
-from ..core.estimator import ResidualGateParams
+from ..core.simulate import package_config_dir
 from ..core.synthesis import (GainsError, SynthesisError, build_design, gains_to_params, load_estimator_config,
-                              solve_lmi, write_gains)
+                              solve_lmi, steady_fault_noise_gain, write_gains)
+
+CAL_KEYS = ("runs", "duration_s", "threshold_margin", "threshold_floor_pa", "noise_multiplier", "false_alarm_target",
+            "filter_time_constant_s", "release_time_constant_s", "arm_after_s", "baseline_window_s",
+            "monitor_margin", "monitor_floor_pa", "monitor_samples")
 
 
-def calibrate_gate(design, gains, plant_cfg, ctrl: ControllerParams, ref: ReferenceParams, cal: dict,
-                   duration_s: float = 25.0) -> ResidualGateParams:
-    """Thresholds from a fault-free closed-loop run (FTC off, nominal plant, no noise)."""
-    q = len(design.est.faulty_sensors)
-    probe = ResidualGateParams([1e30] * q, [2e30] * q, cal["filter_time_constant_s"], cal["release_time_constant_s"],
-                               cal["arm_after_s"])
-    sc = Scenario(name="calibration", duration_s=duration_s, reference=ref, faults=[], sensor_noise={},
-                  plant_overrides={}, estimator={}, controller_mode=ctrl.mode, windows_s=[[0, duration_s]])
-    setup = Setup(plant_cfg, plant_cfg.plant, design, {"K": gains.K}, probe, ctrl, sc)
-    log = run(setup, ftc=False)
-    T = plant_cfg.sample_period_s
-    a = T / (cal["filter_time_constant_s"] + T)
-    idx = [design.est.measured_outputs.index(s) for s in design.est.faulty_sensors]
-    armed = log.t >= cal["arm_after_s"]
-    lows, peaks = [], []
-    for j in idx:
-        lvl, peak = 0.0, 0.0
-        for v in np.abs(log.residual[armed, j]):
-            lvl += a * (v - lvl)
-            peak = max(peak, lvl)
-        lows.append(float(max(cal["threshold_margin"] * peak, cal["threshold_floor_pa"])))
-        peaks.append(float(np.max(np.abs(log.residual[armed, j]))))
-    return ResidualGateParams(lows, [2.0 * v for v in lows], cal["filter_time_constant_s"],
-                              cal["release_time_constant_s"], cal["arm_after_s"]), max(peaks)
+def progress_bar(label: str):
+    """A progress callback (done, total): tqdm on a terminal, a line every 10 % otherwise."""
+    state = {"bar": None, "last": -1, "t0": time.monotonic()}
+
+    def cb(done, total):
+        if sys.stderr.isatty():
+            if state["bar"] is None:
+                from tqdm import tqdm
+                state["bar"] = tqdm(total=total, desc=label, unit="run" if "run" in label else "pt")
+            state["bar"].update(done - state["bar"].n)
+            if done >= total:
+                state["bar"].close()
+        else:
+            pct = int(100 * done / total) // 10
+            if pct != state["last"]:
+                state["last"] = pct
+                el = time.monotonic() - state["t0"]
+                eta = el / done * (total - done) if done else float("nan")
+                print(f"{label}: {done}/{total} ({100 * done / total:.0f} %), {el:.0f} s, ETA {eta:.0f} s",
+                      file=sys.stderr, flush=True)
+    return cb
 
 
 def main(argv=None) -> int:
@@ -48,12 +49,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="synthesize_gains", description=__doc__)
     ap.add_argument("--plant", default=str(cdir / "eha_params.yaml"), help="plant parameter file")
     ap.add_argument("--estimator", default=str(cdir / "estimator.yaml"), help="estimator design file")
-    ap.add_argument("--controller", default=str(cdir / "controller.yaml"), help="controller file (calibration run)")
+    ap.add_argument("--controller", default=str(cdir / "controller.yaml"), help="controller file (calibration runs)")
+    ap.add_argument("--envelope", default=str(cdir / "envelope.yaml"), help="operating envelope (calibration)")
+    ap.add_argument("--uncertainty", default=str(cdir / "uncertainty.yaml"), help="model uncertainty (calibration)")
     ap.add_argument("--out", default=str(cdir / "uio_gains.yaml"), help="gains file to write")
     ap.add_argument("--measured", nargs="+", help="override measured_outputs")
     ap.add_argument("--faulty", nargs="+", help="override faulty_sensors")
-    ap.add_argument("--phi", type=float, help="override design.lipschitz_phi")
     ap.add_argument("--fault-scale", type=float, help="override design.scaling.fault_pa")
+    ap.add_argument("--bandwidth", type=float, help="override design.fault_bandwidth_hz")
+    ap.add_argument("--runs", type=int, help="override calibration.runs (Monte Carlo size)")
+    ap.add_argument("--workers", type=int, default=2, help="processes for the calibration runs")
     ap.add_argument("--analyze-only", action="store_true", help="print the analysis and stop")
     args = ap.parse_args(argv)
     try:
@@ -63,34 +68,56 @@ def main(argv=None) -> int:
             over["measured_outputs"] = tuple(args.measured)
         if args.faulty:
             over["faulty_sensors"] = tuple(args.faulty)
-        if args.phi is not None:
-            over["lipschitz_phi"] = args.phi
+        if args.bandwidth is not None:
+            over["fault_bandwidth_hz"] = args.bandwidth
         est0 = load_estimator_config(args.estimator)
         if args.fault_scale is not None:
             over["scaling"] = {**est0.scaling, "fault_pa": args.fault_scale}
         est = load_estimator_config(args.estimator, **over)
         cal = dict(read_ros_params(args.estimator, "estimator").get("calibration", {}))
+        missing = [k for k in CAL_KEYS if k not in cal]
+        if missing:
+            raise ConfigError(f"{args.estimator}: calibration needs {missing}")
+        if args.runs is not None:
+            if args.runs < 2:
+                raise ConfigError("--runs must be >= 2")
+            cal["runs"] = args.runs
+        env = load_envelope(args.envelope)
+        unc = load_uncertainty(args.uncertainty, plant_cfg.plant)
         design = build_design(plant_cfg, est)
         print(design.analysis.summary())
         if args.analyze_only:
             return 0
-        gains = solve_lmi(design)
+        gains = solve_lmi(design, progress=progress_bar("verification grid"))
         c = gains.certificate
-        print(f"LMI: {c['solver']} {c['status']} in {c['solve_time_s'] * 1e3:.1f} ms; verified: "
-              f"max eig(LMI) = {c['lmi_max_eig']:.3e} < 0, min eig(P) = {c['p_min_eig']:.3e} > 0, "
-              f"rho(N) = {c['rho_N']:.6f} < 1, epsilon = {c['epsilon_gamma']:.4g}, phi = {c['lipschitz_phi']}")
-        ctrl, ref = load_controller_config(args.controller)
-        gate, rmax = calibrate_gate(design, gains, plant_cfg, ctrl, ref, cal)
-        print(f"residual gate: fault-free max |r| = {rmax:.2f} Pa -> thresholds low {gate.threshold_low}, "
-              f"high {gate.threshold_high}")
-        doc = gains_to_params(design, gains, calibration=gate.to_dict())
-        doc["estimator"]["ros__parameters"]["certificate"]["fault_free_max_residual_pa"] = rmax
+        print(f"LMI: {c['solver']} {c['status']} in {c['solve_time_s']:.1f} s over {c['design_grid_points']} grid "
+              f"points; verified on {c['verify_grid_points']} points: max eig(N'PN - P) = "
+              f"{c['quadratic_stability_max_eig']:.3e} < 0 (worst at {c['worst_margin_state']}), worst rho(N) = "
+              f"{c['worst_rho_N']:.4f}, nominal rho(N) = {c['rho_N']:.4f}, min eig(P) = {c['p_min_eig']:.3g}")
+        g = steady_fault_noise_gain(design, gains.K)
+        print(f"fault estimate: noise gain {g:.3f} (RMS error per unit RMS noise), bandwidth "
+              f"{est.fault_bandwidth_hz} Hz; phi covered {c['lipschitz_phi_covered']:.2e}")
+        ctrl, _ = load_controller_config(args.controller)
+        gate, monitor, rep = calibrate(design, gains.K, plant_cfg, ctrl, cal, env, unc, g, n_runs=int(cal["runs"]),
+                                       duration_s=float(cal["duration_s"]), workers=args.workers,
+                                       progress=progress_bar("calibration runs"))
+        print(f"residual gate: {rep['runs']} fault-free runs ({rep['runs_noise_free']} noise-free); largest fake "
+              f"fault level {[round(v, 1) for v in rep['fake_fault_level_max_pa']]} Pa -> thresholds low "
+              f"{[round(v, 1) for v in gate.threshold_low]}, high {[round(v, 1) for v in gate.threshold_high]} Pa "
+              f"(+ {gate.noise_multiplier} x {g:.3f} x measured noise std); false-alarm rate "
+              f"{rep['false_alarm_rate']:.4%} (target {rep['false_alarm_target']:.2%}); minimum detectable fault "
+              f"{[round(v) for v in rep['min_detectable_fault_pa']]} Pa, fully compensated above "
+              f"{[round(v) for v in rep['min_compensated_fault_pa']]} Pa (noise-free)")
+        print(f"divergence monitor: healthy innovation bound {[round(v) for v in monitor.innovation_bound if v < 1e29]} "
+              f"for {monitor.samples} samples")
+        doc = gains_to_params(design, gains, calibration=gate.to_dict(), monitor=monitor.to_dict())
+        doc["estimator"]["ros__parameters"]["certificate"]["calibration"] = rep
         header = ("# Generated by synthesize_gains -- do not edit: the estimator checks the hash and rho(N).\n"
                   f"# plant: {args.plant}\n# estimator: {args.estimator}\n")
         write_gains(args.out, doc, header)
         print(f"wrote {args.out}")
         return 0
-    except (ConfigError, IllPosedError, SynthesisError, GainsError) as exc:
+    except (ConfigError, IllPosedError, SynthesisError, GainsError, CalibrationError) as exc:
         print(f"synthesize_gains: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,9 +1,9 @@
 """Well-posedness of a sensor configuration for the augmented-state UIO.
 
-For the augmented pair (S^-1 Abar0, Cbar) of discrete.AugmentedSystem, in physically scaled
-coordinates, we report
+For the augmented pair (Abar, Cbar) of discrete.AugmentedSystem (random-walk fault), in
+physically scaled coordinates, we report
 
-* rank [E; Cbar] (must equal n + q for the descriptor observer to exist),
+* rank F_s (must equal q: every faulty sensor is a distinct measured output),
 * the rank of the observability matrix,
 * the PBH margin: min over the eigenvalues lambda of S^-1 Abar0 with |lambda| >= lambda_min of
   sigma_min([lambda I - S^-1 Abar0; Cbar]) (zero = that mode is unobservable),
@@ -27,7 +27,7 @@ class IllPosedError(ValueError):
 @dataclass
 class Analysis:
     sensors: SensorConfig
-    rank_E_Cbar: int
+    rank_Fs: int
     n_aug: int
     observability_rank: int
     pbh_margin: float
@@ -45,7 +45,7 @@ class Analysis:
         s = self.sensors
         lines = [
             f"sensor configuration: measured {list(s.measured)}, faulty {list(s.faulty)}",
-            f"  rank [E; Cbar]            = {self.rank_E_Cbar} (need {self.n_aug})",
+            f"  rank F_s                  = {self.rank_Fs} (need {len(s.faulty)})",
             f"  observability rank        = {self.observability_rank} of {self.n_aug}",
             f"  PBH margin (|lambda|>={self.lambda_min}) = {self.pbh_margin:.3e}",
         ]
@@ -66,10 +66,10 @@ def analyze(aug: AugmentedSystem, sensors: SensorConfig, sxbar: np.ndarray, sy: 
             D_d: np.ndarray, lambda_min: float = 0.9) -> Analysis:
     """Analyse the augmented pair in scaled coordinates (see module docstring)."""
     Tx = np.diag(sxbar)
-    A = np.linalg.solve(Tx, aug.Aobs @ Tx)
+    A = np.linalg.solve(Tx, aug.Abar @ Tx)
     C = np.diag(1.0 / sy) @ aug.Cbar @ Tx
     n = A.shape[0]
-    rank_ec = _rank(np.vstack([aug.E, aug.Cbar]))
+    rank_fs = _rank(sensors.Fs)
     O = np.vstack([C @ np.linalg.matrix_power(A, i) for i in range(n)])
     obs_rank = _rank(O, 1e-12)
     lam, vecs = np.linalg.eig(A)
@@ -88,7 +88,7 @@ def analyze(aug: AugmentedSystem, sensors: SensorConfig, sxbar: np.ndarray, sy: 
     Cx = np.diag(1.0 / sy) @ sensors.C @ np.diag(sxbar[:4])
     CD = Cx @ Dn
     sig = float(np.linalg.norm(CD))
-    return Analysis(sensors=sensors, rank_E_Cbar=rank_ec, n_aug=n, observability_rank=obs_rank,
+    return Analysis(sensors=sensors, rank_Fs=rank_fs, n_aug=n, observability_rank=obs_rank,
                     pbh_margin=margin, pbh_per_mode=per_mode, rank_D=_rank(Dn.reshape(-1, 1)),
                     rank_CD=_rank(CD.reshape(-1, 1), 1e-6) if sig > 1e-6 * np.linalg.norm(Dn) else 0,
                     sigma_CD=sig, lambda_min=lambda_min)
@@ -97,16 +97,16 @@ def analyze(aug: AugmentedSystem, sensors: SensorConfig, sxbar: np.ndarray, sy: 
 def require_well_posed(a: Analysis, min_pbh_margin: float) -> None:
     """Raise IllPosedError, saying what to change, unless the configuration is well posed."""
     s = a.sensors
-    if a.rank_E_Cbar < a.n_aug:
+    if a.rank_Fs < len(s.faulty):
         raise IllPosedError(
-            f"rank [E; Cbar] = {a.rank_E_Cbar} < {a.n_aug}: faulty_sensors {list(s.faulty)} "
+            f"rank F_s = {a.rank_Fs} < {len(s.faulty)}: faulty_sensors {list(s.faulty)} "
             "must be distinct measured outputs")
     if a.pbh_margin < min_pbh_margin:
         weak = [lab for _, m, lab in a.pbh_per_mode if m < min_pbh_margin]
         hint = []
         if "position" not in s.measured:
-            hint.append("add 'position' to measured_outputs (the estimator may read it; the "
-                        "control law never does)")
+            hint.append("add 'position' to measured_outputs (the estimator then reads it, and through "
+                        "the state estimate it reaches the control law)")
         if len(s.faulty) > 1:
             hint.append("estimate fewer faults at once")
         hint.append(f"or remove {list(s.faulty)} from faulty_sensors")

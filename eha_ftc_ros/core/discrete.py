@@ -1,15 +1,21 @@
-"""Discrete model at the sample period and the augmented descriptor system (Eqs. 10-12).
+"""Discrete model at the sample period and the augmented fault model (paper Eqs. 10-12).
 
 The paper discretises with Euler (Eqs. 8-10); at T = 1 ms that is unstable for this plant
 (stiff valve/compressibility mode, tau ~ 0.15 ms).  We use instead
 
 * the exact sample map f_d(x, u) = x(t + T) of the nonlinear ODE with u held, computed with
   the plant's RK4 substeps (zeta = 0), and
-* its Jacobian at the operating point, A_d = df_d/dx, B_d = df_d/du, D_d = df_d/dzeta,
+* its Jacobian at a state, A_d = df_d/dx, B_d = df_d/du, D_d = df_d/dzeta (zero-order hold of the
+  continuous Jacobians; equal to the Jacobian of f_d to the RK4 truncation error).
 
-and split f_d(x, u) = A_d x + B_d u + Phi(x, u) as in Eq. (10).  The sensor model is
-y = C x + F_s f with f the faults of the faultable channels (F_s selects them).  With the
-augmented state xbar = [x; f] (Eq. 12), E = diag(I_4, 0), Cbar = [C  F_s].
+The sensor model is y = C x + F_s f + v with f the faults of the faultable channels (F_s selects
+them) and v the measurement noise.  The fault is a random walk, f_{k+1} = f_k + w_k (its
+intensity sets the fault-estimate bandwidth), so the augmented state xbar = [x; f] obeys
+
+    xbar_{k+1} = [f_d(x_k, u_k); f_k] + [0; w_k],     y_k = Cbar xbar_k + v_k,   Cbar = [C  F_s]
+
+with the frozen Jacobian Abar = diag(A_d, I_q).  (The paper's Eq. 12 makes the fault algebraic,
+E = diag(I, 0); docs/method.md says why we give it dynamics.)
 """
 from __future__ import annotations
 
@@ -44,15 +50,19 @@ class DiscreteModel:
         rk4_step(np.asarray(x, dtype=np.float64), float(u), 0.0, self.T, self.nsub, self._p, self._d0, out)
         return out
 
-    def operating_point(self, position_m: float = 0.0) -> tuple[np.ndarray, float]:
-        """Rest state at ``position_m`` and the pump speed that holds it (it feeds the leakage)."""
-        x0 = equilibrium(self.params, position_m)
+    def steady_input(self, x: np.ndarray) -> float:
+        """Pump speed (rad/s) that holds dP_h/dt = 0 at state ``x`` (steady motion, or rest: the
+        leakage make-up flow).  Used to linearise at a state the plant can sit on."""
         xd = np.empty(4)
-        derivatives(x0, 0.0, 0.0, self._p, xd)
-        # head-side flow deficit at rest (leakage) / pump gain -> holding speed
-        u0 = -xd[2] * max(self.params.volume_head_mid_m3 + self.params.area_head_m2 * position_m,
-                          1e-12) / self.params.bulk_modulus_pa / self.params.pump_displacement_m3_per_rad
-        return x0, float(u0)
+        derivatives(np.asarray(x, dtype=np.float64), 0.0, 0.0, self._p, xd)
+        p = self.params
+        vh = max(p.volume_head_mid_m3 + p.area_head_m2 * float(x[0]), 1e-12)
+        return float(-xd[2] * vh / p.bulk_modulus_pa / p.pump_displacement_m3_per_rad)
+
+    def operating_point(self, position_m: float = 0.0, velocity_m_s: float = 0.0) -> tuple[np.ndarray, float]:
+        """Steady state moving at ``velocity_m_s`` through ``position_m`` and the pump speed that holds it."""
+        x0 = equilibrium(self.params, position_m, velocity_m_s)
+        return x0, self.steady_input(x0)
 
     def continuous_jacobians(self, x0: np.ndarray, u0: float, scale: np.ndarray):
         """A = df/dx, B = df/du, D = df/dzeta of Eq. (7) by central differences."""
@@ -128,46 +138,31 @@ class SensorConfig:
 
 @dataclass
 class AugmentedSystem:
-    """Augmented descriptor system (Eq. 12) and the matrices of the observer error dynamics.
+    """The augmented fault model linearised at one state (module docstring).
 
-    xbar = [x; f],  E xbar_{k+1} = Abar xbar_k + Bbar u_k + Phibar + Dbar zeta_k,  y = Cbar xbar.
-    With Lbar = [0; F_s^T], S = E + Lbar Cbar is invertible and S^-1 E xbar_{k+1} is known from
-    the model, so the observer error obeys e_{k+1} = (S^-1 Abar0 - K Cbar) e_k + S^-1 [dPhi; 0] + ...
+    ``Abar`` = diag(A_d, I_q) (n+q, n+q), ``Cbar`` = [C F_s] (p, n+q), ``Bbar``/``Dbar`` = [B_d; 0] /
+    [D_d; 0] (n+q,).  Physical units (m, m/s, Pa; fault in sensor units).
     """
 
-    E: np.ndarray
-    Abar0: np.ndarray   # diag(A_d, 0)
+    Abar: np.ndarray
     Bbar: np.ndarray
     Dbar: np.ndarray
     Cbar: np.ndarray
-    Sinv: np.ndarray
-    G: np.ndarray       # S^-1 Lbar: xbar = eta + G y
-    Hphi: np.ndarray    # S^-1 [I_4; 0]: how a model error dPhi enters the error dynamics
 
     @property
-    def Aobs(self) -> np.ndarray:
-        """S^-1 Abar0: the error dynamics with K = 0."""
-        return self.Sinv @ self.Abar0
+    def n_aug(self) -> int:
+        return self.Abar.shape[0]
 
 
 def augment(A_d: np.ndarray, B_d: np.ndarray, D_d: np.ndarray, sensors: SensorConfig) -> AugmentedSystem:
-    """Build the augmented descriptor system of Eq. (12) for a sensor configuration."""
+    """The augmented random-walk fault model of a sensor configuration at one linearisation."""
     n, q = 4, len(sensors.faulty)
-    C, Fs = sensors.C, sensors.Fs
-    nb = n + q
-    E = np.zeros((nb, nb))
-    E[:n, :n] = np.eye(n)
-    Abar0 = np.zeros((nb, nb))
-    Abar0[:n, :n] = A_d
+    Abar = np.eye(n + q)
+    Abar[:n, :n] = A_d
     Bbar = np.concatenate([B_d, np.zeros(q)])
     Dbar = np.concatenate([D_d, np.zeros(q)])
-    Cbar = np.hstack([C, Fs])
-    Lbar = np.vstack([np.zeros((n, C.shape[0])), Fs.T])
-    S = E + Lbar @ Cbar
-    Sinv = np.linalg.inv(S)
-    G = Sinv @ Lbar
-    Hphi = Sinv @ np.vstack([np.eye(n), np.zeros((q, n))])
-    return AugmentedSystem(E=E, Abar0=Abar0, Bbar=Bbar, Dbar=Dbar, Cbar=Cbar, Sinv=Sinv, G=G, Hphi=Hphi)
+    Cbar = np.hstack([sensors.C, sensors.Fs])
+    return AugmentedSystem(Abar=Abar, Bbar=Bbar, Dbar=Dbar, Cbar=Cbar)
 
 
 def scaling_vectors(scale: dict, sensors: SensorConfig) -> tuple[np.ndarray, np.ndarray]:

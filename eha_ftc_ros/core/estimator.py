@@ -1,12 +1,19 @@
-"""UIO runtime (paper Eq. 14 in the augmented form of discrete.AugmentedSystem) and the
-residual gate that sets the fault compensation coefficient alpha.
+"""Fault estimator runtime: the observer (paper Eq. 14, filter form), the residual gate that sets
+the compensation coefficient alpha, the healthy baseline and the divergence monitor.
 
 One sample is two calls, so that a ROS node can run them on two topics:
 
-    correct(y_k)  -> xhat_k, fhat_k, r_k       xbar_k = z_k + G y_k,  r_k = y_k - C xhat_k  (Eq. 40)
-    predict(u_k)                               z_{k+1} = S^-1 [f_d(xhat_k, u_k); 0] + K (y_k - Cbar xbar_k)
+    correct(y_k)  -> xhat_k, fhat_k, r_k    innov = y_k - Cbar xbar^-_k,  xbar_k = xbar^-_k + K innov,
+                                            r_k = y_k - C xhat_k  (Eq. 40)
+    predict(u_k)                            xbar^-_{k+1} = Pi([f_d(xhat_k, u_k); fhat_k])
 
-f_d is the exact nonlinear sample map of the estimator's own plant model (discrete.py).
+f_d is the exact nonlinear sample map of the estimator's own plant model (discrete.py), the fault
+a random walk, K the robust H2 gain of synthesis.py, Pi the projection onto the physical box
+(stroke + contact margin, pump-limited speed, 0..1.5 x relief pressure, fault within the sensor's
+full scale).  In the paper's notation x_hat = z - G y with G = -K, H = I + G Cbar, z = H xbar^-.
+The first two measurements and the first command initialise the state consistently (velocity
+from the head-chamber flow balance, position from the force balance), so a run that starts in
+fast motion does not start with a 40 mm/s velocity error.
 """
 from __future__ import annotations
 
@@ -20,56 +27,65 @@ from .params import ConfigError
 from .plant import rk4_step
 from .synthesis import Design
 
+#: position margin beyond the half stroke (m) and pressure ceiling factor (x relief) of the projection
+POSITION_MARGIN_M = 0.005
+PRESSURE_CEILING_FACTOR = 1.5
+#: fault estimates are clipped to +- this (sensor units): the pressure transducers' full scale
+FAULT_LIMIT = {"position": 0.05, "head_pressure": 2.5e7, "rod_pressure": 2.5e7}
+
 
 @numba.njit(cache=True)
-def _correct_kernel(z, y, G, Cbar, C, xbar, innov, resid):
-    """xbar = z + G y; innov = y - Cbar xbar; resid = y - C xbar[:4].  False if y is not finite."""
-    nb, p = G.shape
+def _correct_kernel(prior, y, K, Cbar, C, xbar, innov, resid):
+    """innov = y - Cbar prior; xbar = prior + K innov; resid = y - C xbar[:4].  False if y is not finite."""
+    nb, p = K.shape
     for i in range(p):
         if not math.isfinite(y[i]):
             return False
-    for i in range(nb):
-        acc = z[i]
-        for j in range(p):
-            acc += G[i, j] * y[j]
-        xbar[i] = acc
     for i in range(p):
         a = y[i]
-        b = y[i]
         for j in range(nb):
-            a -= Cbar[i, j] * xbar[j]
+            a -= Cbar[i, j] * prior[j]
+        innov[i] = a
+    for i in range(nb):
+        acc = prior[i]
+        for j in range(p):
+            acc += K[i, j] * innov[j]
+        xbar[i] = acc
+    for i in range(p):
+        b = y[i]
         for j in range(4):
             b -= C[i, j] * xbar[j]
-        innov[i] = a
         resid[i] = b
     return True
 
 
 @numba.njit(cache=True)
-def _predict_kernel(xbar, u, Sinv, K, innov, kp, d0, T, nsub, z_out):
-    """z_out = Sinv [f_d(xbar[:4], u); 0] + K innov (f_d: the plant's RK4 sample map)."""
-    nb, p = K.shape
+def _predict_kernel(xbar, u, kp, d0, T, nsub, lo, hi, prior_out):
+    """prior_out = clip([f_d(xbar[:4], u); xbar[4:]], lo, hi); returns the number of clipped entries."""
+    nb = xbar.shape[0]
     x = xbar[:4].copy()
     fd = np.empty(4)
     rk4_step(x, u, 0.0, T, nsub, kp, d0, fd)
+    clipped = 0
     for i in range(nb):
-        acc = 0.0
-        for j in range(4):
-            acc += Sinv[i, j] * fd[j]
-        for j in range(p):
-            acc += K[i, j] * innov[j]
-        z_out[i] = acc
+        v = fd[i] if i < 4 else xbar[i]
+        if not (v >= lo[i]):          # also catches nan
+            v = lo[i]
+            clipped += 1
+        elif v > hi[i]:
+            v = hi[i]
+            clipped += 1
+        prior_out[i] = v
+    return clipped
 
 
 class UIO:
-    """Unknown input observer on the augmented state [x; f]."""
+    """The observer on the augmented state [x; f] (module docstring)."""
 
     def __init__(self, design: Design, K: np.ndarray):
         self.design = design
         aug = design.aug
         self.K = np.ascontiguousarray(K, dtype=float)
-        self.G = np.ascontiguousarray(aug.G)
-        self.Sinv = np.ascontiguousarray(aug.Sinv)
         self.Cbar = np.ascontiguousarray(aug.Cbar)
         self.C = np.ascontiguousarray(design.est.sensors.C)
         self.n_aug = aug.Cbar.shape[1]
@@ -78,30 +94,86 @@ class UIO:
         self._meas_state = [int(np.argmax(row)) for row in self.C]
         m = design.model
         self._kp, self._d0, self._T, self._nsub = m._p, m._d0, m.T, m.nsub
+        pp = m.params
+        vmax = 2.0 * pp.pump_displacement_m3_per_rad * pp.pump_speed_limit_rad_s / pp.area_rod_m2
+        pmax = PRESSURE_CEILING_FACTOR * pp.relief_pressure_pa
+        flim = [FAULT_LIMIT[s] for s in design.est.faulty_sensors]
+        xmax = pp.half_stroke_m + POSITION_MARGIN_M
+        self.lo = np.array([-xmax, -vmax, 0.0, 0.0] + [-f for f in flim])
+        self.hi = np.array([xmax, vmax, pmax, pmax] + flim)
         self.reset()
 
     def reset(self) -> None:
-        self.z = None
+        """Forget the state: the next correct() initialises from its measurement."""
+        self.prior = None
         self.xbar = np.concatenate([self.design.x0, np.zeros(self.q)])
         self.innovation = np.zeros(self.p)
         self.residual = np.zeros(self.p)
+        self.clipped = 0
         self._corrected = False
+        self._init = 0          # 0: no sample yet, 1: first sample taken, 2: initialised
+        self._y0 = self._u0 = None
+
+    def _state_from(self, y, v: float) -> np.ndarray:
+        """A state consistent with the measurement y and velocity v: measured states from y, the
+        position (if not measured) from the quasi-static force balance of the model."""
+        x = self.design.x0.copy()
+        x[1] = v
+        for i, j in enumerate(self._meas_state):
+            x[j] = y[i]
+        if 0 not in self._meas_state:
+            pp = self.design.model.params
+            f = pp.area_head_m2 * x[2] - pp.area_rod_m2 * x[3]
+            f -= pp.payload_force_n + pp.viscous_damping_n_s_per_m * v + pp.coulomb_friction_n * math.tanh(
+                v / pp.friction_velocity_m_s)
+            if pp.spring_stiffness_n_per_m > 0:
+                x[0] = min(max(f / pp.spring_stiffness_n_per_m, self.lo[0]), self.hi[0])
+        return x
+
+    def _initial_state(self, y1) -> np.ndarray:
+        """x_0 from (y_0, u_0, y_1): the velocity that makes the model's head pressure at sample 1
+        match y_1 (secant on the sample map), the rest from _state_from."""
+        m = self.design.model
+        jh = 2 if 2 in self._meas_state else None
+        if jh is None:
+            return self._state_from(self._y0, 0.0)
+        ih = self._meas_state.index(jh)
+
+        def miss(v):
+            return m.step(self._state_from(self._y0, v), self._u0)[2] - y1[ih]
+        v0, v1 = 0.0, 0.01
+        f0, f1 = miss(v0), miss(v1)
+        for _ in range(8):
+            if f1 == f0 or not math.isfinite(f1):
+                break
+            v0, v1, f0 = v1, v1 - f1 * (v1 - v0) / (f1 - f0), f1
+            v1 = min(max(v1, self.lo[1]), self.hi[1])
+            f1 = miss(v1)
+            if abs(f1) < 1.0:
+                break
+        return self._state_from(self._y0, v1 if math.isfinite(f1) else 0.0)
 
     def correct(self, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Take the measurement y_k (order of measured_outputs); return (xhat, fhat, r)."""
         y = np.asarray(y, dtype=float)
-        if y.shape != (self.p,):
+        if y.shape != (self.p,) or not np.all(np.isfinite(y)):
             raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
-        if self.z is None:
-            if not np.all(np.isfinite(y)):
-                raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
-            # start from the first measurement (assumed fault-free), the operating point elsewhere
-            for i, j in enumerate(self._meas_state):
-                self.xbar[j] = y[i]
-            self.z = self.xbar - self.G @ y
+        if self._init == 0:
+            # first sample (assumed fault-free): a provisional state at rest, refined at sample 1
+            self.prior = np.concatenate([self._state_from(y, 0.0), np.zeros(self.q)])
+            self._y0 = y.copy()
+        elif self._init == 1 and self._u0 is not None:
+            x0 = self._initial_state(y)
+            self.prior = np.empty(self.n_aug)
+            _predict_kernel(np.concatenate([x0, np.zeros(self.q)]), self._u0, self._kp, self._d0, self._T,
+                            self._nsub, self.lo, self.hi, self.prior)
         xbar, innov, resid = np.empty(self.n_aug), np.empty(self.p), np.empty(self.p)
-        if not _correct_kernel(self.z, y, self.G, self.Cbar, self.C, xbar, innov, resid):
-            raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
+        _correct_kernel(self.prior, y, self.K, self.Cbar, self.C, xbar, innov, resid)
+        if self._init == 0:     # sample 0: take the measurement as it is (no correction yet)
+            xbar[:] = self.prior
+            innov[:] = 0.0
+            resid[:] = y - self.C @ xbar[:4]
+        self._init = min(self._init + 1, 2)
         self.xbar, self.innovation, self.residual = xbar, innov, resid
         self._corrected = True
         return xbar[:4], xbar[4:], resid
@@ -112,19 +184,28 @@ class UIO:
             raise RuntimeError("predict() called before correct() for this sample")
         if not math.isfinite(u):
             raise ValueError(f"pump command must be finite, got {u!r}")
-        z = np.empty(self.n_aug)
-        _predict_kernel(self.xbar, float(u), self.Sinv, self.K, self.innovation, self._kp, self._d0, self._T,
-                        self._nsub, z)
-        self.z = z
+        if self._init == 1:
+            self._u0 = float(u)
+        prior = np.empty(self.n_aug)
+        self.clipped += _predict_kernel(self.xbar, float(u), self._kp, self._d0, self._T, self._nsub,
+                                        self.lo, self.hi, prior)
+        self.prior = prior
         self._corrected = False
 
 
 @dataclass
 class ResidualGateParams:
-    """alpha = clip((m - low) / (high - low), 0, 1), m = first-order filtered |r| of the channel.
+    """alpha = clip((m - low) / (high - low), 0, 1), m = fast-attack / slow-release filtered |fhat - b|
+    of the channel, b = the healthy baseline (mean fault estimate over the ``baseline_window_s``
+    before arming: the offset that model error makes look like a fault).
 
-    ``low``/``high`` come from fault-free runs (synthesize_gains calibrates them: low =
-    margin x the largest filtered |r| seen fault-free, high = 2 low).
+    The thresholds adapt to the measured noise (constant false-alarm rate): at arming, low and high
+    grow by ``noise_multiplier`` x ``fault_noise_gain`` x the innovation std of the channel measured
+    over the same window.  ``threshold_low``/``threshold_high`` are then the noise-free floors (model
+    uncertainty); both parts come from the Monte Carlo calibration.
+
+    ``low``/``high`` come from a Monte Carlo of fault-free runs over the declared noise and model
+    uncertainty (core/calibration.py, run by synthesize_gains).
     """
 
     threshold_low: list
@@ -132,27 +213,37 @@ class ResidualGateParams:
     filter_time_constant_s: float = 0.005
     release_time_constant_s: float = 0.2
     arm_after_s: float = 0.5           # alpha stays 0 while the observer converges from its initial state
+    baseline_window_s: float = 0.3     # the healthy baseline is the mean fault estimate over this window before arming
+    noise_multiplier: float = 0.0      # thresholds += this x the fault estimate's noise std (measured in the window)
+    fault_noise_gain: float = 0.0      # fault-estimate noise std per unit innovation std (certificate)
 
     def __post_init__(self) -> None:
         lo, hi = list(self.threshold_low), list(self.threshold_high)
         if len(lo) != len(hi) or not lo:
             raise ConfigError("residual_gate: threshold_low and threshold_high need one value per faulty sensor")
         for a, b in zip(lo, hi):
-            if not (math.isfinite(a) and math.isfinite(b) and 0 <= a < b):
+            if not (isinstance(a, (int, float)) and isinstance(b, (int, float)) and math.isfinite(a)
+                    and math.isfinite(b) and 0 <= a < b):
                 raise ConfigError(f"residual_gate: need 0 <= threshold_low < threshold_high, got {a}, {b}")
-        for name in ("filter_time_constant_s", "release_time_constant_s", "arm_after_s"):
+        for name in ("filter_time_constant_s", "release_time_constant_s", "arm_after_s", "baseline_window_s",
+                     "noise_multiplier", "fault_noise_gain"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"residual_gate.{name} must be a finite number >= 0, got {v!r}")
         if self.filter_time_constant_s <= 0 or self.release_time_constant_s <= 0:
             raise ConfigError("residual_gate: filter and release time constants must be > 0")
+        if self.baseline_window_s > self.arm_after_s:
+            raise ConfigError("residual_gate: baseline_window_s must not exceed arm_after_s")
 
     def to_dict(self) -> dict:
         return {"threshold_low": [float(v) for v in self.threshold_low],
                 "threshold_high": [float(v) for v in self.threshold_high],
                 "filter_time_constant_s": float(self.filter_time_constant_s),
                 "release_time_constant_s": float(self.release_time_constant_s),
-                "arm_after_s": float(self.arm_after_s)}
+                "arm_after_s": float(self.arm_after_s),
+                "baseline_window_s": float(self.baseline_window_s),
+                "noise_multiplier": float(self.noise_multiplier),
+                "fault_noise_gain": float(self.fault_noise_gain)}
 
 
 @numba.njit(cache=True)
@@ -167,7 +258,7 @@ def _gate_kernel(r, level, alpha, lo, hi, a_att, a_rel):
 
 
 class ResidualGate:
-    """Fault residual coefficient alpha per faulty channel, from the residual r_k (Eq. 40)."""
+    """Fault residual coefficient alpha per faulty channel (0 = no compensation)."""
 
     def __init__(self, params: ResidualGateParams, sample_period_s: float):
         self.params = params
@@ -179,6 +270,7 @@ class ResidualGate:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the level and disarm: alpha = 0 for the next arm_after_s."""
         self.level = np.zeros_like(self.lo)
         self.alpha = np.zeros_like(self.lo)
         self.k = 0
@@ -194,5 +286,123 @@ class ResidualGate:
         return alpha
 
     @property
+    def armed(self) -> bool:
+        return self.k > self.arm_samples
+
+    @property
     def detected(self) -> np.ndarray:
         return self.level > self.lo
+
+
+@dataclass
+class MonitorParams:
+    """Divergence monitor: the observer has diverged when the innovation of a healthy (not
+    faultable) channel stays beyond ``innovation_bound`` (sensor units, one per measured output;
+    the faultable channels' entries are ignored: a fault is not a divergence) for ``samples``
+    consecutive samples.  The bound is calibrated (synthesize_gains) on fault-free runs."""
+
+    innovation_bound: list
+    samples: int = 20
+
+    def __post_init__(self) -> None:
+        b = list(self.innovation_bound)
+        if not b or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+                            for v in b):
+            raise ConfigError(f"monitor.innovation_bound must be finite numbers > 0, got {b!r}")
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or not 1 <= self.samples <= 100000:
+            raise ConfigError(f"monitor.samples must be an integer in [1, 100000], got {self.samples!r}")
+
+    def to_dict(self) -> dict:
+        return {"innovation_bound": [float(v) for v in self.innovation_bound], "samples": int(self.samples)}
+
+
+@dataclass
+class Estimate:
+    """One corrected sample: state estimate (4,), fault estimate relative to the healthy baseline
+    (q,), residual y - C xhat (p,), alpha (q,), and whether the monitor reset the observer now."""
+
+    xhat: np.ndarray
+    fhat: np.ndarray
+    residual: np.ndarray
+    alpha: np.ndarray
+    reset: bool
+
+
+class FaultEstimator:
+    """Observer + healthy baseline + residual gate + divergence monitor: what the estimator node
+    runs and what core/simulate.run runs, one ``correct``/``predict`` pair per sample."""
+
+    def __init__(self, design: Design, K: np.ndarray, gate: ResidualGateParams, monitor: MonitorParams | None,
+                 sample_period_s: float):
+        self.uio = UIO(design, K)
+        self.gate = ResidualGate(gate, sample_period_s)
+        est = design.est
+        self.monitor = monitor
+        if monitor is not None and len(monitor.innovation_bound) != self.uio.p:
+            raise ConfigError(f"monitor.innovation_bound has {len(monitor.innovation_bound)} values for "
+                              f"{self.uio.p} measured outputs")
+        self.healthy = [i for i, s in enumerate(est.measured_outputs) if s not in est.faulty_sensors]
+        self.bound = np.asarray(monitor.innovation_bound, dtype=float) if monitor else None
+        self.arm_k = self.gate.arm_samples
+        self.base_k0 = self.arm_k - int(round(gate.baseline_window_s / sample_period_s))
+        self.gate_params = gate
+        self.fidx = [est.measured_outputs.index(s) for s in est.faulty_sensors]
+        self.reset()
+
+    def reset(self) -> None:
+        """Start over (a new run): observer, baseline, gate and counters."""
+        self.uio.reset()
+        self.gate.reset()
+        self.k = 0
+        self.baseline = np.zeros(self.uio.q)
+        self._base_sum = np.zeros(self.uio.q)
+        self._base_sq = np.zeros(self.uio.q)
+        self._base_nu = np.zeros(self.uio.q)
+        self._base_n = 0
+        self.noise_std = np.zeros(self.uio.q)
+        self.gate.lo = np.asarray(self.gate_params.threshold_low, dtype=float)
+        self.gate.hi = np.asarray(self.gate_params.threshold_high, dtype=float)
+        self.beyond = 0
+        self.resets = 0
+        self.last_event = ""
+
+    def correct(self, y) -> Estimate:
+        xhat, fhat, r = self.uio.correct(y)
+        k = self.k
+        self.k += 1
+        if self.base_k0 <= k < self.arm_k:
+            nu = self.uio.innovation[self.fidx]
+            self._base_sum += fhat
+            self._base_nu += nu
+            self._base_sq += nu * nu
+            self._base_n += 1
+            if k == self.arm_k - 1:
+                n = self._base_n
+                self.baseline = self._base_sum / n
+                self.noise_std = np.sqrt(np.maximum(self._base_sq / n - (self._base_nu / n) ** 2, 0.0))
+                g = self.gate_params
+                extra = g.noise_multiplier * g.fault_noise_gain * self.noise_std
+                self.gate.lo = np.asarray(g.threshold_low, dtype=float) + extra
+                self.gate.hi = np.asarray(g.threshold_high, dtype=float) + 2.0 * extra
+        reset = False
+        if self.bound is not None and self.healthy:
+            nu = self.uio.innovation
+            if any(not abs(nu[i]) <= self.bound[i] for i in self.healthy):   # also catches nan
+                self.beyond += 1
+            else:
+                self.beyond = 0
+            if self.beyond >= self.monitor.samples:
+                reset = True
+                self.resets += 1
+                self.last_event = (f"observer diverged at sample {k}: innovation {nu.tolist()} beyond "
+                                   f"{self.bound.tolist()} for {self.beyond} samples; reset from the measurement")
+                self.beyond = 0
+                self.uio.reset()
+                self.gate.reset()
+                xhat, fhat, r = self.uio.correct(y)
+        fr = fhat - self.baseline
+        alpha = self.gate.step(fr)
+        return Estimate(xhat, fr, r, alpha, reset)
+
+    def predict(self, u: float) -> None:
+        self.uio.predict(u)

@@ -88,17 +88,25 @@ def window_max_abs(t, e, windows=PAPER_WINDOWS_S) -> list[float]:
 
 
 def eta_pos_percent(e_f_max, e_c_max) -> list[float]:
-    """Paper Eq. (41): eta = |(e_f - e_c) / e_f| * 100 per window.
+    """Paper Eq. (41), SIGNED: eta = (e_f - e_c) / e_f * 100 per window.
 
-    ``e_f_max``: max error without FTC, ``e_c_max``: with FTC (same unit, equal lengths).
-    Returns a list of floats (%); NaN where e_f == 0 or either value is NaN.
+    ``e_f_max``: max error without FTC, ``e_c_max``: with FTC (same unit, equal lengths, >= 0).
+    Returns a list of floats (%): negative where FTC made the error worse (the paper's |...| would
+    hide that); NaN where e_f == 0 or either value is NaN.
     """
     f, c = _vec("e_f_max", e_f_max), _vec("e_c_max", e_c_max)
     _same_len(e_f_max=f, e_c_max=c)
     out = []
     for a, b in zip(f.tolist(), c.tolist()):
-        out.append(math.nan if a == 0.0 or math.isnan(a) or math.isnan(b) else abs((a - b) / a) * 100.0)
+        out.append(math.nan if a == 0.0 or math.isnan(a) or math.isnan(b) else (a - b) / a * 100.0)
     return out
+
+
+def worse_windows(e_f_max, e_c_max, tolerance: float = 0.0) -> list[int]:
+    """Indices of the windows where FTC's max error exceeds no-FTC's by more than ``tolerance``."""
+    f, c = _vec("e_f_max", e_f_max), _vec("e_c_max", e_c_max)
+    _same_len(e_f_max=f, e_c_max=c)
+    return [i for i, (a, b) in enumerate(zip(f.tolist(), c.tolist())) if b > a + tolerance]
 
 
 def mean_abs(e) -> float:
@@ -172,8 +180,8 @@ def detection_delay_s(t, fault_active, detected) -> float:
     """Time (s) from the first sample with the fault active to the first detection at or after it.
 
     ``t`` (s), ``fault_active`` and ``detected`` (bool): 1-D arrays of equal length.
-    Detections before the onset (false alarms) are ignored.  NaN if the fault is never active
-    or never detected after its onset.
+    Detections before the onset are not counted here: they are false alarms (false_alarm_rate).
+    NaN if the fault is never active or never detected after its onset (a missed detection).
     """
     tv = _vec("t", t)
     a = np.asarray(fault_active, dtype=bool)
@@ -189,6 +197,26 @@ def detection_delay_s(t, fault_active, detected) -> float:
     if det.size == 0:
         return math.nan
     return float(tv[i0 + int(det[0])] - tv[i0])
+
+
+def false_alarm_rate(fault_free, detected) -> float:
+    """Fraction of the ``fault_free`` samples (bool mask: no fault active, estimator armed, not in
+    the recovery after a fault) with ``detected`` (alpha > 0).  NaN when there is no such sample."""
+    ff = np.asarray(fault_free, dtype=bool)
+    d = np.asarray(detected, dtype=bool)
+    if ff.shape != d.shape or ff.ndim != 1:
+        raise ConfigError("fault_free and detected must be 1-D of equal length")
+    n = int(np.sum(ff))
+    return math.nan if n == 0 else float(np.sum(ff & d)) / n
+
+
+def missed_detection(fault_active, detected) -> bool | None:
+    """True when a fault was active but never detected while active; None when no fault was active."""
+    a = np.asarray(fault_active, dtype=bool)
+    d = np.asarray(detected, dtype=bool)
+    if not a.any():
+        return None
+    return not bool(np.any(a & d))
 
 
 def run_metrics(t, x, x_ref, windows=PAPER_WINDOWS_S) -> dict:
@@ -264,7 +292,8 @@ def build_results(scenario_name: str, sample_period_s: float, windows, no_ftc: M
 
         {"scenario", "sample_period_s", "windows_s": [[lo, hi], ...],
          "no_ftc": {"e_max_mm", "mean_abs_error_mm", "rmse_mm", ...},
-         "ftc": {..., "fault_estimate_max_error_pa"}, "eta_pos_percent": [...],
+         "ftc": {..., "fault_estimate_max_error_pa"}, "eta_pos_percent": [... signed],
+         "ftc_worse_windows": [indices where FTC's max error > no-FTC's],
          "paper": {"windows_s", "table1": {...}, "table2_eta_percent", "noise_mean_abs_mm"}, ...extra}
     """
     if not isinstance(scenario_name, str) or not scenario_name:
@@ -284,6 +313,9 @@ def build_results(scenario_name: str, sample_period_s: float, windows, no_ftc: M
         "no_ftc": dict(no_ftc),
         "ftc": ftc_d,
         "eta_pos_percent": eta_pos_percent(
+            [math.nan if v is None else v for v in no_ftc["e_max_mm"]],
+            [math.nan if v is None else v for v in ftc["e_max_mm"]]),
+        "ftc_worse_windows": worse_windows(
             [math.nan if v is None else v for v in no_ftc["e_max_mm"]],
             [math.nan if v is None else v for v in ftc["e_max_mm"]]),
         "paper": paper_reference(),
@@ -330,9 +362,11 @@ def format_table(results: Mapping[str, Any]) -> str:
             f"{'paper no FTC':>12} {'paper FTC':>9} {'paper eta':>9}")
     lines = [f"scenario: {results.get('scenario', '?')}  (T = {results.get('sample_period_s', float('nan'))} s)",
              head, "-" * len(head)]
+    worse = set(results.get("ftc_worse_windows") or [])
     for i, (lo, hi) in enumerate(ws):
         lines.append(f"{f'{lo:g}-{hi:g}':>13} | {_fmt(ours_n[i], '11.4f')} {_fmt(ours_f[i], '9.5f')} "
-                     f"{_fmt(eta[i], '7.2f')} | {_fmt(pn[i], '12.4f')} {_fmt(pf[i], '9.5f')} {_fmt(pe[i], '9.2f')}")
+                     f"{_fmt(eta[i], '7.2f')} | {_fmt(pn[i], '12.4f')} {_fmt(pf[i], '9.5f')} {_fmt(pe[i], '9.2f')}"
+                     + ("   <- FTC WORSE" if i in worse else ""))
     lines.append("-" * len(head))
     pnm = paper.get("noise_mean_abs_mm", PAPER_NOISE_MEAN_ABS_MM)
     lines.append(f"mean |e| [mm]: no FTC {_fmt(results['no_ftc']['mean_abs_error_mm'], '.5f')}, "
@@ -341,5 +375,12 @@ def format_table(results: Mapping[str, Any]) -> str:
     lines.append(f"rmse [mm]:     no FTC {_fmt(results['no_ftc']['rmse_mm'], '.5f')}, "
                  f"FTC {_fmt(results['ftc']['rmse_mm'], '.5f')}")
     fe = results["ftc"].get("fault_estimate_max_error_pa")
-    lines.append(f"fault estimate max error [Pa]: {_fmt(fe, '.1f')}")
+    fr = results["ftc"].get("fault_estimate_rms_error_pa")
+    lines.append(f"fault estimate error [Pa]: max {_fmt(fe, '.1f')}, rms {_fmt(fr, '.1f')}")
+    f = results["ftc"]
+    missed = f.get("missed_detection")
+    lines.append(f"detection (FTC run): delay {_fmt(f.get('detection_delay_s'), '.3f')} s from onset, "
+                 f"missed {'n/a (no fault)' if missed is None else missed}, false-alarm rate "
+                 f"{_fmt(None if f.get('false_alarm_rate') is None else 100 * f['false_alarm_rate'], '.3f')} % "
+                 f"of fault-free samples, observer resets {f.get('observer_resets', 'n/a')}")
     return "\n".join(lines)

@@ -19,7 +19,7 @@ import yaml
 
 from . import metrics
 from .controller import Controller, ControllerParams, ReferenceParams, load_controller_config
-from .estimator import UIO, ResidualGate, ResidualGateParams
+from .estimator import FaultEstimator, MonitorParams, ResidualGateParams
 from .faults import SENSOR_NAMES, FaultSet
 from .params import ConfigError, PlantConfig, PlantParams, load_plant_config, read_ros_params
 from .plant import Plant, equilibrium
@@ -105,6 +105,12 @@ class Setup:
     gate_params: ResidualGateParams
     ctrl_params: ControllerParams
     scenario: Scenario
+    monitor_params: MonitorParams | None = None
+
+    def fault_estimator(self) -> FaultEstimator:
+        """A fresh estimator (observer, baseline, gate, monitor) for this setup."""
+        return FaultEstimator(self.design, self.gains["K"], self.gate_params, self.monitor_params,
+                              self.plant_cfg.sample_period_s)
 
 
 def gains_file_for(scenario: Scenario, config_dir: str | Path | None = None) -> Path:
@@ -132,13 +138,14 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: 
         gains = check_gains(gains, design, gains_source)
         where = gains_source
     gate = gate_params_from(gains, where)
+    monitor = monitor_params_from(gains, where)
     ctrl, _ = load_controller_config(cdir / "controller.yaml")
     ctrl = ControllerParams(**{**ctrl.__dict__, "mode": scenario.controller_mode})
     try:
         true_plant = plant_cfg.plant.replace(**scenario_overrides(plant_cfg.plant, scenario.plant_overrides))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
-    return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario)
+    return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario, monitor)
 
 
 def with_model(setup: Setup, model: PlantParams, rebuild_estimator: bool = True) -> Setup:
@@ -176,6 +183,16 @@ def gate_params_from(gains: dict, where: str) -> ResidualGateParams:
         raise ConfigError(f"{where}: residual_gate: {exc}") from None
 
 
+def monitor_params_from(gains: dict, where: str) -> MonitorParams:
+    g = gains.get("monitor")
+    if not isinstance(g, dict):
+        raise ConfigError(f"{where}: no monitor block (regenerate the gains with synthesize_gains)")
+    try:
+        return MonitorParams(**g)
+    except TypeError as exc:
+        raise ConfigError(f"{where}: monitor: {exc}") from None
+
+
 @dataclass
 class RunLog:
     t: np.ndarray
@@ -192,6 +209,9 @@ class RunLog:
     faulty_sensors: tuple
     measured: tuple
     ftc: bool
+    resets: int = 0        # observer resets by the divergence monitor
+    clipped: int = 0       # estimate entries projected onto the physical box
+    innovation: np.ndarray | None = None  # (N, p) prior innovation y - Cbar xbar^- (the monitor watches it)
 
     def to_npz(self, path: Path) -> None:
         np.savez_compressed(path, **{k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)})
@@ -214,39 +234,38 @@ def run(setup: Setup, ftc: bool, gate_calibration: bool = False) -> RunLog:
     plant = Plant(setup.true_plant, T, x0=initial_state(setup))
     sensors = SensorSuite.from_dict(sc.sensor_noise)
     faults = FaultSet.from_specs([] if gate_calibration else sc.faults)
-    uio = UIO(setup.design, setup.gains["K"])
-    gate = ResidualGate(setup.gate_params, T)
+    fe = setup.fault_estimator()
     ctrl = Controller(setup.plant_cfg.plant, ControllerParams(**{**setup.ctrl_params.__dict__, "ftc_enabled": ftc}),
                       sc.reference, T, est.faulty_sensors)
     q, p = len(fidx), len(meas_idx)
     L = {k: np.zeros((n, m)) for k, m in (("x", 4), ("y", 3), ("h", 3), ("xh", 4), ("fh", q), ("ft", q),
-                                          ("r", p), ("al", q))}
+                                          ("r", p), ("al", q), ("nu", p))}
     t_arr, xr, u_arr = np.zeros(n), np.zeros(n), np.zeros(n)
-    ridx = np.array([est.measured_outputs.index(s) for s in est.faulty_sensors])
-    Lx, Ly, Lh, Lxh, Lfh, Lr, Lal = L["x"], L["y"], L["h"], L["xh"], L["fh"], L["r"], L["al"]
+    Lx, Ly, Lh, Lxh, Lfh, Lr, Lal, Lnu = L["x"], L["y"], L["h"], L["xh"], L["fh"], L["r"], L["al"], L["nu"]
     for k in range(n):
         t = k * T
         x = plant.x
         healthy = sensors.measure(x[0], x[2], x[3])
         y = faults.apply_array(t, healthy)
-        xhat, fhat, r = uio.correct([y[i] for i in meas_idx])
-        alpha = gate.step(r[ridx])
-        u = ctrl.step(t, y, fhat, alpha)
-        uio.predict(u)
+        e = fe.correct([y[i] for i in meas_idx])
+        u = ctrl.step(t, y, e.fhat, e.alpha)
+        fe.predict(u)
         t_arr[k], xr[k], u_arr[k] = t, ctrl.last["x_ref_m"], u
         Lx[k] = x
         Ly[k] = y
         Lh[k] = healthy
-        Lxh[k] = xhat
-        Lfh[k] = fhat
-        Lr[k] = r
-        Lal[k] = alpha
+        Lxh[k] = e.xhat
+        Lfh[k] = e.fhat
+        Lr[k] = e.residual
+        Lal[k] = e.alpha
+        Lnu[k] = fe.uio.innovation
         if k < n - 1:
             plant.step(u)
     L["ft"][:] = Ly[:, fidx] - Lh[:, fidx]   # injected fault = faulted - healthy
     return RunLog(t=t_arr, x=L["x"], x_ref=xr, y=L["y"], healthy=L["h"], xhat=L["xh"], fhat=L["fh"],
-                  f_true=L["ft"], residual=L["r"], alpha=L["al"], u=u_arr,
-                  faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc)
+                  f_true=L["ft"], residual=L["r"], innovation=L["nu"], alpha=L["al"], u=u_arr,
+                  faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc,
+                  resets=fe.resets, clipped=fe.uio.clipped)
 
 
 PIECEWISE_LINEAR_KINDS = ("paper_eq39", "bias", "ramp", "piecewise")
@@ -268,20 +287,63 @@ def fault_change_times(fault_specs) -> list | None:
     return sorted(out)
 
 
+#: after a fault's effect ends, alpha may take this long to release before a detection counts as a false alarm
+RECOVERY_S = 1.0
+
+
+def fault_masks(log: RunLog, settle_s: float, fault_specs=()) -> tuple[np.ndarray, np.ndarray]:
+    """(active, fault_free) sample masks of a run.
+
+    active: a fault on an estimated (faulty) channel has an effect (injected fault != 0), or a
+    signal-following fault (stuck, gain, noise, dropout, delay) is inside its window.
+    fault_free: the estimator is armed (t >= settle_s), no fault is active, and the last active
+    sample is more than RECOVERY_S ago: where alpha > 0 is a false alarm.
+    """
+    t = log.t
+    scale = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
+    active = np.any(np.abs(log.f_true) > 1e-9 * max(scale, 1e-30), axis=1) if log.f_true.size \
+        else np.zeros(t.shape, dtype=bool)
+    for f in fault_specs:
+        if f.get("sensor") in log.faulty_sensors and f.get("kind") not in PIECEWISE_LINEAR_KINDS:
+            on = float(f.get("onset_s", 0.0))
+            dur = f.get("duration_s")
+            end = on + float(dur) if dur is not None else math.inf
+            active |= (t >= on) & (t < end)
+    recovering = np.zeros(t.shape, dtype=bool)
+    idx = np.nonzero(active)[0]
+    if idx.size:
+        T = float(t[1] - t[0]) if t.size > 1 else 1.0
+        n_rec = int(round(RECOVERY_S / T))
+        last = np.full(t.shape, -10 ** 9)
+        last[idx] = idx
+        last = np.maximum.accumulate(last)
+        recovering = (np.arange(t.size) - last <= n_rec) & (last >= 0) & ~active
+    fault_free = (t >= settle_s) & ~active & ~recovering
+    return active, fault_free
+
+
 def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> dict:
     """Metrics of one run; the fault-estimate error is taken after the observer's start-up
-    transient (``settle_s``, the residual gate's arm_after_s)."""
+    transient (``settle_s``, the residual gate's arm_after_s).  Detection is alpha > 0: the delay
+    is counted from the first active sample; detections in fault-free samples are false alarms."""
     out = metrics.run_metrics(log.t, log.x[:, 0], log.x_ref, windows)
     s = log.t >= settle_s
     bp = fault_change_times(list(fault_specs))
     ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j], breakpoints=bp)
             for j in range(log.f_true.shape[1])]
     out["fault_estimate_max_error_pa"] = float(max(ferr)) if ferr else float("nan")
+    err = log.fhat[s] - log.f_true[s]
+    out["fault_estimate_rms_error_pa"] = float(np.sqrt(np.mean(err * err))) if err.size else float("nan")
     out["fault_peak_pa"] = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
-    active = np.any(np.abs(log.f_true) > 0, axis=1)
+    active, fault_free = fault_masks(log, settle_s, fault_specs)
     detected = np.any(log.alpha > 0, axis=1)
     out["detection_delay_s"] = metrics.detection_delay_s(log.t, active, detected)
+    out["missed_detection"] = metrics.missed_detection(active, detected)
+    out["false_alarm_rate"] = metrics.false_alarm_rate(fault_free, detected)
     out["max_alpha"] = float(np.max(log.alpha)) if log.alpha.size else 0.0
+    out["observer_resets"] = int(log.resets)
+    finite = bool(np.all(np.isfinite(log.x)) and np.all(np.isfinite(log.xhat)) and np.all(np.isfinite(log.fhat)))
+    out["finite"] = finite
     return out
 
 

@@ -49,10 +49,24 @@ def test_window_max_abs_paper_windows():
     assert out[0] == pytest.approx(1.0, abs=1e-6)  # |sin| peaks at pi/2 in the first window
 
 
-def test_eta_pos_percent():
-    assert eta_pos_percent([2.0, 1.0, 4.0], [0.5, 1.0, 6.0]) == pytest.approx([75.0, 0.0, 50.0])
+def test_eta_pos_percent_is_signed():
+    # FTC worse (4 -> 6 mm) must read -50 %, not the paper's |...| = +50 %
+    assert eta_pos_percent([2.0, 1.0, 4.0], [0.5, 1.0, 6.0]) == pytest.approx([75.0, 0.0, -50.0])
     out = eta_pos_percent([0.0, math.nan, 1.0], [1.0, 1.0, math.nan])
     assert all(math.isnan(v) for v in out)
+    assert M.worse_windows([2.0, 1.0, 4.0], [0.5, 1.0, 6.0]) == [2]
+    assert M.worse_windows([2.0, 1.0, 4.0], [0.5, 1.01, 4.01], tolerance=0.02) == []
+
+
+def test_false_alarms_and_missed_detection():
+    ff = np.array([True, True, True, True, False, False])
+    det = np.array([False, True, False, False, True, True])
+    assert M.false_alarm_rate(ff, det) == pytest.approx(0.25)
+    assert math.isnan(M.false_alarm_rate(np.zeros(3, bool), np.ones(3, bool)))
+    active = np.array([False, False, False, False, True, True])
+    assert M.missed_detection(active, det) is False
+    assert M.missed_detection(active, np.zeros(6, bool)) is True
+    assert M.missed_detection(np.zeros(6, bool), det) is None
 
 
 def test_mean_abs_and_rmse():
