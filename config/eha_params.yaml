@@ -32,3 +32,6 @@
       disturbance_bias_n: 0.0                      # zeta(t) = bias + amplitude * sin(2 pi f t)
       disturbance_amplitude_n: 0.2
       disturbance_frequency_hz: 0.7
+      end_stop_stiffness_n_per_m: 1.0e+8           # contact beyond +-half stroke (steel stop + seals)
+      end_stop_damping_n_s_per_m: 5.0e+4           # contact damping (zeta ~ 0.4 with the 40 kg mass)
+      cavitation_pressure_pa: 2.0e+3               # chamber pressure floor (vapour / gas release), absolute

@@ -54,6 +54,9 @@ class PlantParams:
     disturbance_bias_n: float = _f(-1e6, 1e6, "unknown disturbance zeta: constant part", 0.0)
     disturbance_amplitude_n: float = _f(0.0, 1e6, "unknown disturbance zeta: sine amplitude", 0.2)
     disturbance_frequency_hz: float = _f(0.0, 1e4, "unknown disturbance zeta: sine frequency", 0.7)
+    end_stop_stiffness_n_per_m: float = _f(0.0, 1e12, "end-stop contact stiffness beyond +-half_stroke", 1e8)
+    end_stop_damping_n_s_per_m: float = _f(0.0, 1e9, "end-stop contact damping (only while in contact)", 5e4)
+    cavitation_pressure_pa: float = _f(0.0, 1e6, "chamber pressure floor (oil vapour / gas release)", 2e3)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -70,6 +73,9 @@ class PlantParams:
                 raise ConfigError(f"plant.{f.name} = {v!r} is outside its range [{lo}, {hi}]")
         if self.rod_diameter_m >= self.piston_diameter_m:
             raise ConfigError("plant.rod_diameter_m must be smaller than plant.piston_diameter_m")
+        if self.cavitation_pressure_pa >= self.accumulator_pressure_pa:
+            raise ConfigError(f"plant.cavitation_pressure_pa = {self.cavitation_pressure_pa!r} must be below "
+                              f"plant.accumulator_pressure_pa = {self.accumulator_pressure_pa!r}")
 
     # --- derived quantities --------------------------------------------------------------
     @property
@@ -114,7 +120,8 @@ KERNEL_FIELDS = (
     "pump_displacement_m3_per_rad", "pump_speed_limit_rad_s", "accumulator_pressure_pa",
     "check_valve_conductance_m3_per_s_pa", "check_valve_crack_span_pa", "pilot_open_pressure_pa",
     "pilot_open_span_pa", "relief_pressure_pa", "relief_conductance_m3_per_s_pa",
-    "leakage_coefficient_m3_per_s_pa", "dead_volume_m3",
+    "leakage_coefficient_m3_per_s_pa", "dead_volume_m3", "half_stroke_m", "end_stop_stiffness_n_per_m",
+    "end_stop_damping_n_s_per_m", "cavitation_pressure_pa",
 )
 
 

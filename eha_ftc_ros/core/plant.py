@@ -12,6 +12,13 @@ a typo, see docs/method.md):
 Q_1v, Q_2v: pilot-operated check valves from the accumulator, Q_3v, Q_4v: relief valves,
 Q_i: internal leakage head -> rod.  The input is held over a sample (zero-order hold) and the
 ODE is integrated with fixed RK4 substeps; the kernels are compiled with numba.
+
+Physical limits (docs/model.md): mechanical end stops at +-half_stroke (a spring-damper contact
+force that only pushes), the cavitation floor (a chamber cannot be drained below
+cavitation_pressure_pa: its pressure rate is cut there and the state is held at the floor), the
+relief valves.  A substep whose local stiffness estimate (``stiffness``) is beyond RK4's
+stability region is split into shorter steps, so that no bounded input can make the integrator
+produce NaN or inf; in the paper's operating range no substep is split.
 """
 from __future__ import annotations
 
@@ -27,7 +34,17 @@ N_STATE = 4
 
 # indices into the kernel parameter vector (params.KERNEL_FIELDS)
 _AH, _AR, _VH, _VR, _M, _B, _FC, _VS, _K, _F0, _BETA, _MU, _WMAX, _PACC, _KCV, _DPC, \
-    _PPIL, _DPPIL, _PREL, _KREL, _CL, _VDEAD = range(22)
+    _PPIL, _DPPIL, _PREL, _KREL, _CL, _VDEAD, _XS, _KC, _CC, _PCAV = range(26)
+
+#: a substep is split when h * stiffness exceeds this (RK4's real-axis stability limit is 2.785)
+SPLIT_ABOVE = 2.5
+#: ... into pieces with h * stiffness <= this
+SPLIT_TARGET = 1.0
+#: at most this many pieces per substep (the stiffness bound is conservative; ~1e6/s needs ~100)
+MAX_SPLIT = 4096
+#: numerical guard only: pressures are clipped to this multiple of the relief pressure (the relief
+#: valves hold them ~4 bar above cracking at full pump flow; the guard is never reached in tests)
+PRESSURE_GUARD_FACTOR = 10.0
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -68,9 +85,73 @@ def derivatives(x, omega, zeta, p, out):
     q13, q24 = valve_flows(ph, pr, p)
     ffr = p[_FC] * math.tanh(v / p[_VS])
     out[0] = v
-    out[1] = (p[_AH] * ph - p[_AR] * pr - p[_B] * v - ffr - p[_K] * xp - p[_F0] - zeta) / p[_M]
-    out[2] = p[_BETA] / vh * (q + q13 - p[_AH] * v)
-    out[3] = p[_BETA] / vr * (-q + q24 + p[_AR] * v)
+    out[1] = (p[_AH] * ph - p[_AR] * pr - p[_B] * v - ffr - p[_K] * xp - p[_F0] - zeta
+              + contact_force(xp, v, p)) / p[_M]
+    dph = p[_BETA] / vh * (q + q13 - p[_AH] * v)
+    dpr = p[_BETA] / vr * (-q + q24 + p[_AR] * v)
+    # cavitation floor: a chamber at the floor cannot be drained further (vapour fills the volume)
+    if ph <= p[_PCAV] and dph < 0.0:
+        dph = 0.0
+    if pr <= p[_PCAV] and dpr < 0.0:
+        dpr = 0.0
+    out[2] = dph
+    out[3] = dpr
+
+
+@numba.njit(cache=True)
+def contact_force(xp, v, p):
+    """End-stop force (N) on the piston: k pen + c v beyond +-half_stroke, pushing only (no sticking)."""
+    xs = p[_XS]
+    if xp > xs:
+        f = -(p[_KC] * (xp - xs) + p[_CC] * v)
+        return f if f < 0.0 else 0.0
+    if xp < -xs:
+        f = p[_KC] * (-xs - xp) - p[_CC] * v
+        return f if f > 0.0 else 0.0
+    return 0.0
+
+
+@numba.njit(cache=True)
+def _valve_slopes(pa, pb, p):
+    """|dQ/dP_own|, |dQ/dP_other| (m^3/(s Pa)) of one chamber's valve + leakage flow, chamber at pa."""
+    pacc = p[_PACC]
+    a_own = (pacc - pa) / p[_DPC]
+    a_pil = (pb - p[_PPIL]) / p[_DPPIL]
+    a = max(a_own, a_pil)
+    g_own = p[_KCV] * _clip01(a) + p[_CL]
+    g_oth = p[_CL]
+    if pa > p[_PREL]:
+        g_own += p[_KREL]
+    if 0.0 < a < 1.0:
+        if a_own >= a_pil:
+            g_own += p[_KCV] * abs(pacc - pa) / p[_DPC]
+        else:
+            g_oth += p[_KCV] * abs(pacc - pa) / p[_DPPIL]
+    return g_own, g_oth
+
+
+@numba.njit(cache=True)
+def stiffness(x, p):
+    """Bound (1/s) on the magnitudes of the local Jacobian's eigenvalues at state ``x`` (4,).
+
+    Max of: Gershgorin bound of the pressure block (valves, leakage, relief), the undamped
+    mechanical frequency (hydraulic springs beta A^2 / V, load spring, end-stop contact) and the
+    mechanical damping rate.  Used to split a substep whose h * stiffness leaves RK4's stable region.
+    """
+    xp = x[0]
+    ph = x[2]
+    pr = x[3]
+    vh = max(p[_VH] + p[_AH] * xp, 0.2 * p[_VDEAD])
+    vr = max(p[_VR] - p[_AR] * xp, 0.2 * p[_VDEAD])
+    gh, ghr = _valve_slopes(ph, pr, p)
+    gr, grh = _valve_slopes(pr, ph, p)
+    lam = max(p[_BETA] / vh * (gh + ghr), p[_BETA] / vr * (gr + grh))
+    k = p[_BETA] * (p[_AH] * p[_AH] / vh + p[_AR] * p[_AR] / vr) + p[_K]
+    c = p[_B] + p[_FC] / p[_VS]
+    if xp > p[_XS] or xp < -p[_XS]:
+        k += p[_KC]
+        c += p[_CC]
+    return max(lam, math.sqrt(k / p[_M]), c / p[_M])
 
 
 @numba.njit(cache=True)
@@ -80,8 +161,36 @@ def disturbance(t, d):
 
 
 @numba.njit(cache=True)
+def _rk4(out, omega, t, h, p, d, k1, k2, k3, k4, xt):
+    """One classical RK4 step of length h from (t, out), in place; pressures kept >= the floor."""
+    z0 = disturbance(t, d)
+    zm = disturbance(t + 0.5 * h, d)
+    z1 = disturbance(t + h, d)
+    derivatives(out, omega, z0, p, k1)
+    for i in range(4):
+        xt[i] = out[i] + 0.5 * h * k1[i]
+    derivatives(xt, omega, zm, p, k2)
+    for i in range(4):
+        xt[i] = out[i] + 0.5 * h * k2[i]
+    derivatives(xt, omega, zm, p, k3)
+    for i in range(4):
+        xt[i] = out[i] + h * k3[i]
+    derivatives(xt, omega, z1, p, k4)
+    for i in range(4):
+        out[i] = out[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    top = PRESSURE_GUARD_FACTOR * p[_PREL]
+    for i in (2, 3):
+        if out[i] < p[_PCAV]:
+            out[i] = p[_PCAV]
+        elif out[i] > top:
+            out[i] = top
+
+
+@numba.njit(cache=True)
 def rk4_step(x, omega, t0, T, nsub, p, d, out):
-    """Advance ``x`` over one sample [t0, t0 + T] with ``nsub`` RK4 substeps, omega held."""
+    """Advance ``x`` (4,) over one sample [t0, t0 + T] (s) with ``nsub`` RK4 substeps, omega
+    (rad/s) held; result into ``out`` (4,).  A substep with h * stiffness > SPLIT_ABOVE is split
+    into up to MAX_SPLIT equal pieces (h * stiffness <= SPLIT_TARGET each)."""
     h = T / nsub
     k1 = np.empty(4)
     k2 = np.empty(4)
@@ -92,21 +201,14 @@ def rk4_step(x, omega, t0, T, nsub, p, d, out):
         out[i] = x[i]
     t = t0
     for _ in range(nsub):
-        z0 = disturbance(t, d)
-        zm = disturbance(t + 0.5 * h, d)
-        z1 = disturbance(t + h, d)
-        derivatives(out, omega, z0, p, k1)
-        for i in range(4):
-            xt[i] = out[i] + 0.5 * h * k1[i]
-        derivatives(xt, omega, zm, p, k2)
-        for i in range(4):
-            xt[i] = out[i] + 0.5 * h * k2[i]
-        derivatives(xt, omega, zm, p, k3)
-        for i in range(4):
-            xt[i] = out[i] + h * k3[i]
-        derivatives(xt, omega, z1, p, k4)
-        for i in range(4):
-            out[i] = out[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        hs = h * stiffness(out, p)
+        if hs <= SPLIT_ABOVE:
+            _rk4(out, omega, t, h, p, d, k1, k2, k3, k4, xt)
+        else:
+            m = min(int(math.ceil(hs / SPLIT_TARGET)), MAX_SPLIT)
+            hm = h / m
+            for j in range(m):
+                _rk4(out, omega, t + j * hm, hm, p, d, k1, k2, k3, k4, xt)
         t += h
 
 
@@ -136,6 +238,12 @@ class Plant:
         self.k += 1
         self.t = self.k * self.sample_period_s
         return self.x
+
+    @property
+    def contact(self) -> int:
+        """End-stop contact: +1 beyond +half_stroke, -1 beyond -half_stroke, 0 inside the stroke."""
+        xs = self.params.half_stroke_m
+        return 1 if self.x[0] > xs else (-1 if self.x[0] < -xs else 0)
 
     def disturbance_n(self, t: float) -> float:
         return float(disturbance(t, self._d))

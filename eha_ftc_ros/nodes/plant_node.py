@@ -187,12 +187,15 @@ class PlantNode(Node):
             lvl, msg = DiagnosticStatus.ERROR, "watchdog: no fresh pump command, pump stopped"
         elif not self.closed:
             lvl, msg = DiagnosticStatus.OK, "waiting for the first pump command (holding sample 0)"
+        elif self.plant.contact:
+            lvl, msg = DiagnosticStatus.WARN, f"running, piston at the {'+' if self.plant.contact > 0 else '-'} end stop"
         else:
             lvl, msg = DiagnosticStatus.OK, "running"
         lvl, msg, vals = self.guard.status(lvl, msg, {
             "mode": self.p["mode"], "sample": self.k, "t_s": self.k * self.st.T,
             "pump_command_rad_s": 0.0 if self.watchdog_tripped else self.u,
-            "watchdog": "tripped" if self.watchdog_tripped else "ok", "samples_since_command": self.since_cmd})
+            "watchdog": "tripped" if self.watchdog_tripped else "ok", "samples_since_command": self.since_cmd,
+            "end_stop": self.plant.contact})
         d.status = [c.status("eha/plant", lvl, msg, vals)]
         self.pub_diag.publish(d)
 
