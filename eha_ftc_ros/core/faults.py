@@ -26,6 +26,11 @@ piecewise   ``points``: [[t_rel_s, value], ...], t_rel_s >= 0 strictly increasin
             linear in between, held at the end values outside the range
 ==========  ==============================================================================
 
+Every field has a physical range (FIELD_RANGES, docs/model.md), enforced by validate_fault_spec:
+a fault's size is bounded by FULL_SCALE_MULTIPLE times the sensor's full scale (SENSOR_RANGES),
+and every reading a FaultSet outputs for a faulted sensor is clipped to the sensor's measurement
+range, as a real transducer saturates.
+
 Faults on the same sensor compose in listed order (the output of one is the input of the
 next); ``stuck`` and ``delay`` act on the *healthy* history and so discard the effect of
 faults listed before them.  Stateful kinds keep history: FaultSet.apply / apply_array must be
@@ -47,6 +52,51 @@ from .params import ConfigError
 
 SENSOR_NAMES = ("position", "head_pressure", "rod_pressure")
 SENSOR_UNITS = {"position": "m", "head_pressure": "Pa", "rod_pressure": "Pa"}
+
+#: measurement range (lo, hi) of each sensor in its unit, the one source of truth (docs/model.md):
+#: position = +-(half stroke 30 mm + 5 mm), pressures 0..250 bar (absolute; relief valves at 100 bar)
+SENSOR_RANGES = {"position": (-0.035, 0.035), "head_pressure": (0.0, 2.5e7), "rod_pressure": (0.0, 2.5e7)}
+#: a fault's size (bias, noise, ramp travel, piecewise values, ...) may reach this many full scales
+FULL_SCALE_MULTIPLE = 2.0
+#: gain faults: gain in [0, GAIN_MAX]
+GAIN_MAX = 10.0
+#: delay faults: samples in [1, MAX_DELAY_SAMPLES] (1 s at the default 1 ms sample period)
+MAX_DELAY_SAMPLES = 1000
+#: smallest sample period assumed when none is given (s): dropout means must be >= one sample
+MIN_SAMPLE_PERIOD_S = 1e-3
+#: ramps without a finite duration or max_abs must stay within range over this long (s; = the
+#: longest scenario)
+LONGEST_FAULT_S = 3600.0
+#: piecewise faults: at most this many points
+MAX_POINTS = 10000
+#: noise / dropout seeds: integers in [0, MAX_SEED]
+MAX_SEED = 2 ** 63 - 1
+#: DropoutFault.apply toggles at most this many spans per sample, then restarts its span clock at
+#: the sample (a guard: validated means >= one sample never need more than a few)
+MAX_TOGGLES_PER_SAMPLE = 1000
+
+
+def full_scale(sensor: str) -> float:
+    """Full scale (span hi - lo of SENSOR_RANGES) of ``sensor`` in its unit (m or Pa)."""
+    lo, hi = SENSOR_RANGES[sensor]
+    return hi - lo
+
+
+def fault_size_limit(sensor: str) -> float:
+    """Largest |size| of a fault on ``sensor`` (its unit): FULL_SCALE_MULTIPLE full scales."""
+    return FULL_SCALE_MULTIPLE * full_scale(sensor)
+
+
+def clip_reading(sensor: str, value: float) -> float:
+    """``value`` (sensor unit) saturated to the sensor's measurement range (NaN stays NaN)."""
+    lo, hi = SENSOR_RANGES[sensor]
+    return lo if value < lo else (hi if value > hi else value)
+
+
+def in_range(sensor: str, value: float) -> bool:
+    """True when ``value`` (sensor unit) is finite and inside the sensor's measurement range."""
+    lo, hi = SENSOR_RANGES[sensor]
+    return lo <= value <= hi
 
 #: Paper Eq. (39) fault profile: (time since onset in s, additive fault in Pa), linear in
 #: between, 0 before the first and 3500 Pa after the last breakpoint.
@@ -128,6 +178,22 @@ KIND_FIELDS: dict[str, dict[str, Any]] = {
 }
 FAULT_KINDS = tuple(KIND_FIELDS)
 
+#: human-readable range of every fault field (docs/model.md has the same table with numbers)
+FIELD_RANGES = {
+    "onset_s": "finite, >= 0 s",
+    "duration_s": ">= 0 s, .inf (or null) = forever",
+    "magnitude": "|m| <= FULL_SCALE_MULTIPLE x full scale (noise: >= 0; paper_eq39: that / 9000 Pa)",
+    "gain": f"[0, {GAIN_MAX:g}]",
+    "rate": "|rate| x min(duration_s, LONGEST_FAULT_S) <= FULL_SCALE_MULTIPLE x full scale "
+            "(with max_abs: x one sample period)",
+    "max_abs": "(0, FULL_SCALE_MULTIPLE x full scale]",
+    "mean_on_s": "[sample period (default MIN_SAMPLE_PERIOD_S), LONGEST_FAULT_S] s",
+    "mean_off_s": "[sample period (default MIN_SAMPLE_PERIOD_S), LONGEST_FAULT_S] s",
+    "samples": f"integer in [1, {MAX_DELAY_SAMPLES}]",
+    "seed": "integer in [0, 2^63 - 1]",
+    "points": f"1..{MAX_POINTS} points, t_rel_s >= 0 increasing, |value| <= FULL_SCALE_MULTIPLE x full scale",
+}
+
 
 def _is_number(v: Any) -> bool:
     return not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
@@ -139,7 +205,11 @@ def _number(label: str, key: str, v: Any, *, allow_inf: bool = False, minimum: f
     if not _is_number(v):
         hint = ""
         if isinstance(v, str):
-            hint = " (a YAML 1.1 float needs a decimal point, e.g. 6.0e3 not 6e3)"
+            if v.strip().lower().lstrip("+-") in ("nan", "inf", "infinity"):
+                hint = (" (YAML writes NaN as .nan and infinity as .inf; only duration_s may be .inf, "
+                        "every other field must be finite)")
+            else:
+                hint = " (a YAML 1.1 float needs a decimal point, e.g. 6.0e3 not 6e3)"
         raise ConfigError(f"fault '{label}': {key} must be a number, got {type(v).__name__} {v!r}{hint}")
     x = float(v)
     if math.isnan(x) or (math.isinf(x) and not allow_inf):
@@ -152,12 +222,21 @@ def _number(label: str, key: str, v: Any, *, allow_inf: bool = False, minimum: f
     return x
 
 
-def _integer(label: str, key: str, v: Any, minimum: int) -> int:
+def _integer(label: str, key: str, v: Any, minimum: int, maximum: int | None = None, why: str = "") -> int:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
         raise ConfigError(f"fault '{label}': {key} must be an integer, got {type(v).__name__} {v!r}")
     if v < minimum:
         raise ConfigError(f"fault '{label}': {key} must be >= {minimum}, got {int(v)}")
+    if maximum is not None and v > maximum:
+        raise ConfigError(f"fault '{label}': {key} = {int(v)} is outside its range [{minimum}, {maximum}]{why}")
     return int(v)
+
+
+def _within(label: str, key: str, x: float, lo: float, hi: float, why: str) -> float:
+    """``x`` if lo <= x <= hi, else a ConfigError naming the field, the value and the range."""
+    if not lo <= x <= hi:
+        raise ConfigError(f"fault '{label}': {key} = {x!r} is outside its range [{lo:g}, {hi:g}] ({why})")
+    return x
 
 
 def _choice(label: str, key: str, v: Any, choices: Sequence[str]) -> str:
@@ -166,9 +245,11 @@ def _choice(label: str, key: str, v: Any, choices: Sequence[str]) -> str:
     return v
 
 
-def _points(label: str, v: Any) -> list[list[float]]:
+def _points(label: str, v: Any, limit: float, unit: str) -> list[list[float]]:
     if isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or len(v) < 1:
         raise ConfigError(f"fault '{label}': points must be a non-empty list of [t_rel_s, value], got {v!r}")
+    if len(v) > MAX_POINTS:
+        raise ConfigError(f"fault '{label}': points has {len(v)} points, at most {MAX_POINTS} are allowed")
     out: list[list[float]] = []
     for i, p in enumerate(v):
         if isinstance(p, (str, bytes)) or not isinstance(p, Sequence) or len(p) != 2:
@@ -178,6 +259,8 @@ def _points(label: str, v: Any) -> list[list[float]]:
         if out and not t > out[-1][0]:
             raise ConfigError(f"fault '{label}': points times must be strictly increasing, "
                               f"points[{i}] t_rel_s = {t!r} after {out[-1][0]!r}")
+        val = _within(label, f"points[{i}] value", val, -limit, limit,
+                      f"{unit}, {FULL_SCALE_MULTIPLE:g} x the sensor's full scale")
         out.append([t, val])
     return out
 
@@ -189,13 +272,15 @@ def _label(spec: Mapping[str, Any]) -> str:
     return f"{spec.get('sensor', '?')}_{spec.get('kind', '?')}"
 
 
-def validate_fault_spec(spec: Mapping[str, Any]) -> dict:
+def validate_fault_spec(spec: Mapping[str, Any], sample_period_s: float | None = None) -> dict:
     """Check a fault spec and return a normalised copy with every default filled in.
 
     ``spec``: mapping with ``kind``, ``sensor`` and the fields of that kind (see module doc).
+    ``sample_period_s``: the sample period (s) dropout means must reach (None: MIN_SAMPLE_PERIOD_S).
+    Every field must be inside its physical range (FIELD_RANGES / field_range).
     Returns a new dict of plain Python types (floats, ints, str, lists) in a fixed key order:
     kind, sensor, name, onset_s, duration_s, then the kind's fields.  Idempotent.  Raises
-    ConfigError (a ValueError) naming the fault and the offending field.
+    ConfigError (a ValueError) naming the fault, the offending field, its value and its range.
     """
     if not isinstance(spec, Mapping):
         raise ConfigError(f"fault spec must be a mapping, got {type(spec).__name__} {spec!r}")
@@ -228,30 +313,58 @@ def validate_fault_spec(spec: Mapping[str, Any]) -> dict:
     dur = spec.get("duration_s", math.inf)
     out["duration_s"] = math.inf if dur is None else _number(label, "duration_s", dur, allow_inf=True, minimum=0.0)
 
+    raw: dict[str, Any] = {}
     for key, default in fields.items():
         if key not in spec:
             if default is _REQUIRED:
                 raise ConfigError(f"fault '{label}': missing required field '{key}' for kind '{kind}'")
-            v = default
+            raw[key] = default
         else:
-            v = spec[key]
-        if key in ("magnitude", "rate", "gain"):
-            minimum = 0.0 if (kind == "noise" and key == "magnitude") else None
+            raw[key] = spec[key]
+    unit = SENSOR_UNITS[sensor]
+    limit = fault_size_limit(sensor)
+    fs_why = f"{unit}, {FULL_SCALE_MULTIPLE:g} x the {sensor} full scale of {full_scale(sensor):g} {unit}"
+    T = MIN_SAMPLE_PERIOD_S if sample_period_s is None else float(sample_period_s)
+    for key, v in raw.items():
+        if key == "magnitude":
+            minimum = 0.0 if kind == "noise" else None
             v = _number(label, key, v, minimum=minimum)
+            if kind == "paper_eq39":     # a multiplier of the Eq. (39) profile (peak 9000 Pa)
+                peak = max(abs(b[1]) for b in PAPER_EQ39_BREAKPOINTS)
+                v = _within(label, key, v, -limit / peak, limit / peak,
+                            f"x the Eq. (39) profile of peak {peak:g} Pa; {fs_why}")
+            else:
+                v = _within(label, key, v, 0.0 if kind == "noise" else -limit, limit, fs_why)
+        elif key == "gain":
+            v = _within(label, key, _number(label, key, v), 0.0, GAIN_MAX, "a sensor gain")
         elif key == "max_abs":
-            v = None if v is None else _number(label, key, v, minimum=0.0, strict=True)
+            v = None if v is None else _within(label, key, _number(label, key, v, minimum=0.0, strict=True),
+                                               0.0, limit, fs_why)
+        elif key == "rate":
+            v = _number(label, key, v)
+            if raw.get("max_abs") is not None:   # saturated: reaching the limit within a sample is a step
+                span, why = T, f"{unit}/s: the full {limit:g} {unit} within one {T:g} s sample"
+            else:
+                span = min(out["duration_s"], LONGEST_FAULT_S)
+                why = (f"{unit}/s: the ramp must stay within {limit:g} {unit} over its "
+                       f"{'duration' if span == out['duration_s'] else 'longest duration'} of {span:g} s; "
+                       "set max_abs or a shorter duration_s for a steeper ramp")
+            hi = limit / span if span > 0 else limit / T
+            v = _within(label, key, v, -hi, hi, why)
         elif key in ("mean_on_s", "mean_off_s"):
             v = _number(label, key, v, minimum=0.0, strict=True)
+            v = _within(label, key, v, T, LONGEST_FAULT_S, f"s, at least one sample period of {T:g} s")
         elif key == "seed":
-            v = _integer(label, key, v, 0)
+            v = _integer(label, key, v, 0, MAX_SEED)
         elif key == "samples":
-            v = _integer(label, key, v, 1)
+            v = _integer(label, key, v, 1, MAX_DELAY_SAMPLES,
+                         f" (the longest delay: {MAX_DELAY_SAMPLES} samples = 1 s at the default 1 ms sample period)")
         elif key == "distribution":
             v = _choice(label, key, v, _NOISE_DISTRIBUTIONS)
         elif key == "mode":
             v = _choice(label, key, v, _DROPOUT_MODES)
         elif key == "points":
-            v = _points(label, v)
+            v = _points(label, v, limit, unit)
         out[key] = v
     return out
 
@@ -437,9 +550,14 @@ class DropoutFault(Fault):
 
     def apply(self, t_s, value_in, healthy):
         if self.onset_s <= t_s < self.end_s:
+            n = 0
             while t_s >= self._next_toggle_s:
                 self._in_span = not self._in_span
                 mean = self._spec["mean_on_s"] if self._in_span else self._spec["mean_off_s"]
+                n += 1
+                if n >= MAX_TOGGLES_PER_SAMPLE:   # guard: never loop forever, restart the span clock here
+                    self._next_toggle_s = t_s + float(self._rng.exponential(mean))
+                    break
                 self._next_toggle_s += float(self._rng.exponential(mean))
             if self._in_span:
                 if self._zero:
@@ -460,7 +578,7 @@ class DropoutFault(Fault):
         t = self.onset_s + float(rng.exponential(self._spec["mean_off_s"]))
         out = []
         stop = min(until_s, self.end_s)
-        while t < stop:
+        while t < stop and len(out) < 10_000_000:
             end = t + float(rng.exponential(self._spec["mean_on_s"]))
             out.append((t, min(end, self.end_s)))
             t = end + float(rng.exponential(self._spec["mean_off_s"]))
@@ -491,6 +609,8 @@ class PiecewiseFault(Fault):
     def _active(self, t_s, value_in, healthy):
         return value_in + self._profile(t_s - self.onset_s)
 
+
+_R0, _R1, _R2 = (SENSOR_RANGES[n] for n in SENSOR_NAMES)
 
 _CLASSES: dict[str, type[Fault]] = {c.kind: c for c in (
     PaperEq39Fault, BiasFault, RampFault, StuckFault, GainFault, NoiseFault, DropoutFault,
@@ -611,7 +731,8 @@ class FaultSet:
         """Faulted readings for one sample (fast path).
 
         ``t_s``: sample time (s), non-decreasing across calls; ``healthy``: 3 healthy readings
-        in SENSOR_NAMES order (m, Pa, Pa).  Returns a tuple of 3 floats in the same order.
+        in SENSOR_NAMES order (m, Pa, Pa).  Returns a tuple of 3 floats in the same order; the
+        reading of every sensor that has a fault is clipped to its SENSOR_RANGES.
         """
         if t_s < self._last_t:
             raise ConfigError(f"FaultSet.apply: time went backwards ({t_s!r} s after {self._last_t!r} s); "
@@ -620,12 +741,19 @@ class FaultSet:
         h0, h1, h2 = healthy
         c0, c1, c2 = self._chains
         v0, v1, v2 = h0, h1, h2
-        for f in c0:
-            v0 = f(t_s, v0, h0)
-        for f in c1:
-            v1 = f(t_s, v1, h1)
-        for f in c2:
-            v2 = f(t_s, v2, h2)
+        # a faulted sensor saturates at its measurement range (healthy sensors pass untouched)
+        if c0:
+            for f in c0:
+                v0 = f(t_s, v0, h0)
+            v0 = _R0[0] if v0 < _R0[0] else (_R0[1] if v0 > _R0[1] else v0)
+        if c1:
+            for f in c1:
+                v1 = f(t_s, v1, h1)
+            v1 = _R1[0] if v1 < _R1[0] else (_R1[1] if v1 > _R1[1] else v1)
+        if c2:
+            for f in c2:
+                v2 = f(t_s, v2, h2)
+            v2 = _R2[0] if v2 < _R2[0] else (_R2[1] if v2 > _R2[1] else v2)
         return (float(v0), float(v1), float(v2))
 
     def apply(self, t_s: float, healthy: Mapping[str, float]) -> dict[str, float]:

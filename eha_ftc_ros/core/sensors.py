@@ -11,6 +11,10 @@ Configuration per sensor (SENSOR_NAMES), e.g. from a scenario YAML::
 the reading is rounded to the nearest multiple (exact halves round up, towards +inf); ``seed``: int >= 0,
 default = the sensor's index in SENSOR_NAMES (0, 1, 2) so that sensors are not correlated.
 Missing sensors are ideal.  Noise is pre-generated in blocks with numpy.random.default_rng(seed).
+
+Measurement ranges: SENSOR_RANGES (defined in core.faults, re-exported here; docs/model.md) is the
+one table of each transducer's range.  Faulted readings are clipped to it (FaultSet.apply_array);
+a consumer rejects a reading outside it with ``in_range(name, value)``.
 """
 from __future__ import annotations
 
@@ -20,7 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .faults import SENSOR_NAMES
+from .faults import SENSOR_NAMES, SENSOR_RANGES, clip_reading, in_range  # noqa: F401 (re-exported)
 from .params import ConfigError
 
 NOISE_DISTRIBUTIONS = ("none", "uniform", "gaussian")

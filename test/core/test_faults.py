@@ -111,9 +111,9 @@ def test_default_duration_is_forever():
 
 
 def test_zero_duration_never_active():
-    f = make_fault({"kind": "bias", "sensor": "position", "magnitude": 1.0, "onset_s": 1.0, "duration_s": 0.0})
+    f = make_fault({"kind": "bias", "sensor": "position", "magnitude": 1e-3, "onset_s": 1.0, "duration_s": 0.0})
     assert not f.is_active(1.0)
-    assert f.apply(1.0, 0.5, 0.5) == 0.5
+    assert f.apply(1.0, 0.005, 0.005) == 0.005
 
 
 def test_null_duration_is_forever():
@@ -130,9 +130,9 @@ def test_ramp_with_and_without_saturation():
     neg = make_fault({"kind": "ramp", "sensor": "rod_pressure", "rate": -500.0, "max_abs": 1000.0})
     assert neg.apply(1.0, 0.0, 0.0) == pytest.approx(-500.0)
     assert neg.apply(3.0, 0.0, 0.0) == pytest.approx(-1000.0)
-    free = make_fault({"kind": "ramp", "sensor": "position", "rate": 1e-4})
+    free = make_fault({"kind": "ramp", "sensor": "position", "rate": 1e-5})
     assert free.spec["max_abs"] is None
-    assert free.apply(100.0, 0.0, 0.0) == pytest.approx(1e-2)
+    assert free.apply(100.0, 0.0, 0.0) == pytest.approx(1e-3)
 
 
 def test_gain_multiplies_input():
@@ -350,14 +350,14 @@ def test_composition_order_matters():
 
 
 def test_stuck_after_bias_discards_the_bias_but_bias_after_stuck_adds():
-    a = FaultSet.from_specs([{"kind": "bias", "sensor": "position", "magnitude": 1.0},
+    a = FaultSet.from_specs([{"kind": "bias", "sensor": "position", "magnitude": 0.01},
                              {"kind": "stuck", "sensor": "position", "onset_s": 2 * T}])
     b = FaultSet.from_specs([{"kind": "stuck", "sensor": "position", "onset_s": 2 * T},
-                             {"kind": "bias", "sensor": "position", "magnitude": 1.0}])
-    out_a = [a.apply_array(k * T, (0.1 * k, 0.0, 0.0))[0] for k in range(5)]
-    out_b = [b.apply_array(k * T, (0.1 * k, 0.0, 0.0))[0] for k in range(5)]
-    assert out_a == pytest.approx([1.0, 1.1, 0.1, 0.1, 0.1])
-    assert out_b == pytest.approx([1.0, 1.1, 1.1, 1.1, 1.1])
+                             {"kind": "bias", "sensor": "position", "magnitude": 0.01}])
+    out_a = [a.apply_array(k * T, (0.001 * k, 0.0, 0.0))[0] for k in range(5)]
+    out_b = [b.apply_array(k * T, (0.001 * k, 0.0, 0.0))[0] for k in range(5)]
+    assert out_a == pytest.approx([0.01, 0.011, 0.001, 0.001, 0.001])
+    assert out_b == pytest.approx([0.01, 0.011, 0.011, 0.011, 0.011])
 
 
 def test_faults_on_other_sensors_are_independent():
@@ -515,14 +515,14 @@ def test_validate_fills_defaults_and_is_idempotent():
         assert make_fault(spec).kind == kind
     s = validate_fault_spec({"kind": "dropout", "sensor": "position", "mean_on_s": 1, "mean_off_s": 2})
     assert s["mode"] == "hold" and s["seed"] == 0 and isinstance(s["mean_on_s"], float)
-    p = validate_fault_spec({"kind": "piecewise", "sensor": "position", "points": [(0, 1), (2, 3)]})
+    p = validate_fault_spec({"kind": "piecewise", "sensor": "rod_pressure", "points": [(0, 1), (2, 3)]})
     assert p["points"] == [[0.0, 1.0], [2.0, 3.0]]
 
 
 def test_validate_does_not_mutate_input():
-    spec = {"kind": "bias", "sensor": "position", "magnitude": 1}
+    spec = {"kind": "bias", "sensor": "rod_pressure", "magnitude": 1}
     validate_fault_spec(spec)
-    assert spec == {"kind": "bias", "sensor": "position", "magnitude": 1}
+    assert spec == {"kind": "bias", "sensor": "rod_pressure", "magnitude": 1}
 
 
 BAD_SPECS = [
@@ -548,9 +548,9 @@ BAD_SPECS = [
     ({"kind": "gain", "sensor": "position", "gain": math.nan}, "gain must be finite"),
     ({"kind": "gain", "sensor": "position"}, "missing required field 'gain'"),
     ({"kind": "noise", "sensor": "position", "magnitude": -1.0}, "magnitude must be >= 0"),
-    ({"kind": "noise", "sensor": "position", "magnitude": 1.0, "distribution": "cauchy"}, "distribution must be one of"),
-    ({"kind": "noise", "sensor": "position", "magnitude": 1.0, "seed": -1}, "seed must be >= 0"),
-    ({"kind": "noise", "sensor": "position", "magnitude": 1.0, "seed": 1.5}, "seed must be an integer"),
+    ({"kind": "noise", "sensor": "rod_pressure", "magnitude": 1.0, "distribution": "cauchy"}, "distribution must be one of"),
+    ({"kind": "noise", "sensor": "rod_pressure", "magnitude": 1.0, "seed": -1}, "seed must be >= 0"),
+    ({"kind": "noise", "sensor": "rod_pressure", "magnitude": 1.0, "seed": 1.5}, "seed must be an integer"),
     ({"kind": "dropout", "sensor": "position", "mean_on_s": 0.0, "mean_off_s": 1.0}, "mean_on_s must be > 0"),
     ({"kind": "dropout", "sensor": "position", "mean_on_s": 0.1, "mean_off_s": math.inf}, "mean_off_s must be finite"),
     ({"kind": "dropout", "sensor": "position", "mean_on_s": 0.1}, "missing required field 'mean_off_s'"),
@@ -559,7 +559,7 @@ BAD_SPECS = [
     ({"kind": "delay", "sensor": "position", "samples": 2.0}, "samples must be an integer"),
     ({"kind": "delay", "sensor": "position"}, "missing required field 'samples'"),
     ({"kind": "piecewise", "sensor": "position", "points": []}, "points must be a non-empty list"),
-    ({"kind": "piecewise", "sensor": "position", "points": [[0, 0], [1, 1], [1, 2]]}, "strictly increasing"),
+    ({"kind": "piecewise", "sensor": "rod_pressure", "points": [[0, 0], [1, 1], [1, 2]]}, "strictly increasing"),
     ({"kind": "piecewise", "sensor": "position", "points": [[1, 0], [0.5, 1]]}, "strictly increasing"),
     ({"kind": "piecewise", "sensor": "position", "points": [[0, 0, 1]]}, "points\\[0\\] must be a pair"),
     ({"kind": "piecewise", "sensor": "position", "points": [[0, math.nan]]}, "points\\[0\\] value must be finite"),
@@ -597,3 +597,88 @@ def test_every_kind_has_a_class():
                                 "piecewise"}
     for kind, cls in F._CLASSES.items():
         assert cls.kind == kind
+
+
+# --------------------------------------------------------------------------------------------
+# physical ranges of the fields, saturation of faulted readings (#9 items 1-3)
+# --------------------------------------------------------------------------------------------
+RANGE_SPECS = [
+    # item 1: a huge integer made deque(maxlen=samples + 1) raise OverflowError in the injector
+    ({"kind": "delay", "sensor": "rod_pressure", "samples": 9223372036854775807},
+     r"samples = 9223372036854775807 is outside its range \[1, 1000\]"),
+    ({"kind": "delay", "sensor": "rod_pressure", "samples": F.MAX_DELAY_SAMPLES + 1}, r"outside its range \[1, 1000\]"),
+    # item 2: dropout means below one sample made DropoutFault.apply toggle for ever
+    ({"kind": "dropout", "sensor": "rod_pressure", "mean_on_s": 1e-12, "mean_off_s": 1e-12},
+     r"mean_on_s = 1e-12 is outside its range \[0.001, 3600\] \(s, at least one sample period"),
+    ({"kind": "dropout", "sensor": "rod_pressure", "mean_on_s": 0.1, "mean_off_s": 1e-300},
+     r"mean_off_s = 1e-300 is outside its range"),
+    # item 3: finite values that made the output non-finite
+    ({"kind": "noise", "sensor": "rod_pressure", "magnitude": 1e308},
+     r"magnitude = 1e\+308 is outside its range \[0, 5e\+07\] \(Pa, 2 x the rod_pressure full scale"),
+    ({"kind": "gain", "sensor": "rod_pressure", "gain": 1e308}, r"gain = 1e\+308 is outside its range \[0, 10\]"),
+    ({"kind": "gain", "sensor": "rod_pressure", "gain": -0.5}, r"gain = -0.5 is outside its range \[0, 10\]"),
+    ({"kind": "ramp", "sensor": "position", "rate": 1e308}, r"rate = 1e\+308 is outside its range"),
+    ({"kind": "ramp", "sensor": "rod_pressure", "rate": 2e4}, r"over its longest duration of 3600 s"),
+    ({"kind": "ramp", "sensor": "rod_pressure", "rate": 1e6, "duration_s": 100.0}, r"over its duration of 100 s"),
+    ({"kind": "ramp", "sensor": "rod_pressure", "rate": 1e12, "max_abs": 1e4}, r"within one 0.001 s sample"),
+    ({"kind": "ramp", "sensor": "rod_pressure", "rate": 1.0, "max_abs": 1e308}, r"max_abs = 1e\+308 is outside"),
+    ({"kind": "bias", "sensor": "rod_pressure", "magnitude": 1e308}, r"magnitude = 1e\+308 is outside its range"),
+    ({"kind": "bias", "sensor": "position", "magnitude": -0.2}, r"\[-0.14, 0.14\] \(m, 2 x the position full scale"),
+    ({"kind": "paper_eq39", "sensor": "rod_pressure", "magnitude": 1e308}, r"x the Eq. \(39\) profile"),
+    ({"kind": "piecewise", "sensor": "head_pressure", "points": [[0.0, 0.0], [1.0, 1e308]]},
+     r"points\[1\] value = 1e\+308 is outside its range"),
+    ({"kind": "noise", "sensor": "rod_pressure", "magnitude": 1.0, "seed": 2 ** 64}, r"seed = .* is outside its range"),
+    ({"kind": "bias", "sensor": "rod_pressure", "magnitude": "nan"}, r"YAML writes NaN as \.nan"),
+]
+
+
+@pytest.mark.parametrize("spec, msg", RANGE_SPECS)
+def test_fields_outside_their_physical_range_are_refused(spec, msg):
+    with pytest.raises(ValueError, match=msg):
+        make_fault(spec)
+
+
+def test_ranges_accept_the_shipped_scenarios_and_the_edges():
+    for p in sorted(SCENARIO_DIR.glob("*.yaml")):
+        FaultSet.from_yaml(p)                                 # none of the shipped faults is refused
+    lim = F.fault_size_limit("rod_pressure")
+    make_fault({"kind": "bias", "sensor": "rod_pressure", "magnitude": -lim})
+    make_fault({"kind": "gain", "sensor": "rod_pressure", "gain": 0.0})
+    make_fault({"kind": "gain", "sensor": "rod_pressure", "gain": F.GAIN_MAX})
+    make_fault({"kind": "delay", "sensor": "rod_pressure", "samples": F.MAX_DELAY_SAMPLES})
+    make_fault({"kind": "ramp", "sensor": "rod_pressure", "rate": lim / 10.0, "duration_s": 10.0})
+    make_fault({"kind": "dropout", "sensor": "rod_pressure", "mean_on_s": 1e-3, "mean_off_s": 1e-3})
+    # the sample period given by the caller is the dropout minimum
+    with pytest.raises(ValueError, match=r"at least one sample period of 0.01 s"):
+        validate_fault_spec({"kind": "dropout", "sensor": "rod_pressure", "mean_on_s": 5e-3, "mean_off_s": 1.0},
+                            sample_period_s=0.01)
+
+
+def test_dropout_apply_cannot_loop_forever_even_on_an_unvalidated_spec():
+    """#9 item 2: a tiny mean (bypassing validation) once made apply() spin for ever."""
+    f = _dropout(mode="zero")
+    f._spec["mean_on_s"] = f._spec["mean_off_s"] = 1e-300
+    f.reset()
+    import time
+    t0 = time.monotonic()
+    out = [f.apply(k * 1e-3, 1.0, 1.0) for k in range(1, 200)]
+    assert time.monotonic() - t0 < 5.0
+    assert set(out) <= {0.0, 1.0}
+
+
+def test_faulted_readings_saturate_at_the_sensor_range_and_healthy_ones_pass():
+    lo_p, hi_p = F.SENSOR_RANGES["position"]
+    lo_h, hi_h = F.SENSOR_RANGES["head_pressure"]
+    fs = FaultSet.from_specs([
+        {"kind": "gain", "sensor": "head_pressure", "gain": F.GAIN_MAX},            # 10 x 5 MPa = 50 MPa
+        {"kind": "bias", "sensor": "position", "magnitude": -0.1}])                # -> below -35 mm
+    y = fs.apply_array(0.0, (0.01, 5e6, 1e308))
+    assert y == (lo_p, hi_h, 1e308)          # faulted sensors saturate; the unfaulted rod sensor passes
+    noise = FaultSet.from_specs([{"kind": "noise", "sensor": "rod_pressure", "magnitude": 5e7, "seed": 1}])
+    outs = [noise.apply_array(k * 1e-3, (0.0, 0.0, 3e5))[2] for k in range(2000)]
+    assert min(outs) == 0.0 and max(outs) == F.SENSOR_RANGES["rod_pressure"][1]
+    assert all(F.in_range("rod_pressure", v) for v in outs)
+    # a ramp that would leave the range is held at its end
+    ramp = FaultSet.from_specs([{"kind": "ramp", "sensor": "head_pressure", "rate": 1e4}])
+    assert ramp.apply_array(3600.0, (0.0, 5e6, 0.0))[1] == hi_h
+    assert lo_h == 0.0

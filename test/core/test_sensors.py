@@ -125,3 +125,20 @@ def test_sensor_noise_direct_construction():
 def test_validation_errors(cfg, msg):
     with pytest.raises(ValueError, match=msg):
         SensorSuite.from_dict(cfg)
+
+
+# --------------------------------------------------------------------------------------------
+# measurement ranges (#9 "sensors have a full scale and saturate")
+# --------------------------------------------------------------------------------------------
+def test_sensor_ranges_cover_the_stroke_and_the_relief_pressure(plant_cfg):
+    from eha_ftc_ros.core.sensors import SENSOR_RANGES, in_range
+    p = plant_cfg.plant
+    lo, hi = SENSOR_RANGES["position"]
+    assert lo == -hi and hi == pytest.approx(p.half_stroke_m + 0.005)
+    for s in ("head_pressure", "rod_pressure"):
+        lo, hi = SENSOR_RANGES[s]
+        assert lo == 0.0 and hi == 2.5e7 > p.relief_pressure_pa
+    assert in_range("position", 0.035) and not in_range("position", 0.0351) and not in_range("position", -1.0)
+    assert in_range("rod_pressure", 3e5) and not in_range("rod_pressure", -1.0)
+    assert not in_range("head_pressure", 1e308) and not in_range("head_pressure", math.nan)
+    assert not in_range("head_pressure", math.inf)
