@@ -5,7 +5,6 @@ import time
 import numpy as np
 
 from eha_ftc_ros.core.controller import Controller
-from eha_ftc_ros.core.estimator import UIO, ResidualGate
 from eha_ftc_ros.core.faults import FaultSet
 from eha_ftc_ros.core.plant import Plant
 from eha_ftc_ros.core.sensors import SensorSuite
@@ -35,11 +34,12 @@ def main():
     plant = Plant(s.true_plant, T)
     sens = SensorSuite.from_dict({})
     faults = FaultSet.from_specs(sc.faults)
-    uio = UIO(s.design, s.gains["K"])
-    gate = ResidualGate(s.gate_params, T)
+    fe = s.fault_estimator()
+    uio, gate = fe.uio, fe.gate
     ctrl = Controller(s.plant_cfg.plant, s.ctrl_params, sc.reference, T)
     y = [0.0, plant.x[2], plant.x[3]]
     uio.correct(y[1:])
+    fe.correct(y[1:])
     k = [0]
 
     def fault_step():
@@ -49,15 +49,23 @@ def main():
     def uio_step():
         uio.correct(y[1:])
         uio.predict(1.0)
+
+    def fe_step():
+        fe.correct(y[1:])
+        fe.predict(1.0)
     rows = [("plant.step (10 RK4 substeps, numba)", per_call(lambda: plant.step(0.4))),
             ("sensors.measure", per_call(lambda: sens.measure(0.0, 8e5, 3e5))),
             ("faults.apply_array", per_call(fault_step)),
             ("uio.correct + predict", per_call(uio_step)),
             ("gate.step", per_call(lambda: gate.step(np.array([1.0])))),
+            ("  FaultEstimator.correct + predict (all of the above three)", per_call(fe_step)),
             ("controller.step", per_call(lambda: ctrl.step(1.0, y, [0.0], [0.0])))]
     for name, us in rows:
         print(f"  {name:40s} {us:7.2f} us/call")
-    print(f"  {'sum of components':40s} {sum(r[1] for r in rows):7.2f} us; the rest is logging and loop overhead")
+    parts = [r for r in rows if not r[0].startswith("  ")]
+    print(f"  {'sum of components':40s} {sum(r[1] for r in parts):7.2f} us; the rest is logging and loop overhead")
+    import os
+    print(f"  (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
 
 
 if __name__ == "__main__":

@@ -40,8 +40,9 @@ estimator:
     calibration:                   # Monte Carlo of fault-free runs (core/calibration.py)
       runs: 200                    # half noise-free (model uncertainty), half with noise + uncertainty
       duration_s: 6.0
-      threshold_margin: 1.25       # threshold_low = margin x the largest noise-free fake-fault level
+      threshold_margin: 1.0        # threshold_low = margin x the (1 - false_alarm_target) quantile of the noise-free gate levels
       threshold_floor_pa: 100.0    # ... but never below this
+      threshold_high_ratio: 1.5    # alpha = 1 at this x threshold_low (a steeper ramp compensates sooner)
       noise_multiplier: 6.0        # + this x (fault-estimate noise std measured before arming)
       false_alarm_target: 0.001    # fraction of armed fault-free samples with alpha > 0 (issue: <= 1 %)
       filter_time_constant_s: 0.005

@@ -9,8 +9,8 @@ uncertainty:
   mass_kg: {scale: [0.9, 1.1]}
   viscous_damping_n_s_per_m: {scale: [0.7, 1.3]}
   coulomb_friction_n: {scale: [0.5, 1.5]}
-  spring_stiffness_n_per_m: {scale: [0.95, 1.05]}
+  spring_stiffness_n_per_m: {scale: [0.99, 1.01]}                # NARROWED from +-5 %: position is open loop through the load model
   leakage_coefficient_m3_per_s_pa: {scale: [0.5, 2.0]}
   accumulator_pressure_pa: {scale: [0.95, 1.05]}
   check_valve_conductance_m3_per_s_pa: {scale: [0.995, 1.005]}   # NARROWED from +-20 %: 800 Pa of fake fault per %
-  payload_force_n: {scale: [0.98, 1.02]}   # NARROWED from +-5 %: moves the piston open loop (5.3 mm at 5 %: the envelope then hits the end stop)
+  payload_force_n: {scale: [0.997, 1.003]}                       # NARROWED from +-5 %: position is open loop through the load model

@@ -16,7 +16,7 @@ from ..core.simulate import package_config_dir
 from ..core.synthesis import (GainsError, SynthesisError, build_design, gains_to_params, load_estimator_config,
                               solve_lmi, steady_fault_noise_gain, write_gains)
 
-CAL_KEYS = ("runs", "duration_s", "threshold_margin", "threshold_floor_pa", "noise_multiplier", "false_alarm_target",
+CAL_KEYS = ("runs", "duration_s", "threshold_margin", "threshold_floor_pa", "threshold_high_ratio", "noise_multiplier", "false_alarm_target",
             "filter_time_constant_s", "release_time_constant_s", "arm_after_s", "baseline_window_s",
             "monitor_margin", "monitor_floor_pa", "monitor_samples")
 

@@ -5,9 +5,10 @@ Fault-free closed-loop runs (FTC off) are drawn, seeded, from the declared opera
 the declared model uncertainty (config/uncertainty.yaml: the simulated plant differs from the
 estimator's model).  Two passes:
 
-1. noise-free runs (model uncertainty only): the largest gate level (filtered |fhat - b|) they
-   reach is what model error makes look like a fault; the gate's floors are
-   threshold_low = margin x that, threshold_high = 2 threshold_low.  The largest healthy-channel
+1. noise-free runs (model uncertainty only): the gate level (filtered |fhat - b|) they reach is
+   what model error makes look like a fault; the gate's floors are threshold_low = margin x the
+   (1 - false_alarm_target) quantile of those levels over all armed samples, threshold_high =
+   threshold_high_ratio x threshold_low.  The largest healthy-channel
    innovation sets the divergence monitor's bound (x monitor_margin, never below a physical floor).
 2. runs with noise and uncertainty, through the final gate (floors + the constant-false-alarm
    term that adapts to the measured noise): the false-alarm rate (fraction of armed fault-free
@@ -158,17 +159,22 @@ def _run_one(job: _Job) -> dict:
         log = run(setup, ftc=False)
     except (ValueError, FloatingPointError) as exc:
         return {"name": sc.name, "finite": False, "resets": 0, "error": f"{type(exc).__name__}: {exc}"}
+    est = job.design.est
+    healthy = [i for i, s in enumerate(est.measured_outputs) if s not in est.faulty_sensors]
     T = job.plant_cfg.sample_period_s
     armed = log.t >= job.gate.arm_after_s
     a = T / (job.gate.filter_time_constant_s + T)
     r_rel = T / (job.gate.release_time_constant_s + T)
-    levels = []
+    levels, series = [], []
     for j in range(log.fhat.shape[1]):
         lvl, peak = 0.0, 0.0
-        for v in np.abs(log.fhat[armed, j]):
+        ser = np.empty(int(np.sum(armed)))
+        for i, v in enumerate(np.abs(log.fhat[armed, j])):
             lvl += (a if v > lvl else r_rel) * (v - lvl)
             peak = max(peak, lvl)
+            ser[i] = lvl
         levels.append(peak)
+        series.append(ser)
     finite = bool(np.all(np.isfinite(log.xhat)) and np.all(np.isfinite(log.fhat)) and np.all(np.isfinite(log.x)))
     # longest run of samples with a healthy-channel innovation beyond the physical floor
     beyond = np.zeros(log.t.shape, dtype=bool)
@@ -180,7 +186,7 @@ def _run_one(job: _Job) -> dict:
         longest = max(longest, cur)
     return {"name": sc.name, "finite": finite, "resets": int(log.resets), "clipped": int(log.clipped),
             "beyond_floor_samples": int(longest),
-            "level_peak": levels, "fhat_peak": [float(np.max(np.abs(log.fhat[armed, j]))) for j in range(log.fhat.shape[1])],
+            "level_peak": levels, "level_series": series, "fhat_peak": [float(np.max(np.abs(log.fhat[armed, j]))) for j in range(log.fhat.shape[1])],
             "innov_peak": [float(np.max(np.abs(log.innovation[armed, i]))) for i in range(log.innovation.shape[1])],
             "healthy": healthy, "false_alarm_samples": int(np.sum(np.any(log.alpha[armed] > 0, axis=1))),
             "armed_samples": int(np.sum(armed)), "emax_mm": float(np.max(np.abs(log.x[:, 0] - log.x_ref)) * 1e3)}
@@ -237,13 +243,20 @@ def calibrate(design, K: np.ndarray, plant_cfg: PlantConfig, ctrl, cal: dict, en
             f"beyond {floor:g} for {r['beyond_floor_samples']} samples, {r['clipped']} estimates projected onto "
             "the physical box): the gain is not fit for the envelope")
     fake = [max(r["level_peak"][j] for r in r1) for j in range(q)]
-    low = [max(cal["threshold_margin"] * f, cal["threshold_floor_pa"]) for f in fake]
+    # the low threshold: the (1 - false_alarm_target) quantile of every armed noise-free sample's gate level
+    # (x margin): model error alone raises alpha in at most that fraction of fault-free samples
+    quant = [float(np.quantile(np.concatenate([r["level_series"][j] for r in r1]), 1.0 - cal["false_alarm_target"]))
+             for j in range(q)]
+    low = [max(cal["threshold_margin"] * f, cal["threshold_floor_pa"]) for f in quant]
     healthy = r1[0]["healthy"]
     bound = []
     for i in range(p):
         peak = max(r["innov_peak"][i] for r in r1)
         bound.append(max(cal["monitor_margin"] * peak, cal["monitor_floor_pa"]) if i in healthy else 1e30)
-    gate = ResidualGateParams(low, [2.0 * v for v in low], noise_multiplier=cal["noise_multiplier"],
+    ratio = float(cal["threshold_high_ratio"])
+    if not ratio > 1.0:
+        raise ConfigError(f"calibration.threshold_high_ratio must be > 1, got {ratio}")
+    gate = ResidualGateParams(low, [ratio * v for v in low], noise_multiplier=cal["noise_multiplier"],
                               fault_noise_gain=float(fault_noise_gain), **common)
     monitor = MonitorParams(bound, int(cal["monitor_samples"]))
     noisy = fault_free_scenarios(n_runs - n1, seed, env, unc, duration_s, noisy=True)
@@ -263,10 +276,11 @@ def calibrate(design, K: np.ndarray, plant_cfg: PlantConfig, ctrl, cal: dict, en
     report = {"runs": len(r1) + len(r2), "runs_noise_free": len(r1), "runs_noisy": len(r2),
               "duration_s": float(duration_s), "seed": int(seed),
               "fake_fault_level_max_pa": [float(v) for v in fake],
+              "fake_fault_level_quantile_pa": [float(v) for v in quant],
               "false_alarm_rate": float(fa_rate), "false_alarm_runs": int(sum(1 for r in r2 if r["false_alarm_samples"])),
               "false_alarm_target": float(cal["false_alarm_target"]),
               "min_detectable_fault_pa": [float(lo + f) for lo, f in zip(low, fake)],
-              "min_compensated_fault_pa": [float(2.0 * lo + f) for lo, f in zip(low, fake)],
+              "min_compensated_fault_pa": [float(ratio * lo + f) for lo, f in zip(low, fake)],
               "healthy_innovation_max": [float(max(r["innov_peak"][i] for r in r1 + r2)) for i in range(p)],
               "observer_resets": 0}
     return gate, monitor, report

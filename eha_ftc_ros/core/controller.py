@@ -9,10 +9,13 @@ reference with the controller's plant model, and the loop closes on measured -- 
     F_meas = A_h P_h,c - A_r P_r,c,     P_c = P - alpha fhat   (compensation, FTC on)
     e      = F_ref - F_meas,            e_f <- e_f + (1 - exp(-w_f T)) (e - e_f)
     omega  = [A_h v_r + C_i (P_h,ref - P_a) + V_h(x_r) / beta * dP_h,ref/dt] / mu_p
-             + k_p e + k_lp e_f
+             + k_p min(1, V_h(x_r) / V_h(0)) e + k_lp e_f
 
 The unfiltered k_p e damps the hydraulic resonance (it acts like a leakage); the low-passed
-k_lp e_f gives the low-frequency force (hence position) stiffness without exciting it.
+k_lp e_f gives the low-frequency force (hence position) stiffness without exciting it.  k_p is
+scheduled down with the head-chamber volume: near the retracted end the chamber is up to 3x
+stiffer and the unscheduled loop went unstable at x <= -26 mm (-27 mm nominal, -26 mm with
+beta + 10 %).
 Position mode (for comparison): omega = A_h (v_r + k_x (x_r - x_meas)) / mu_p + k_p e.
 """
 from __future__ import annotations
@@ -135,12 +138,14 @@ class Controller:
         vh = m.volume_head_mid_m3 + Ah * x_r
         q_ff = Ah * v_r + m.leakage_coefficient_m3_per_s_pa * (ph_ref - m.accumulator_pressure_pa) \
             + vh / m.bulk_modulus_pa * dF_ref / Ah
+        # the pressure loop's gain is k_p mu beta A_h / V_h: where the head chamber is smaller than at
+        # mid-stroke, lower k_p so that the loop gain (and the 120+ Hz mode's damping) stays that of mid-stroke
+        kp = p.force_p_rad_s_per_n * min(1.0, max(vh, 0.0) / m.volume_head_mid_m3)
         if p.mode == "pressure":
-            w = q_ff / m.pump_displacement_m3_per_rad + p.force_p_rad_s_per_n * e \
-                + p.force_lowpass_gain_rad_s_per_n * self.e_filt
+            w = q_ff / m.pump_displacement_m3_per_rad + kp * e + p.force_lowpass_gain_rad_s_per_n * self.e_filt
         else:
             q = Ah * (v_r + p.position_p_per_s * (x_r - yc[0]))
-            w = q / m.pump_displacement_m3_per_rad + p.force_p_rad_s_per_n * e
+            w = q / m.pump_displacement_m3_per_rad + kp * e
         lim = m.pump_speed_limit_rad_s
         w = max(-lim, min(lim, w))
         self.last = {"force_ref_n": F_ref, "force_meas_n": F_meas, "x_ref_m": x_r, "v_ref_m_s": v_r,

@@ -3,14 +3,14 @@ the compensation coefficient alpha, the healthy baseline and the divergence moni
 
 One sample is two calls, so that a ROS node can run them on two topics:
 
-    correct(y_k)  -> xhat_k, fhat_k, r_k    innov = y_k - Cbar xbar^-_k,  xbar_k = xbar^-_k + K innov,
+    correct(y_k)  -> xhat_k, fhat_k, r_k    innov = y_k - Cbar xbar^-_k,  xbar_k = Pi(xbar^-_k + K innov),
                                             r_k = y_k - C xhat_k  (Eq. 40)
     predict(u_k)                            xbar^-_{k+1} = Pi([f_d(xhat_k, u_k); fhat_k])
 
 f_d is the exact nonlinear sample map of the estimator's own plant model (discrete.py), the fault
 a random walk, K the robust H2 gain of synthesis.py, Pi the projection onto the physical box
-(stroke + contact margin, pump-limited speed, 0..1.5 x relief pressure, fault within the sensor's
-full scale).  In the paper's notation x_hat = z - G y with G = -K, H = I + G Cbar, z = H xbar^-.
+(the stroke, with inelastic end stops; twice the pump-limited speed; 0..1.5 x relief pressure;
+the fault within the sensor's full scale).  In the paper's notation x_hat = z - G y with G = -K, H = I + G Cbar, z = H xbar^-.
 The first two measurements and the first command initialise the state consistently (velocity
 from the head-chamber flow balance, position from the force balance), so a run that starts in
 fast motion does not start with a 40 mm/s velocity error.
@@ -27,36 +27,45 @@ from .params import ConfigError
 from .plant import rk4_step
 from .synthesis import Design
 
-#: position margin beyond the half stroke (m) and pressure ceiling factor (x relief) of the projection
-POSITION_MARGIN_M = 0.005
+#: position margin beyond the half stroke (m: 0 = the estimate stops at the end stop) and pressure
+#: ceiling factor (x relief) of the projection
+POSITION_MARGIN_M = 0.0
 PRESSURE_CEILING_FACTOR = 1.5
 #: fault estimates are clipped to +- this (sensor units): the pressure transducers' full scale
 FAULT_LIMIT = {"position": 0.05, "head_pressure": 2.5e7, "rod_pressure": 2.5e7}
 
 
 @numba.njit(cache=True)
-def _correct_kernel(prior, y, K, Cbar, C, xbar, innov, resid):
-    """innov = y - Cbar prior; xbar = prior + K innov; resid = y - C xbar[:4].  False if y is not finite."""
+def _correct_kernel(prior, y, K, Cbar, C, lo, hi, update, xbar, innov, resid):
+    """innov = y - Cbar prior; xbar = clip(prior + update K innov, lo, hi); resid = y - C xbar[:4].
+    Returns the number of clipped entries, or -1 if y is not finite."""
     nb, p = K.shape
     for i in range(p):
         if not math.isfinite(y[i]):
-            return False
+            return -1
     for i in range(p):
         a = y[i]
         for j in range(nb):
             a -= Cbar[i, j] * prior[j]
-        innov[i] = a
+        innov[i] = a if update else 0.0
+    clipped = 0
     for i in range(nb):
         acc = prior[i]
         for j in range(p):
             acc += K[i, j] * innov[j]
+        if not (acc >= lo[i]):
+            acc = lo[i]
+            clipped += 1
+        elif acc > hi[i]:
+            acc = hi[i]
+            clipped += 1
         xbar[i] = acc
     for i in range(p):
         b = y[i]
         for j in range(4):
             b -= C[i, j] * xbar[j]
         resid[i] = b
-    return True
+    return clipped
 
 
 @numba.njit(cache=True)
@@ -76,6 +85,12 @@ def _predict_kernel(xbar, u, kp, d0, T, nsub, lo, hi, prior_out):
             v = hi[i]
             clipped += 1
         prior_out[i] = v
+    # the end stops are inelastic for the estimate: at a stop, no velocity into it (the model's stiff
+    # contact is outside the certified region; the true piston barely compresses it)
+    if prior_out[0] >= hi[0] and prior_out[1] > 0.0:
+        prior_out[1] = 0.0
+    elif prior_out[0] <= lo[0] and prior_out[1] < 0.0:
+        prior_out[1] = 0.0
     return clipped
 
 
@@ -168,11 +183,10 @@ class UIO:
             _predict_kernel(np.concatenate([x0, np.zeros(self.q)]), self._u0, self._kp, self._d0, self._T,
                             self._nsub, self.lo, self.hi, self.prior)
         xbar, innov, resid = np.empty(self.n_aug), np.empty(self.p), np.empty(self.p)
-        _correct_kernel(self.prior, y, self.K, self.Cbar, self.C, xbar, innov, resid)
-        if self._init == 0:     # sample 0: take the measurement as it is (no correction yet)
-            xbar[:] = self.prior
-            innov[:] = 0.0
-            resid[:] = y - self.C @ xbar[:4]
+        # sample 0 takes the measurement as it is (no correction yet); the posterior stays physical
+        # too (an absurd reading cannot push it out of the box)
+        self.clipped += _correct_kernel(self.prior, y, self.K, self.Cbar, self.C, self.lo, self.hi,
+                                        self._init > 0, xbar, innov, resid)
         self._init = min(self._init + 1, 2)
         self.xbar, self.innovation, self.residual = xbar, innov, resid
         self._corrected = True
@@ -199,9 +213,9 @@ class ResidualGateParams:
     of the channel, b = the healthy baseline (mean fault estimate over the ``baseline_window_s``
     before arming: the offset that model error makes look like a fault).
 
-    The thresholds adapt to the measured noise (constant false-alarm rate): at arming, low and high
-    grow by ``noise_multiplier`` x ``fault_noise_gain`` x the innovation std of the channel measured
-    over the same window.  ``threshold_low``/``threshold_high`` are then the noise-free floors (model
+    The thresholds adapt to the measured noise (constant false-alarm rate): at arming, low grows by
+    ``noise_multiplier`` x ``fault_noise_gain`` x the innovation std of the channel measured over the
+    same window, high by that times high/low.  ``threshold_low``/``threshold_high`` are then the noise-free floors (model
     uncertainty); both parts come from the Monte Carlo calibration.
 
     ``low``/``high`` come from a Monte Carlo of fault-free runs over the declared noise and model
@@ -383,7 +397,9 @@ class FaultEstimator:
                 g = self.gate_params
                 extra = g.noise_multiplier * g.fault_noise_gain * self.noise_std
                 self.gate.lo = np.asarray(g.threshold_low, dtype=float) + extra
-                self.gate.hi = np.asarray(g.threshold_high, dtype=float) + 2.0 * extra
+                lo0, hi0 = np.asarray(g.threshold_low, dtype=float), np.asarray(g.threshold_high, dtype=float)
+                ratio = np.where(lo0 > 0, hi0 / np.where(lo0 > 0, lo0, 1.0), 2.0)
+                self.gate.hi = hi0 + ratio * extra   # the noise term keeps the ramp's proportions
         reset = False
         if self.bound is not None and self.healthy:
             nu = self.uio.innovation

@@ -422,7 +422,10 @@ def steady_fault_noise_gain(design: Design, K: np.ndarray) -> float:
     N = (np.eye(nb) - K @ C) @ design.aug.Abar
     j = design.est.measured_outputs.index(design.est.faulty_sensors[0])
     Bv = -K[:, [j]]
-    X = solve_discrete_lyapunov(N, Bv @ Bv.T)
+    import warnings
+    with warnings.catch_warnings():   # the slow leakage mode (|lambda| = 0.99999) makes the solve ill-conditioned,
+        warnings.simplefilter("ignore")   # not the fault entry, which is checked against simulation (tests)
+        X = solve_discrete_lyapunov(N, Bv @ Bv.T)
     return float(math.sqrt(max(X[4, 4], 0.0)))
 
 
@@ -437,6 +440,7 @@ def gains_to_params(design: Design, gains: Gains, calibration: dict | None = Non
     cert["pbh_margin"] = float(design.analysis.pbh_margin)
     cert["fault_noise_gain"] = steady_fault_noise_gain(design, gains.K)
     cert["format_version"] = GAINS_FORMAT_VERSION
+    cert["P_scaled"] = [float(v) for v in gains.P.ravel()]   # the Lyapunov matrix: lets anyone re-check the grid
     cert["scaling"] = {k: float(v) for k, v in design.est.scaling.items()}
     params = {
         "measured_outputs": list(design.est.measured_outputs),

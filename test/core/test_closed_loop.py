@@ -34,10 +34,26 @@ def test_compensation_cuts_error_on_first_fault_window():
 def test_paper_scenario_acceptance(paper_setup):
     a, b = run(paper_setup, ftc=False), run(paper_setup, ftc=True)
     res = results_for(paper_setup, a, b)
-    assert max(res["ftc"]["e_max_mm"]) <= 0.1
+    assert max(res["ftc"]["e_max_mm"]) <= 0.08                  # at least as good as the paper's Table 1
     for i in (1, 3, 4):   # windows where the fault is active most of the time
         assert res["eta_pos_percent"][i] >= 90.0
+    assert res["ftc_worse_windows"] == []
     assert res["ftc"]["fault_estimate_max_error_pa"] <= 0.05 * 9000
+    assert res["ftc"]["false_alarm_rate"] == 0.0 and res["ftc"]["missed_detection"] is False
+    assert 0.0 <= res["ftc"]["detection_delay_s"] < 0.1 and res["ftc"]["observer_resets"] == 0
+
+
+def test_noise_on_both_pressures_is_filtered_out_of_the_fault_estimate():
+    # +-1 kPa uniform on both pressure sensors (RMS 577 Pa): the fault-estimate RMS error must not exceed it,
+    # and FTC must still cut the mean error at least 5x (paper Section 3.3)
+    s = _short("paper_noise.yaml", 25.0)
+    s.scenario.sensor_noise = {"head_pressure": {"noise": "uniform", "amplitude": 1000.0, "seed": 11},
+                               "rod_pressure": {"noise": "uniform", "amplitude": 1000.0, "seed": 12}}
+    a, b = run(s, ftc=False), run(s, ftc=True)
+    res = results_for(s, a, b)
+    assert res["ftc"]["fault_estimate_rms_error_pa"] <= 1000.0 / np.sqrt(3.0)
+    assert res["no_ftc"]["mean_abs_error_mm"] >= 5.0 * res["ftc"]["mean_abs_error_mm"]
+    assert res["ftc"]["false_alarm_rate"] <= 0.01
 
 
 def test_position_mode_ignores_pressure_fault():
