@@ -39,9 +39,11 @@ receive time on the node clock, the publish time the DDS source timestamp. Subsc
 are RELIABLE (BEST_EFFORT if any publisher is best effort), KEEP_LAST 1000, TRANSIENT_LOCAL
 if every publisher is; ``/clock`` likewise (KEEP_LAST 1000; BEST_EFFORT KEEP_LAST 100
 if a publisher is best effort). The publishers' offered QoS is stored as the channel's
-``offered_qos_profiles``. SIGINT or SIGTERM stops recording: the messages already
-received by DDS are drained (spun until nothing new arrives for ``drain_s``, 0.3 s),
-then the bag is closed (footer, summary, ``metadata.yaml``).
+``offered_qos_profiles``. SIGINT or SIGTERM stops recording within a second, even while
+the graph keeps publishing: the messages the DDS readers already hold are taken and
+written (without spinning, so nothing new is accepted; at most ``STOP_DRAIN_S``, 0.5 s),
+then the bag is closed (footer, summary, ``metadata.yaml``). There is no ``drain_s``
+parameter any more (it spun until 0.3 s of silence, which a running graph never gives).
 """
 
 from __future__ import annotations
@@ -71,6 +73,8 @@ DEFAULT_PREFIXES = ("/eha/",)
 DEFAULT_EXACT = ("/diagnostics", "/clock")
 DEPTH = 1000
 CLOCK_DEPTH = 100
+#: at SIGINT/SIGTERM, time allowed to write what the DDS readers hold (then the bag closes)
+STOP_DRAIN_S = 0.5
 
 
 def default_output() -> str:
@@ -222,6 +226,7 @@ class Recorder:
         for name, data in att_files:
             self.writer.add_attachment(name, data)
         self._subs: Dict[str, object] = {}
+        self._write_fns: Dict[str, object] = {}  # topic -> callback(data, info) that writes
         self._stamped: Dict[str, bool] = {}
         self._sub_reliability: Dict[str, ReliabilityPolicy] = {}
         self._skipped: Dict[str, str] = {}
@@ -386,6 +391,7 @@ class Recorder:
                 except BagError:
                     pass
 
+        self._write_fns[topic] = callback
         if not self.message_info:
             # rclpy's EventsExecutor cannot pass message info (SystemError): one-argument form
             def callback(data, _cb=callback):  # noqa: F811
@@ -443,6 +449,36 @@ class Recorder:
                 pass
 
     # -- shutdown --------------------------------------------------------------------------
+    def drain(self, max_s: float = 0.5) -> int:
+        """Write what the DDS readers already hold, without spinning; returns the count.
+
+        Takes every subscription's queued messages directly (``take_message``) until each
+        reader is empty, so nothing that had arrived is lost, and stops there: a graph that
+        keeps publishing cannot hold the recorder up. Messages whose DDS source time is
+        after this call are left unrecorded. ``max_s`` bounds the whole drain (seconds).
+        """
+        if self.closed:
+            return 0
+        t_cut = time.time_ns()
+        t_end = time.monotonic() + max(0.0, float(max_s))
+        taken = 0
+        for topic, sub in list(self._subs.items()):
+            write = self._write_fns.get(topic)
+            while write is not None and time.monotonic() < t_end:
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # noqa: BLE001 - destroyed or context shut down
+                    break
+                if got is None:
+                    break
+                data, info = got
+                if isinstance(info, dict) and (info.get("source_timestamp") or 0) > t_cut:
+                    break  # published after the stop: not part of the recording
+                write(data, info)
+                taken += 1
+        return taken
+
     def close(self) -> Path:
         """Stop recording and finalise the bag (idempotent). Returns the bag directory."""
         with self._lock:
@@ -501,23 +537,13 @@ def _is_events(executor) -> bool:
     return type(executor).__name__ == "EventsExecutor"
 
 
-def drain(executor, recorder: "Recorder", quiet_s: float = 0.3, max_s: float = 10.0) -> None:
-    """Spin until no message was written for ``quiet_s`` (at most ``max_s``)."""
-    if recorder is None or quiet_s <= 0:
-        return
-    t_end = time.monotonic() + max_s
-    last = recorder.message_count
-    quiet_since = time.monotonic()
-    while time.monotonic() < t_end:
-        try:
-            executor.spin_once(timeout_sec=0.02)
-        except Exception:  # noqa: BLE001 - context shut down
-            return
-        now = time.monotonic()
-        if recorder.message_count != last:
-            last, quiet_since = recorder.message_count, now
-        elif now - quiet_since >= quiet_s:
-            return
+def drain(executor, recorder: "Recorder", quiet_s: float = 0.3, max_s: float = 0.5) -> None:
+    """Write what ``recorder``'s DDS readers hold (see :meth:`Recorder.drain`).
+
+    ``executor`` and ``quiet_s`` are unused; they stay for callers of the old signature,
+    which spun until ``quiet_s`` of silence (up to 10 s while a graph kept publishing)."""
+    if recorder is not None:
+        recorder.drain(max_s=max_s)
 
 
 def main(args: Optional[List[str]] = None) -> int:
@@ -545,10 +571,7 @@ def main(args: Optional[List[str]] = None) -> int:
         executor.add_node(node)
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)
-        drain(executor, recorder, float(_declare(node, "drain_s", 0.3,
-                                                 ParameterType.PARAMETER_DOUBLE,
-                                                 "spin this long without new messages "
-                                                 "before closing on a signal")))
+        recorder.drain(max_s=STOP_DRAIN_S)
     finally:
         if recorder is not None:
             recorder.close()

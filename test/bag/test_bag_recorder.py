@@ -191,3 +191,63 @@ def test_recorder_subprocess_signal(graph, tmp_path, signum):
     assert reader.counts() == {"/eha/pressure": m}
     assert [msg.fluid_pressure for _, _, msg in reader.decoded()] == [float(i) for i in range(m)]
     assert reader.metadata["message_count"] == m
+
+
+def test_recorder_stops_fast_while_graph_publishes(graph, tmp_path):
+    """SIGINT while a publisher keeps going at ~1 kHz: the recorder exits within about a
+    second (it used to wait ~11 s for a silence that never came), and the bag holds a gapless
+    prefix of the stream at least as long as what it had reported written before the signal,
+    with metadata counts equal to the messages in the file."""
+    out = tmp_path / "busy_bag"
+    env = os.environ.copy()
+    env["ROS_DOMAIN_ID"] = str(graph.domain_id)
+    extra = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + extra)
+    log = open(tmp_path / "recorder.log", "w")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "eha_ftc_ros.bag.record_node", "--ros-args",
+         "-p", f"output:={out}", "-p", "topics:=['/eha/pressure']",
+         "-p", "discovery_period_s:=0.1", "-p", "diagnostics_period_s:=0.2"],
+        cwd=str(REPO), env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        node = graph.node("busy_publisher")
+        pub = node.create_publisher(FluidPressure, "/eha/pressure", QoSProfile(depth=1000))
+        written = {}
+
+        def on_diag(msg):
+            for status in msg.status:
+                if status.name == "recorder":
+                    written.update({kv.key: kv.value for kv in status.values})
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+        assert graph.spin_until(lambda: pub.get_subscription_count() >= 1, timeout=20), \
+            (tmp_path / "recorder.log").read_text()
+        i = 0
+
+        def publish_for(seconds, until=lambda: False):
+            nonlocal i
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end and not until():
+                pub.publish(FluidPressure(fluid_pressure=float(i)))
+                i += 1
+                graph.executor.spin_once(timeout_sec=0.001)
+        publish_for(20.0, until=lambda: int(written.get("messages_written", 0)) >= 500)
+        reported = int(written["messages_written"])
+        assert reported >= 500
+        proc.send_signal(signal.SIGINT)
+        t_sig = time.monotonic()
+        publish_for(10.0, until=lambda: proc.poll() is not None)  # the graph keeps going
+        stop_s = time.monotonic() - t_sig
+        assert proc.wait(timeout=15) == 0, (tmp_path / "recorder.log").read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        log.close()
+    print(f"recorder stop after SIGINT: {stop_s:.2f} s, {i} published, load {os.getloadavg()}")
+    assert stop_s < 3.0, f"recorder took {stop_s:.2f} s to exit after SIGINT (goal: 1 s)"
+    reader = BagReader(out)
+    assert reader.complete
+    values = [msg.fluid_pressure for _, _, msg in reader.decoded("/eha/pressure")]
+    assert values == [float(k) for k in range(len(values))], "a gap: a held message was lost"
+    assert reported <= len(values) < i
+    assert reader.metadata["message_count"] == reader.counts()["/eha/pressure"] == len(values)
