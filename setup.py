@@ -30,11 +30,12 @@ setup(
         ("share/" + PACKAGE + "/config/scenarios", glob("config/scenarios/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "cvxpy", "clarabel",
-                      "numba", "mcap", "mcap-ros2-support"],
+                      "numba", "mcap>=1.6"],  # 1.6: Writer.flush()
     extras_require={
         # ROS 2 Jazzy from PyPI wheels, for machines without a system ROS 2 install.
         "ros-wheels": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces", "ros-jazzy-std-srvs"],
-        "test": ["pytest", "rosbags", "colcon-common-extensions"],
+        "test": ["pytest", "rosbags", "colcon-common-extensions",
+                 "mcap-ros2-support"],  # only the tests decode with mcap_ros2
     },
     zip_safe=True,
     maintainer="eha_ftc_ros maintainers",

@@ -26,7 +26,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run")
     ap.add_argument("--analyze-bag", default=str(REPO / "bags" / "paper_ftc"), help="bag to time analyze on")
     args = ap.parse_args()
-    from eha_ftc_ros.bag.rosbag2_mcap import BagReader
+    from eha_ftc_ros.bag.reader import BagReader
     from eha_ftc_ros.cli.analyze import analyze
     from eha_ftc_ros.cli.run_scenario import run_graph
     from eha_ftc_ros.core import simulate as S

@@ -13,7 +13,7 @@ Parameters (node ``recorder``):
 * ``discovery_period_s`` (double, 0.2): how often the graph is checked for new topics;
   topics that appear later are subscribed when they appear.
 * ``flush_period_s`` (double, 1.0): the chunk in progress is written to disk at least
-  this often, so a crash loses at most that much (see ``rosbag2_mcap.recover``).
+  this often, so a crash loses at most that much (see ``eha_ftc_ros.bag.recover``).
 * ``diagnostics_period_s`` (double, 1.0): period of the ``/diagnostics`` status
   ``recorder`` (``messages_written``, ``bytes_written``, ``topics``).
 * ``use_sim_time``: receive (log) times come from the node clock, so ``/clock`` if set.
@@ -67,7 +67,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from eha_ftc_ros.bag.rosbag2_mcap import BagError, BagWriter
+from eha_ftc_ros.bag.errors import BagError
+from eha_ftc_ros.bag.writer import BagWriter
 
 DEFAULT_PREFIXES = ("/eha/",)
 DEFAULT_EXACT = ("/diagnostics", "/clock")
@@ -104,7 +105,7 @@ def _starts_with_stamp(type_name: str) -> bool:
         return _stamp_cache[type_name]
     result = False
     try:
-        from eha_ftc_ros.bag.rosbag2_mcap import message_definition
+        from eha_ftc_ros.bag.schema import message_definition
         _enc, text = message_definition(type_name)
         for line in text.splitlines():
             line = line.split("#", 1)[0].strip()

@@ -30,7 +30,8 @@ from typing import Dict, Iterable, List, Optional, Tuple
 import numpy as np
 import yaml
 
-from .rosbag2_mcap import BagError, BagReader
+from .errors import BagError
+from .reader import BagReader
 
 SENSORS = ("position", "head_pressure", "rod_pressure")
 

@@ -129,7 +129,7 @@ def main(argv=None) -> int:
     ap.add_argument("--partial", action="store_true",
                     help="accept bags that miss samples (realtime runs): use the samples on every topic")
     args = ap.parse_args(argv)
-    from ..bag.rosbag2_mcap import BagError
+    from ..bag.errors import BagError
     from ..core.params import ConfigError
     try:
         from ..core.analysis import IllPosedError

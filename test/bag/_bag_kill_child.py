@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from rclpy.serialization import serialize_message  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 
-from eha_ftc_ros.bag.rosbag2_mcap import BagWriter  # noqa: E402
+from eha_ftc_ros.bag.writer import BagWriter  # noqa: E402
 
 
 def message(i):

@@ -23,7 +23,7 @@ from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from eha_ftc_ros.bag.record_node import Recorder  # noqa: E402
-from eha_ftc_ros.bag.rosbag2_mcap import BagReader  # noqa: E402
+from eha_ftc_ros.bag.reader import BagReader  # noqa: E402
 
 _DOMAINS = random.sample(range(100, 200), 10)
 

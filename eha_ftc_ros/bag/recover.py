@@ -1,0 +1,107 @@
+"""Recovering a bag after a crash, and the bag command line (``info`` / ``recover``).
+
+A recording that was killed (SIGKILL, power loss of the process, OOM) has no MCAP footer or
+summary and no ``metadata.yaml``. Every chunk that reached the file before the kill is
+intact. To turn it into a normal bag (the equivalent of ``ros2 bag reindex``)::
+
+    python -m eha_ftc_ros.bag.recover recover bags/crashed_run bags/crashed_run_recovered
+    python -m eha_ftc_ros.bag.recover info bags/run1
+
+or from Python ``recover("bags/crashed_run", "bags/crashed_run_recovered")``. The new bag
+holds every message of every complete chunk, with the original schemas, QoS metadata and
+timestamps; the messages that were still buffered in memory when the process died (at most
+one chunk, or one ``flush_chunk()`` period of the recorder) are lost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Dict, Optional, Sequence, Union
+
+from .errors import BagError
+from .reader import BagReader, _check_mcap_file, _scan_complete, mcap_files
+from .writer import DEFAULT_CHUNK_SIZE, BagWriter
+
+__all__ = ["main", "recover"]
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
+            chunk_size: int = DEFAULT_CHUNK_SIZE) -> Dict:
+    """Write a valid bag ``dst`` from the complete part of a crashed recording ``src``.
+
+    ``src`` is the crashed bag directory (every ``*.mcap`` in it) or one ``.mcap`` file;
+    ``dst`` is a new bag directory (must not exist). The recording is read sequentially,
+    without its (missing) summary, chunk by chunk; it stops at the first truncated or
+    damaged record. All messages of the complete chunks are written, with their original
+    schemas, channel metadata (QoS, type hash) and log/publish times.
+
+    Returns a report: ``{"messages": n, "counts": {topic: n}, "complete_chunks": n,
+    "stopped": reason, "path": dst}``.
+
+    From a shell: ``python -m eha_ftc_ros.bag.recover recover SRC DST``.
+    """
+    files = mcap_files(src)
+    for f in files:
+        _check_mcap_file(f)  # raises BagError if it is not MCAP at all
+    writer = BagWriter(dst, compression=compression, chunk_size=chunk_size)
+    report = {"messages": 0, "complete_chunks": 0, "stopped": [], "path": str(writer.path)}
+    try:
+        for f in files:
+            scanned = _scan_complete(f)
+            report["complete_chunks"] += scanned.complete_chunks
+            report["stopped"].append(f"{f.name}: {scanned.stopped_reason}")
+            for channel in sorted(scanned.channels.values(), key=lambda c: c.id):
+                schema = scanned.schemas.get(channel.schema_id)
+                if schema is None or channel.topic in writer._channels:
+                    continue
+                writer.add_topic(
+                    channel.topic, schema.name, channel.metadata.get("offered_qos_profiles", ""),
+                    type_description_hash=channel.metadata.get("topic_type_hash", ""),
+                    schema_text=schema.data, schema_encoding=schema.encoding)
+            for msg in scanned.messages:
+                channel = scanned.channels.get(msg.channel_id)
+                if channel is None or channel.topic not in writer._channels:
+                    continue
+                writer.write(channel.topic, msg.data, msg.log_time, msg.publish_time,
+                             msg.sequence)
+    finally:
+        writer.close()
+    report["messages"] = writer.message_count
+    report["counts"] = dict(writer.counts)
+    return report
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eha_ftc_ros.bag.recover",
+                                     description="Inspect or recover rosbag2 MCAP bags.")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p_info = sub.add_parser("info", help="topics, types and message counts of a bag")
+    p_info.add_argument("path")
+    p_rec = sub.add_parser("recover", help="rebuild a valid bag from a crashed recording")
+    p_rec.add_argument("src")
+    p_rec.add_argument("dst")
+    args = parser.parse_args(argv)
+    try:
+        if args.cmd == "info":
+            reader = BagReader(args.path)
+            counts = reader.counts()
+            for topic, type_name in sorted(reader.topics().items()):
+                print(f"{topic}  {type_name}  {counts.get(topic, 0)}")
+        else:
+            report = recover(args.src, args.dst)
+            print(f"recovered {report['messages']} messages from "
+                  f"{report['complete_chunks']} complete chunks into {report['path']}")
+            for topic, n in sorted(report["counts"].items()):
+                print(f"  {topic}: {n}")
+    except BagError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

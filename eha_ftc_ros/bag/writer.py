@@ -1,0 +1,286 @@
+"""Writing a rosbag2 MCAP bag: the layout ``ros2 bag record -s mcap -o NAME`` produces on Jazzy.
+
+::
+
+    NAME/
+      metadata.yaml      rosbag2 BagMetadata, version 9
+      NAME_0.mcap        profile "ros2", message encoding "cdr", schemas "ros2msg"
+
+Channel metadata: ``offered_qos_profiles`` (:mod:`.qos`) and ``topic_type_hash``
+(``RIHS01_...``, read from the installed ``Type.json``). On close, an MCAP metadata record
+``rosbag2`` with ``serialized_metadata`` (the same BagMetadata as ``metadata.yaml``), as
+``MCAPStorage::update_metadata`` writes it. Chunked (zstd by default), with message
+indexes, chunk indexes, statistics and summary offsets (``mcap.writer.Writer``'s defaults).
+Every byte reaches the OS at once, so a killed writer leaves its complete chunks readable
+(:mod:`.recover`).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from pathlib import Path
+from typing import Dict, Optional, Union
+
+import yaml
+from mcap.writer import CompressionType, Writer
+
+from .errors import BagError
+from .qos import dump_yaml, qos_profiles_to_yaml
+from .schema import _split_type_name, message_definition
+from .schema import type_description_hash as _type_hash
+
+__all__ = ["BagWriter", "DEFAULT_CHUNK_SIZE"]
+
+LIBRARY = "eha_ftc_ros.bag.rosbag2_mcap 0.1.0"  # unchanged by the split: bags stay byte-compatible
+METADATA_VERSION = 9
+ROS_DISTRO = "jazzy"
+DEFAULT_CHUNK_SIZE = 1024 * 1024
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+class _UnbufferedSink:
+    """File sink whose every write reaches the OS at once (survives SIGKILL of the writer)."""
+
+    def __init__(self, path: Path):
+        self._fd = os.open(str(path), os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._pos = 0
+
+    def write(self, data) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
+            self._pos += n
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        pass
+
+    def fsync(self) -> None:
+        os.fsync(self._fd)
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE, "": CompressionType.NONE}
+
+
+class BagWriter:
+    """Writes a rosbag2 MCAP bag directory (``bag_dir/metadata.yaml`` + ``bag_dir/NAME_0.mcap``).
+
+    ``compression``: "zstd" (default), "lz4" or "none" (MCAP chunk compression; the
+    bag's ``compression_format`` stays '' as rosbag2 reports for storage-level compression).
+    ``chunk_size``: uncompressed bytes per chunk before it is compressed and written.
+    Thread-safe. Use as a context manager or call :meth:`close`.
+    """
+
+    def __init__(self, bag_dir: PathLike, compression: Optional[str] = "zstd",
+                 chunk_size: int = DEFAULT_CHUNK_SIZE, *, custom_data: Optional[Dict] = None,
+                 ros_distro: Optional[str] = None):
+        self.path = Path(bag_dir)
+        if self.path.exists():
+            raise BagError(f"refusing to overwrite existing path {str(self.path)!r}: "
+                           "choose a new bag directory")
+        key = (compression or "none").lower()
+        if key not in _COMPRESSION:
+            raise BagError(f"unknown compression {compression!r}: use 'zstd', 'lz4' or 'none'")
+        self.path.mkdir(parents=True)
+        self.mcap_path = self.path / f"{self.path.name}_0.mcap"
+        self._sink = _UnbufferedSink(self.mcap_path)
+        self._writer = Writer(self._sink, chunk_size=int(chunk_size),
+                              compression=_COMPRESSION[key])
+        self._writer.start(profile="ros2", library=LIBRARY)
+        self._lock = threading.RLock()
+        self._schemas: Dict[str, int] = {}
+        self._channels: Dict[str, int] = {}
+        self._topics: Dict[str, Dict] = {}  # topic -> {type, qos_yaml, hash}
+        self.counts: Dict[str, int] = {}
+        self.bytes_written = 0
+        self.message_count = 0
+        self._start_ns: Optional[int] = None
+        self._end_ns: Optional[int] = None
+        self.custom_data = dict(custom_data or {})
+        self.ros_distro = ros_distro or ROS_DISTRO
+        self.closed = False
+
+    # -- topics --------------------------------------------------------------------------
+    def add_topic(self, topic: str, type_name: str, qos_profile_yaml=None, *,
+                  type_description_hash: Optional[str] = None,
+                  schema_text: Union[str, bytes, None] = None,
+                  schema_encoding: Optional[str] = None, strict: bool = True) -> int:
+        """Declare ``topic`` of ``type_name`` (``pkg/msg/Type``); returns the channel id.
+
+        ``qos_profile_yaml``: offered QoS profiles as the YAML string rosbag2 stores, or a
+        list of rclpy ``QoSProfile`` / dicts, or None (reliable keep_last 10 volatile).
+        ``schema_text``/``schema_encoding`` override the definition looked up from the
+        installed ``.msg`` files. If no definition is found: :class:`BagError` when
+        ``strict``, else the channel gets an empty schema (encoding '').
+        Adding the same topic again with the same type is a no-op.
+        """
+        with self._lock:
+            self._check_open()
+            if not topic.startswith("/"):
+                raise BagError(f"topic {topic!r} must be an absolute name starting with '/'")
+            if topic in self._channels:
+                if self._topics[topic]["type"] != type_name:
+                    raise BagError(f"topic {topic!r} already added with type "
+                                   f"{self._topics[topic]['type']!r}, not {type_name!r}")
+                return self._channels[topic]
+            _split_type_name(type_name)
+            if isinstance(qos_profile_yaml, (str, bytes)):
+                qos_yaml = qos_profile_yaml.decode() if isinstance(qos_profile_yaml, bytes) \
+                    else qos_profile_yaml
+            else:
+                qos_yaml = qos_profiles_to_yaml(qos_profile_yaml)
+            if type_description_hash is None:
+                type_description_hash = _type_hash(type_name)
+            schema_id = self._schemas.get(type_name)
+            if schema_id is None:
+                if schema_text is None:
+                    try:
+                        encoding, text = message_definition(type_name)
+                    except BagError:
+                        if strict:
+                            raise
+                        encoding, text = "", ""
+                else:
+                    encoding = "ros2msg" if schema_encoding is None else schema_encoding
+                    text = schema_text
+                data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
+                schema_id = self._writer.register_schema(name=type_name, encoding=encoding,
+                                                         data=data)
+                self._schemas[type_name] = schema_id
+            channel_id = self._writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=schema_id,
+                metadata={"offered_qos_profiles": qos_yaml,
+                          "topic_type_hash": type_description_hash})
+            self._channels[topic] = channel_id
+            self._topics[topic] = {"type": type_name, "qos": qos_yaml,
+                                   "hash": type_description_hash}
+            self.counts[topic] = 0
+            return channel_id
+
+    def topics(self) -> Dict[str, str]:
+        """topic -> type name, in the order added."""
+        return {t: info["type"] for t, info in self._topics.items()}
+
+    # -- messages ------------------------------------------------------------------------
+    def write(self, topic: str, serialized: bytes, log_time_ns: int,
+              publish_time_ns: Optional[int] = None, sequence: int = 0) -> None:
+        """Append one CDR-serialized message; ``log_time_ns`` is the receive time."""
+        with self._lock:
+            self._check_open()
+            channel_id = self._channels.get(topic)
+            if channel_id is None:
+                raise BagError(f"topic {topic!r} was not added: call add_topic() first")
+            log_time_ns = int(log_time_ns)
+            if log_time_ns < 0:
+                raise BagError(f"log time {log_time_ns} is negative")
+            publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+            data = bytes(serialized)
+            self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
+                                     publish_time=publish, sequence=int(sequence) & 0xFFFFFFFF)
+            self.counts[topic] += 1
+            self.message_count += 1
+            self.bytes_written += len(data)
+            if self._start_ns is None or log_time_ns < self._start_ns:
+                self._start_ns = log_time_ns
+            if self._end_ns is None or log_time_ns > self._end_ns:
+                self._end_ns = log_time_ns
+
+    def add_attachment(self, name: str, data: Union[bytes, str],
+                       media_type: str = "application/x-yaml",
+                       log_time_ns: int = 0) -> None:
+        """Store a file (e.g. the scenario YAML of a run) as an MCAP attachment."""
+        with self._lock:
+            self._check_open()
+            payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+            self._writer.add_attachment(create_time=int(log_time_ns), log_time=int(log_time_ns),
+                                        name=str(name), media_type=media_type, data=payload)
+
+    def flush_chunk(self) -> None:
+        """Write the chunk in progress to the file now (bounds what a crash can lose)."""
+        with self._lock:
+            if not self.closed:
+                self._writer.flush()
+
+    @property
+    def file_size(self) -> int:
+        """Bytes handed to the OS so far."""
+        return self._sink.tell()
+
+    # -- metadata ------------------------------------------------------------------------
+    def metadata(self) -> Dict:
+        """The ``rosbag2_bagfile_information`` mapping (rosbag2 BagMetadata, version 9)."""
+        start = self._start_ns or 0
+        duration = (self._end_ns - self._start_ns) if self._start_ns is not None else 0
+        rel = self.mcap_path.name
+        return {
+            "version": METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": self.message_count,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": topic,
+                        "type": info["type"],
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": (yaml.safe_load(info["qos"]) or [])
+                        if info["qos"] else [],
+                        "type_description_hash": info["hash"],
+                    },
+                    "message_count": self.counts[topic],
+                }
+                for topic, info in self._topics.items()
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [rel],
+            "files": [{
+                "path": rel,
+                "starting_time": {"nanoseconds_since_epoch": start},
+                "duration": {"nanoseconds": duration},
+                "message_count": self.message_count,
+            }],
+            "custom_data": dict(self.custom_data) or None,
+            "ros_distro": self.ros_distro,
+        }
+
+    def close(self) -> Path:
+        """Finish the MCAP file (summary, footer) and write ``metadata.yaml``. Idempotent."""
+        with self._lock:
+            if self.closed:
+                return self.path
+            info = self.metadata()
+            try:
+                self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
+                self._writer.finish()
+                self._sink.fsync()
+            finally:
+                self._sink.close()
+                self.closed = True
+            tmp = self.path / "metadata.yaml.tmp"
+            tmp.write_text(dump_yaml({"rosbag2_bagfile_information": info}), encoding="utf-8")
+            os.replace(tmp, self.path / "metadata.yaml")
+            return self.path
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise BagError(f"bag {str(self.path)!r} is already closed")
+
+    def __enter__(self) -> "BagWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
