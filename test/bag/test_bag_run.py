@@ -20,7 +20,9 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_run_"))
 
-from eha_ftc_ros.bag.rosbag2_mcap import SEPARATOR, BagReader, BagWriter, message_definition  # noqa: E402
+from eha_ftc_ros.bag.reader import BagReader  # noqa: E402
+from eha_ftc_ros.bag.schema import SEPARATOR, message_definition  # noqa: E402
+from eha_ftc_ros.bag.writer import BagWriter  # noqa: E402
 
 PER_SAMPLE = [
     "/clock", "/eha/sensors/raw/position", "/eha/sensors/raw/head_pressure", "/eha/sensors/raw/rod_pressure",
@@ -131,7 +133,7 @@ def test_analyze_agrees_with_simulate(run, work):
 
 # ------------------------------------------------------------------------------ open loop
 def test_open_loop_same_gains_is_exactly_zero(run, work):
-    from eha_ftc_ros.cli.replay import open_loop
+    from eha_ftc_ros.cli.open_loop import open_loop
     rep, log, new = open_loop(run / "bags" / "ftc")
     assert rep["max_abs_difference_whole_run"] == 0.0
     assert all(v["max_abs"] == 0.0 and v["rms"] == 0.0 for v in rep["differences"].values())

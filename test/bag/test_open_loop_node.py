@@ -52,7 +52,7 @@ def other_gains(work):
 
 
 def test_node_same_gains_is_exactly_zero(run, n_samples):
-    from eha_ftc_ros.cli.replay import open_loop_node
+    from eha_ftc_ros.cli.open_loop import open_loop_node
     rep, log, new = open_loop_node(run / "bags" / "ftc", domain_id=next(DOMAINS))
     assert rep["samples"] == n_samples
     assert rep["estimator"].startswith("estimator node")
@@ -71,7 +71,7 @@ def test_node_same_gains_is_exactly_zero(run, n_samples):
 
 
 def test_node_other_gains_table_json_plot(run, work, other_gains, n_samples):
-    from eha_ftc_ros.cli.replay import open_loop
+    from eha_ftc_ros.cli.open_loop import open_loop
     out = work / "open_loop_node_other"
     r = run_cli("eha_ftc_ros.cli.replay", ["--open-loop", "--node", run / "bags" / "ftc", "--gains", other_gains,
                                            "--out", out, "--domain-id", next(DOMAINS)])
@@ -102,7 +102,8 @@ def test_node_other_gains_table_json_plot(run, work, other_gains, n_samples):
 
 def _copy_bag(src: Path, dst: Path, drop=()):
     """A copy of a bag without the topics ``drop`` (attachments and custom_data kept)."""
-    from eha_ftc_ros.bag.rosbag2_mcap import BagReader, BagWriter
+    from eha_ftc_ros.bag.reader import BagReader
+    from eha_ftc_ros.bag.writer import BagWriter
     r = BagReader(src)
     topics = {t: ty for t, ty in r.topics().items() if t not in drop}
     with BagWriter(dst, custom_data=(r.metadata or {}).get("custom_data")) as w:
@@ -116,8 +117,8 @@ def _copy_bag(src: Path, dst: Path, drop=()):
 
 
 def test_node_builds_sensors_all_from_per_sensor_topics(run, work):
-    from eha_ftc_ros.bag.rosbag2_mcap import BagReader
-    from eha_ftc_ros.cli.replay import open_loop_node
+    from eha_ftc_ros.bag.reader import BagReader
+    from eha_ftc_ros.cli.open_loop import open_loop_node
     bag = _copy_bag(run / "bags" / "ftc", work / "no_sensors_all", drop=("/eha/sensors/all", "/eha/sensors/raw/all"))
     assert "/eha/sensors/all" not in BagReader(bag).topics()
     rep, log, new = open_loop_node(bag, domain_id=next(DOMAINS))
