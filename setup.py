@@ -17,6 +17,7 @@ EXECUTABLES = {
     "record": "eha_ftc_ros.bag.record_node:main",
     "replay": "eha_ftc_ros.cli.replay:main",
     "analyze": "eha_ftc_ros.cli.analyze:main",
+    "bag": "eha_ftc_ros.bag.recover:main",  # bag info / bag recover (like ros2 bag info / reindex)
 }
 
 setup(

@@ -57,10 +57,14 @@ class DecodedMessage(NamedTuple):
     msg: object
 
 
-_TRUNCATED_HINT = ("the recording was probably killed before it was closed. Recover its "
-                   "complete chunks with `python -m eha_ftc_ros.bag.recover SRC DST` "
-                   "(eha_ftc_ros.bag.recover.recover), or open it with "
-                   "BagReader(path, allow_truncated=True)")
+def truncated_hint(bag) -> str:
+    """What to do with the unfinalised bag ``bag`` (a killed recorder's): the recover command."""
+    bag = Path(bag)
+    new = bag.with_name(bag.stem + "_recovered") if bag.suffix == ".mcap" else \
+        bag.with_name(bag.name + "_recovered")
+    return (f"the recording was killed before it was closed: recover its complete chunks "
+            f"with `bag recover {bag} {new}` (ros2 run eha_ftc_ros bag recover ...), then use "
+            f"{new}")
 
 
 def _check_mcap_file(path: Path) -> bool:
@@ -157,7 +161,7 @@ def _collect(out: _Scanned, rec) -> None:
 class _File:
     """One .mcap file of a bag."""
 
-    def __init__(self, path: Path, allow_truncated: bool):
+    def __init__(self, path: Path, allow_truncated: bool, bag: Optional[Path] = None):
         self.path = path
         self.complete = _check_mcap_file(path)
         self.scanned: Optional[_Scanned] = None
@@ -172,7 +176,7 @@ class _File:
                                f"summary ({type(err).__name__}: {err})") from None
         elif not allow_truncated:
             raise BagError(f"{str(path)!r} is truncated (no MCAP footer/summary): "
-                           + _TRUNCATED_HINT)
+                           + truncated_hint(bag or path))
         if self.summary is None:
             self.scanned = _scan_complete(path)
         schemas = self.summary.schemas if self.summary else self.scanned.schemas
@@ -253,7 +257,7 @@ class BagReader:
             files = self._files_of_dir(self.path)
         else:
             files = [self.path]
-        self._files = [_File(f, allow_truncated) for f in files]
+        self._files = [_File(f, allow_truncated, self.path) for f in files]
         self._class_cache: Dict[str, type] = {}
 
     def _files_of_dir(self, directory: Path) -> List[Path]:

@@ -232,6 +232,7 @@ class Recorder:
         self._sub_reliability: Dict[str, ReliabilityPolicy] = {}
         self._skipped: Dict[str, str] = {}
         self.closed = False
+        self.failed = ""  # set (one line) when the writer stopped early, e.g. on a full disk
 
         from diagnostic_msgs.msg import DiagnosticArray
         self._diag_pub = n.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -352,10 +353,15 @@ class Recorder:
         if type_hash.endswith("_" + "0" * 64) or not type_hash.startswith("RIHS"):
             type_hash = None  # unset in the endpoint info: look it up from the .json
         with self._lock:
+            if self.writer.closed:
+                return
             try:
                 self.writer.add_topic(topic, type_name, offers, type_description_hash=type_hash,
                                       strict=False)
             except BagError as err:
+                if self.writer.failed:
+                    self._writer_failed(err)
+                    return
                 self._skipped[topic] = str(err)
                 self.node.get_logger().error(f"not recording {topic}: {err}")
                 return
@@ -389,8 +395,8 @@ class Recorder:
                     return
                 try:
                     writer.write(topic, data, log, publish, seq)
-                except BagError:
-                    pass
+                except BagError as err:
+                    self._writer_failed(err)
 
         self._write_fns[topic] = callback
         if not self.message_info:
@@ -415,11 +421,20 @@ class Recorder:
         self._create_sub(topic, msg_type, qos)
         self.node.get_logger().info(f"resubscribed {topic} best effort")
 
+    def _writer_failed(self, err: BagError) -> None:
+        """Once the writer stopped (full disk, I/O error): say it in one line, record no more."""
+        if self.writer.failed and not self.failed:
+            self.failed = str(err)
+            self.node.get_logger().error(self.failed)
+
     # -- periodic --------------------------------------------------------------------------
     def _flush(self) -> None:
         with self._lock:
-            if not self.closed:
-                self.writer.flush_chunk()
+            if not self.closed and not self.writer.closed:
+                try:
+                    self.writer.flush_chunk()
+                except BagError as err:
+                    self._writer_failed(err)
 
     def diagnostics(self):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -570,9 +585,12 @@ def main(args: Optional[List[str]] = None) -> int:
             node.destroy_node()
             return 2
         executor.add_node(node)
-        while not stop.is_set() and context.ok():
+        while not stop.is_set() and context.ok() and not recorder.failed:
             executor.spin_once(timeout_sec=0.1)
-        recorder.drain(max_s=STOP_DRAIN_S)
+        if recorder.failed:
+            code = 1  # the bag was closed with what it had; the error said so
+        else:
+            recorder.drain(max_s=STOP_DRAIN_S)
     finally:
         if recorder is not None:
             recorder.close()

@@ -4,8 +4,9 @@ A recording that was killed (SIGKILL, power loss of the process, OOM) has no MCA
 summary and no ``metadata.yaml``. Every chunk that reached the file before the kill is
 intact. To turn it into a normal bag (the equivalent of ``ros2 bag reindex``)::
 
-    python -m eha_ftc_ros.bag.recover recover bags/crashed_run bags/crashed_run_recovered
-    python -m eha_ftc_ros.bag.recover info bags/run1
+    bag recover bags/crashed_run bags/crashed_run_recovered
+    bag info bags/run1
+    # the same: ros2 run eha_ftc_ros bag ..., python -m eha_ftc_ros.bag.recover ...
 
 or from Python ``recover("bags/crashed_run", "bags/crashed_run_recovered")``. The new bag
 holds every message of every complete chunk, with the original schemas, QoS metadata and
@@ -42,7 +43,7 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     Returns a report: ``{"messages": n, "counts": {topic: n}, "complete_chunks": n,
     "stopped": reason, "path": dst}``.
 
-    From a shell: ``python -m eha_ftc_ros.bag.recover recover SRC DST``.
+    From a shell: ``bag recover SRC DST``.
     """
     files = mcap_files(src)
     for f in files:
@@ -76,7 +77,7 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eha_ftc_ros.bag.recover",
+    parser = argparse.ArgumentParser(prog="bag",
                                      description="Inspect or recover rosbag2 MCAP bags.")
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_info = sub.add_parser("info", help="topics, types and message counts of a bag")

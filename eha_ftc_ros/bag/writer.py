@@ -17,6 +17,7 @@ Every byte reaches the OS at once, so a killed writer leaves its complete chunks
 
 from __future__ import annotations
 
+import errno
 import os
 import threading
 from pathlib import Path
@@ -36,24 +37,50 @@ LIBRARY = "eha_ftc_ros.bag.rosbag2_mcap 0.1.0"  # unchanged by the split: bags s
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 DEFAULT_CHUNK_SIZE = 1024 * 1024
+#: a file of chunk_size + RESERVE_EXTRA bytes kept in the bag directory while recording and
+#: deleted first on a full disk, so the bag can still be closed (chunk, summary, metadata.yaml)
+RESERVE_NAME = ".space_reserve"
+RESERVE_EXTRA = 256 * 1024
 
 PathLike = Union[str, "os.PathLike[str]"]
 
 
 class _UnbufferedSink:
-    """File sink whose every write reaches the OS at once (survives SIGKILL of the writer)."""
+    """File sink whose every write reaches the OS at once (survives SIGKILL of the writer).
 
-    def __init__(self, path: Path):
+    ``reserve``: a file deleted on the first full-disk error, after which the write is retried
+    (and ``disk_full`` set), so the record in progress and the bag's summary still fit."""
+
+    def __init__(self, path: Path, reserve: Optional[Path] = None):
         self._fd = os.open(str(path), os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self._pos = 0
+        self.reserve = reserve
+        self.disk_full: Optional[OSError] = None
 
     def write(self, data) -> int:
         view = memoryview(data)
         while view:
-            n = os.write(self._fd, view)
+            try:
+                n = os.write(self._fd, view)
+            except OSError as err:
+                if err.errno not in _DISK_FULL or not self.release_reserve():
+                    raise
+                self.disk_full = err
+                continue
             view = view[n:]
             self._pos += n
         return len(data)
+
+    def release_reserve(self) -> bool:
+        """Delete the reserve file; False if there was none left."""
+        if self.reserve is None:
+            return False
+        try:
+            self.reserve.unlink()
+        except FileNotFoundError:
+            pass
+        self.reserve = None
+        return True
 
     def tell(self) -> int:
         return self._pos
@@ -64,11 +91,19 @@ class _UnbufferedSink:
     def fsync(self) -> None:
         os.fsync(self._fd)
 
+    def truncate(self, pos: int) -> None:
+        """Cut the file back to ``pos`` bytes (drop a record a failed write left half done)."""
+        os.ftruncate(self._fd, pos)
+        os.lseek(self._fd, pos, os.SEEK_SET)
+        self._pos = pos
+
     def close(self) -> None:
         if self._fd >= 0:
             os.close(self._fd)
             self._fd = -1
 
+
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE, "": CompressionType.NONE}
@@ -93,12 +128,40 @@ class BagWriter:
         key = (compression or "none").lower()
         if key not in _COMPRESSION:
             raise BagError(f"unknown compression {compression!r}: use 'zstd', 'lz4' or 'none'")
-        self.path.mkdir(parents=True)
         self.mcap_path = self.path / f"{self.path.name}_0.mcap"
-        self._sink = _UnbufferedSink(self.mcap_path)
-        self._writer = Writer(self._sink, chunk_size=int(chunk_size),
-                              compression=_COMPRESSION[key])
-        self._writer.start(profile="ros2", library=LIBRARY)
+        self._reserve_path = self.path / RESERVE_NAME
+        created = []  # directories made here, removed again if the bag cannot be started
+        try:
+            for d in reversed([self.path] + list(self.path.parents)):
+                if not d.exists():
+                    d.mkdir()
+                    created.append(d)
+            self._sink = _UnbufferedSink(self.mcap_path, self._reserve_path)
+            try:
+                # space to close the bag with on a full disk (freed first, see _fail)
+                with open(self._reserve_path, "wb") as f:
+                    f.write(b"\0" * (int(chunk_size) + RESERVE_EXTRA))
+                self._writer = Writer(self._sink, chunk_size=int(chunk_size),
+                                      compression=_COMPRESSION[key])
+                self._writer.start(profile="ros2", library=LIBRARY)
+            except BaseException:
+                self._sink.close()
+                raise
+        except OSError as err:
+            for f in (self.mcap_path, self._reserve_path):
+                try:
+                    f.unlink()
+                except OSError:
+                    pass
+            for d in reversed(created):
+                try:
+                    d.rmdir()
+                except OSError:
+                    pass
+            where = "" if err.filename in (None, str(self.path)) else f" ({err.filename!r})"
+            raise BagError(f"cannot create bag {str(self.path)!r}: "
+                           f"{err.strerror or err}{where}") from None
+        self.failed = ""  # why writing stopped early (disk full, I/O error), '' if it did not
         self._lock = threading.RLock()
         self._schemas: Dict[str, int] = {}
         self._channels: Dict[str, int] = {}
@@ -156,11 +219,11 @@ class BagWriter:
                     encoding = "ros2msg" if schema_encoding is None else schema_encoding
                     text = schema_text
                 data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
-                schema_id = self._writer.register_schema(name=type_name, encoding=encoding,
-                                                         data=data)
+                schema_id = self._guarded(self._writer.register_schema, name=type_name,
+                                          encoding=encoding, data=data)
                 self._schemas[type_name] = schema_id
-            channel_id = self._writer.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=schema_id,
+            channel_id = self._guarded(
+                self._writer.register_channel, topic=topic, message_encoding="cdr", schema_id=schema_id,
                 metadata={"offered_qos_profiles": qos_yaml,
                           "topic_type_hash": type_description_hash})
             self._channels[topic] = channel_id
@@ -187,8 +250,7 @@ class BagWriter:
                 raise BagError(f"log time {log_time_ns} is negative")
             publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
             data = bytes(serialized)
-            self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
-                                     publish_time=publish, sequence=int(sequence) & 0xFFFFFFFF)
+            # counted first: after a failed write the message is in the chunk _fail() writes
             self.counts[topic] += 1
             self.message_count += 1
             self.bytes_written += len(data)
@@ -196,6 +258,9 @@ class BagWriter:
                 self._start_ns = log_time_ns
             if self._end_ns is None or log_time_ns > self._end_ns:
                 self._end_ns = log_time_ns
+            self._guarded(self._writer.add_message, channel_id=channel_id,
+                          log_time=log_time_ns, data=data, publish_time=publish,
+                          sequence=int(sequence) & 0xFFFFFFFF)
 
     def add_attachment(self, name: str, data: Union[bytes, str],
                        media_type: str = "application/x-yaml",
@@ -204,14 +269,60 @@ class BagWriter:
         with self._lock:
             self._check_open()
             payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-            self._writer.add_attachment(create_time=int(log_time_ns), log_time=int(log_time_ns),
-                                        name=str(name), media_type=media_type, data=payload)
+            self._guarded(self._writer.add_attachment, create_time=int(log_time_ns),
+                          log_time=int(log_time_ns), name=str(name), media_type=media_type,
+                          data=payload)
 
     def flush_chunk(self) -> None:
         """Write the chunk in progress to the file now (bounds what a crash can lose)."""
         with self._lock:
             if not self.closed:
-                self._writer.flush()
+                self._guarded(self._writer.flush)
+
+    def _guarded(self, fn, *args, **kwargs):
+        """Call a mcap Writer method; when the disk fills up, close the bag with what it has
+        (the sink's reserve makes room for that) and raise BagError saying so. Any other
+        OSError leaves the file cut after its last complete record (recoverable)."""
+        pos = self._sink.tell()
+        try:
+            result = fn(*args, **kwargs)
+        except OSError as err:
+            cause = err.strerror or str(err)
+            self.failed = cause
+            try:
+                self._sink.truncate(pos)
+            except OSError:
+                pass
+            self._sink.close()
+            self.closed = True
+            raise BagError(f"writing {str(self.mcap_path)!r} failed: {cause}; its complete "
+                           "chunks are recoverable: bag recover "
+                           f"{self.path} NEW_BAG") from None
+        full = self._sink.disk_full
+        if full is not None and not self.closed and fn != self._finish_file:
+            self.failed = full.strerror or str(full)
+            try:
+                self._guarded(self._finish_file)
+            finally:
+                self._sink.close()
+                self.closed = True
+            raise BagError(f"writing {str(self.mcap_path)!r} failed: {self.failed}; closed it as "
+                           f"a readable bag with {self.message_count} messages (nothing more "
+                           "is recorded)")
+        return result
+
+    def _release_reserve(self) -> None:
+        self._sink.release_reserve()
+
+    def _finish_file(self) -> None:
+        """Summary, footer, fsync and ``metadata.yaml`` (the file must be open)."""
+        info = self.metadata()
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
+        self._writer.finish()
+        self._sink.fsync()
+        tmp = self.path / "metadata.yaml.tmp"
+        tmp.write_text(dump_yaml({"rosbag2_bagfile_information": info}), encoding="utf-8")
+        os.replace(tmp, self.path / "metadata.yaml")
 
     @property
     def file_size(self) -> int:
@@ -262,17 +373,13 @@ class BagWriter:
         with self._lock:
             if self.closed:
                 return self.path
-            info = self.metadata()
             try:
-                self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
-                self._writer.finish()
-                self._sink.fsync()
+                self._release_reserve()
+                self._guarded(self._finish_file)
             finally:
-                self._sink.close()
-                self.closed = True
-            tmp = self.path / "metadata.yaml.tmp"
-            tmp.write_text(dump_yaml({"rosbag2_bagfile_information": info}), encoding="utf-8")
-            os.replace(tmp, self.path / "metadata.yaml")
+                if not self.closed:
+                    self._sink.close()
+                    self.closed = True
             return self.path
 
     def _check_open(self) -> None:

@@ -48,6 +48,32 @@ def publish_outputs(tmp: Path, out: Path) -> None:
     shutil.rmtree(tmp, ignore_errors=True)
 
 
+def staging_dir(out: Path, tool: str) -> Path:
+    """A new temporary directory beside ``out`` for outputs that :func:`publish_outputs` moves
+    into place when complete. ValueError with one line naming the path and the cause if
+    ``out`` cannot be written (a regular file in the way, read-only, /proc, ...)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r}: exists and is not a directory")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--out {str(out)!r}: {str(parent)!r} is a file, not a directory")
+            break
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f".{out.name}.{tool}.", dir=out.parent))
+    except OSError as err:
+        raise ValueError(f"--out {str(out)!r}: cannot write in {str(out.parent)!r}: "
+                         f"{err.strerror or err}") from None
+
+
+def write_error(out: Path, err: OSError) -> ValueError:
+    """The one-line error for a failed write into the staging directory of ``out``."""
+    return ValueError(f"--out {str(out)!r}: writing failed: {err.strerror or err} "
+                      "(nothing was written)")
+
+
 def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=False, quiet=False) -> dict:
     """Do the work of the CLI; returns the results dict. Raises BagError / ConfigError."""
     from ..bag.runlog import bag_is_ftc, open_bag, runlog_from_bag, setup_from_bag
@@ -55,8 +81,7 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
     from ..core.simulate import results_for, run_summary
     inputs = _resolve_inputs(paths)
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.analyze.", dir=out.parent))
+    tmp = staging_dir(out, "analyze")
     try:
         logs, setup, sc = {}, None, None
         readers = [(tag, open_bag(p)) for tag, p in inputs]  # all bags checked before any work
@@ -94,6 +119,9 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
                 for kind in FIGURES:
                     figure(log, kind, f"{sc.name}, {label}", tmp / "figures" / f"{tag}_{kind}.png")
         publish_outputs(tmp, out)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise write_error(out, err) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -417,15 +417,15 @@ def open_loop_plot(log, new, path: Path, title: str) -> Path:
 
 def run_open_loop(args) -> int:
     import json
-    from .analyze import publish_outputs
+    from .analyze import publish_outputs, staging_dir, write_error
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    staging_dir(out, "replay").rmdir()  # fail on an unwritable --out before the work
     if args.node:
         rep, log, new = open_loop_node(args.bag, args.gains, args.scenario, args.config_dir,
                                        args.domain_id, args.wait_timeout)
     else:
         rep, log, new = open_loop(args.bag, args.gains, args.scenario, args.config_dir)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.replay.", dir=out.parent))
+    tmp = staging_dir(out, "replay")
     try:
         from ..core.metrics import to_json_types
         (tmp / "open_loop.json").write_text(json.dumps(to_json_types(rep), indent=2, allow_nan=False) + "\n")
@@ -437,6 +437,9 @@ def run_open_loop(args) -> int:
             open_loop_plot(log, new, tmp / "open_loop.png", f"open-loop replay{' (estimator node)' if args.node else ''}, "
                                                               f"gains: {Path(str(rep['gains'])).name}")
         publish_outputs(tmp, out)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise write_error(out, err) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

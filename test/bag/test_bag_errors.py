@@ -1,0 +1,188 @@
+"""Bad output paths and a full disk (issue 9, item 8): ``record`` and the bag writer say what
+went wrong in one line naming the file and the cause, exit nonzero, and leave nothing that looks
+valid; on a full disk the recorder closes what it has into a readable bag and says so.
+
+The read-only and full-disk cases mount a small tmpfs (root only; skipped otherwise)."""
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_"))
+
+from eha_ftc_ros.bag.errors import BagError  # noqa: E402
+from eha_ftc_ros.bag.reader import BagReader  # noqa: E402
+from eha_ftc_ros.bag.writer import BagWriter  # noqa: E402
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """mount(size, ro=False) -> a fresh tmpfs directory; unmounted at the end."""
+    mounts = []
+
+    def mount(size, ro=False):
+        if os.geteuid() != 0:
+            pytest.skip("mounting a tmpfs needs root")
+        d = tmp_path / f"mnt{len(mounts)}"
+        d.mkdir()
+        opts = f"size={size}" + (",ro" if ro else "")
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(d)],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+        mounts.append(d)
+        return d
+    yield mount
+    for d in mounts:
+        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+def _record(out, domain, *extra, timeout=30):
+    env = os.environ.copy()
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.bag.record_node", "--ros-args",
+                             "-p", f"output:={out}", *extra], cwd=str(REPO), env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _bad_output_cases(tmp_path, tmpfs):
+    regular = tmp_path / "a_file"
+    regular.write_text("x")
+    cases = [(regular / "bag", "Not a directory"), (Path("/proc/eha_bag"), "No such file")]
+    if os.geteuid() == 0:
+        cases.append((tmpfs("1m", ro=True) / "bag", "Read-only file system"))
+    else:
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o555)
+        cases.append((ro / "bag", "Permission denied"))
+    return cases
+
+
+def test_writer_bad_output_one_line_nothing_left(tmp_path, tmpfs):
+    for path, cause in _bad_output_cases(tmp_path, tmpfs):
+        with pytest.raises(BagError) as exc:
+            BagWriter(path / "deeper")
+        msg = str(exc.value)
+        assert cause in msg and str(path / "deeper") in msg and "\n" not in msg, msg
+        assert not path.exists() or path.is_file() is False and not any(path.iterdir())
+
+
+def test_record_bad_output_one_line_exit_nonzero(tmp_path, tmpfs):
+    domain = random.randint(100, 230)
+    for path, cause in _bad_output_cases(tmp_path, tmpfs):
+        proc = _record(path, domain)
+        out, _ = proc.communicate(timeout=60)
+        assert proc.returncode != 0, out
+        errors = [line for line in out.splitlines() if "ERROR" in line]
+        assert len(errors) == 1 and cause in errors[0] and str(path) in errors[0], out
+        assert "Traceback" not in out, out
+        assert not path.exists()
+        print(errors[0])
+
+
+def test_record_full_disk_closes_a_readable_bag(tmp_path, tmpfs):
+    """A 3 MB tmpfs fills up while big incompressible messages arrive: the recorder says so in
+    one line, exits 1 by itself, and the bag it leaves is complete and readable: a gapless
+    prefix of the stream, with metadata.yaml counts equal to the file's."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import String
+
+    disk = tmpfs("3m")
+    out = disk / "full_bag"
+    domain = random.randint(100, 230)
+    proc = _record(out, domain, "-p", "topics:=['/eha/big']", "-p", "discovery_period_s:=0.1",
+                   "-p", "flush_period_s:=0.2")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    ex = SingleThreadedExecutor(context=ctx)
+    node = rclpy.create_node("big_publisher", context=ctx)
+    ex.add_node(node)
+    rng = random.Random(1)
+    try:
+        pub = node.create_publisher(String, "/eha/big", QoSProfile(depth=100))
+        t_end = time.monotonic() + 30
+        while pub.get_subscription_count() < 1 and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+        assert pub.get_subscription_count() >= 1
+        i = 0
+        t_end = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < t_end:
+            noise = "".join(rng.choice("abcdefghijklmnopqrstuvwxyz0123456789") for _ in range(20000))
+            pub.publish(String(data=f"{i:08d} {noise}"))
+            i += 1
+            ex.spin_once(timeout_sec=0.01)
+        text, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        ctx.try_shutdown()
+    assert proc.returncode == 1, text
+    assert "Traceback" not in text, text
+    errors = [line for line in text.splitlines() if "ERROR" in line]
+    assert len(errors) == 1, text
+    assert "No space left on device" in errors[0] and str(out) in errors[0], text
+    assert "closed it as a readable bag" in errors[0], text
+    print(errors[0])
+    reader = BagReader(out)
+    assert reader.complete
+    got = [int(m.msg.data[:8]) for m in reader.decoded("/eha/big")]
+    assert got == list(range(len(got))) and len(got) > 10, (len(got), got[:5])
+    assert reader.metadata["message_count"] == reader.counts()["/eha/big"] == len(got)
+    assert sorted(p.name for p in out.iterdir()) == ["full_bag_0.mcap", "metadata.yaml"]
+
+
+def _run(module, *args):
+    env = os.environ.copy()
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return subprocess.run([sys.executable, "-m", module, *map(str, args)], cwd=str(REPO), env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_unfinalised_bag_points_to_recover(tmp_path):
+    """Issue 9, item 9: analyze and replay on a killed recorder's bag (complete chunks, no footer,
+    no metadata.yaml) exit 2 with one line that says so and gives the recover command, which
+    then turns it into a complete bag holding every flushed message."""
+    import shutil
+    from sensor_msgs.msg import FluidPressure
+    from rclpy.serialization import serialize_message
+    w = BagWriter(tmp_path / "live")
+    w.add_topic("/eha/pressure", "sensor_msgs/msg/FluidPressure")
+    for i in range(30):
+        w.write("/eha/pressure", serialize_message(FluidPressure(fluid_pressure=float(i))), 1000 + i)
+        if i % 10 == 9:
+            w.flush_chunk()
+    killed = tmp_path / "killed"
+    shutil.copytree(tmp_path / "live", killed)  # what SIGKILL leaves: the writer never closed
+    (killed / ".space_reserve").unlink()
+    w.close()
+    recovered = tmp_path / "killed_recovered"
+    for module, args in (("eha_ftc_ros.cli.analyze", [killed, "--out", tmp_path / "out"]),
+                         ("eha_ftc_ros.cli.replay", [killed]),
+                         ("eha_ftc_ros.cli.replay", ["--open-loop", killed, "--out", tmp_path / "out"])):
+        r = _run(module, *args)
+        assert r.returncode == 2, (module, r.stdout, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and "truncated" in lines[0], r.stderr
+        assert f"bag recover {killed} {recovered}" in lines[0], r.stderr
+        assert not (tmp_path / "out").exists()
+    r = _run("eha_ftc_ros.bag.recover", "recover", killed, recovered)
+    assert r.returncode == 0, r.stderr
+    reader = BagReader(recovered)
+    assert reader.complete
+    assert [m.msg.fluid_pressure for m in reader.decoded()] == [float(i) for i in range(30)]
