@@ -18,6 +18,7 @@ EXECUTABLES = {
     "replay": "eha_ftc_ros.cli.replay:main",
     "analyze": "eha_ftc_ros.cli.analyze:main",
     "bag": "eha_ftc_ros.bag.recover:main",  # bag info / bag recover (like ros2 bag info / reindex)
+    "live_view": "eha_ftc_ros.bag.live_view:main",  # Foxglove WebSocket server (like foxglove_bridge)
 }
 
 setup(
@@ -31,12 +32,14 @@ setup(
         ("share/" + PACKAGE + "/config/scenarios", glob("config/scenarios/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "cvxpy", "clarabel",
-                      "numba", "mcap>=1.6"],  # 1.6: Writer.flush()
+                      "numba", "mcap>=1.6",  # 1.6: Writer.flush()
+                      "foxglove-sdk>=0.30"],  # live_view
     extras_require={
         # ROS 2 Jazzy from PyPI wheels, for machines without a system ROS 2 install.
         "ros-wheels": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces", "ros-jazzy-std-srvs"],
         "test": ["pytest", "rosbags", "colcon-common-extensions",
-                 "mcap-ros2-support"],  # only the tests decode with mcap_ros2
+                 "mcap-ros2-support",  # only the tests decode with mcap_ros2
+                 "websockets"],  # the live_view test's Foxglove client
     },
     zip_safe=True,
     maintainer="eha_ftc_ros maintainers",

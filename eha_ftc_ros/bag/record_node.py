@@ -140,6 +140,24 @@ def _import_type(type_name: str):
     return getattr(importlib.import_module(f"{package}.{sub}"), name)
 
 
+def request_qos(topic: str, infos, depth: int = DEPTH) -> QoSProfile:
+    """The QoS to subscribe ``topic`` with, given its publishers' endpoint ``infos``: reliable
+    unless a publisher is best effort, transient local if every publisher is, KEEP_LAST depth."""
+    offers = [i.qos_profile for i in infos]
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
+    if topic == "/clock" and not reliable:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CLOCK_DEPTH,
+                          reliability=ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.VOLATILE)
+    transient = bool(offers) and all(
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
+        else DurabilityPolicy.VOLATILE)
+
+
 class Recorder:
     """Records topics of ``node``'s graph into a bag. Spin ``node`` to record; ``close()``.
 
@@ -322,19 +340,7 @@ class Recorder:
             return []
 
     def _request_qos(self, topic: str, infos) -> QoSProfile:
-        offers = [i.qos_profile for i in infos]
-        reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
-        if topic == "/clock" and not reliable:
-            return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CLOCK_DEPTH,
-                              reliability=ReliabilityPolicy.BEST_EFFORT,
-                              durability=DurabilityPolicy.VOLATILE)
-        transient = bool(offers) and all(
-            q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
-            else DurabilityPolicy.VOLATILE)
+        return request_qos(topic, infos)
 
     def _subscribe(self, topic: str, type_name: str, infos) -> None:
         try:

@@ -1,0 +1,177 @@
+"""``live_view``: the graph live in Foxglove, over the Foxglove WebSocket protocol (no foxglove_bridge).
+
+Run, then open Foxglove (app or https://app.foxglove.dev), "Open connection", "Foxglove
+WebSocket", ``ws://localhost:8765``, and load the layout ``foxglove/eha_ftc.json``::
+
+    live_view
+    ros2 run eha_ftc_ros live_view --ros-args -p port:=8765 -p "topics:=['/eha/estimate/alpha']"
+
+Parameters (node ``live_view``):
+
+* ``host`` (string, ``127.0.0.1``) and ``port`` (int, 8765): where the server listens
+  (``0.0.0.0`` to serve other machines; port 0 = any free port, logged).
+* ``topics`` (string array): topics to serve; empty (default) = every topic under ``/eha/``
+  plus ``/diagnostics``, subscribed as they appear (checked every ``discovery_period_s``, 0.5).
+
+Each topic becomes one channel encoded as foxglove_bridge encodes ROS 2 data: message encoding
+``cdr`` (the serialized bytes exactly as received, ``raw=True``) and a ``ros2msg`` schema whose
+text is the one the recorder writes into bags (:func:`eha_ftc_ros.bag.schema.message_definition`),
+so Foxglove decodes it with no plugin, and the same layout works live and on a bag. Log times are
+receive times on the node clock (ns). SIGINT/SIGTERM stops the server.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from typing import Dict, List, Optional
+
+import rclpy
+import rclpy.context
+import rclpy.signals
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from eha_ftc_ros.bag.errors import BagError
+from eha_ftc_ros.bag.record_node import _import_type, request_qos
+from eha_ftc_ros.bag.schema import message_definition
+
+DEFAULT_PREFIXES = ("/eha/",)
+DEFAULT_EXACT = ("/diagnostics",)
+DEPTH = 100
+
+
+class LiveView:
+    """Serves the topics of ``node``'s graph to Foxglove clients. Spin ``node``; ``close()``.
+
+    ``context``: a ``foxglove.Context`` of its own (default: a new one), so several servers
+    (or tests) do not share channels.
+    """
+
+    def __init__(self, node: Node, *, host: Optional[str] = None, port: Optional[int] = None,
+                 topics: Optional[List[str]] = None, discovery_period_s: Optional[float] = None):
+        import foxglove
+        self._foxglove = foxglove
+        self.node = node
+
+        def declare(name, value, ptype, text):
+            if not node.has_parameter(name):
+                node.declare_parameter(name, value, ParameterDescriptor(type=ptype, description=text))
+            try:
+                return node.get_parameter(name).value
+            except Exception:  # declared by type only, unset
+                return None
+        p_host = declare("host", "127.0.0.1", ParameterType.PARAMETER_STRING, "address to listen on")
+        p_port = declare("port", 8765, ParameterType.PARAMETER_INTEGER, "WebSocket port (0 = any)")
+        p_topics = declare("topics", Parameter.Type.STRING_ARRAY,
+                           ParameterType.PARAMETER_STRING_ARRAY,
+                           "topics to serve; empty = /eha/* and /diagnostics")
+        p_disc = declare("discovery_period_s", 0.5, ParameterType.PARAMETER_DOUBLE,
+                         "period of the topic discovery")
+        self.topics_filter = list(topics if topics is not None else (p_topics or []))
+        self.context = foxglove.Context()
+        try:
+            self.server = foxglove.start_server(
+                name="eha_ftc_ros live_view", host=host or p_host,
+                port=int(p_port if port is None else port), context=self.context)
+        except Exception as err:  # noqa: BLE001 - port in use, bad address
+            raise BagError(f"live_view cannot listen on {host or p_host}:{p_port}: {err}") from None
+        self.port = self.server.port
+        self.channels: Dict[str, object] = {}
+        self._subs: Dict[str, object] = {}
+        self._skipped: Dict[str, str] = {}
+        self._lock = threading.Lock()
+        self._timer = node.create_timer(float(discovery_period_s or p_disc), self.discover)
+        node.get_logger().info(f"Foxglove WebSocket server on ws://{host or p_host}:{self.port}")
+        self.discover()
+
+    def wants(self, topic: str) -> bool:
+        if self.topics_filter:
+            return topic in self.topics_filter
+        return topic.startswith(DEFAULT_PREFIXES) or topic in DEFAULT_EXACT
+
+    def discover(self) -> None:
+        """Advertise and subscribe the wanted topics that appeared since the last call."""
+        try:
+            names_and_types = self.node.get_topic_names_and_types()
+        except Exception:  # noqa: BLE001 - context shutting down
+            return
+        for topic, types in names_and_types:
+            if topic in self._subs or topic in self._skipped or not self.wants(topic):
+                continue
+            infos = self.node.get_publishers_info_by_topic(topic)
+            if infos:
+                self._add(topic, types[0], infos)
+
+    def _add(self, topic: str, type_name: str, infos) -> None:
+        foxglove = self._foxglove
+        try:
+            msg_type = _import_type(type_name)
+            encoding, text = message_definition(type_name)
+        except Exception as err:  # noqa: BLE001 - unknown type / no definition installed
+            self._skipped[topic] = str(err)
+            self.node.get_logger().error(f"not serving {topic}: {err}")
+            return
+        channel = foxglove.Channel(
+            topic, schema=foxglove.Schema(name=type_name, encoding=encoding,
+                                          data=text.encode("utf-8")),
+            message_encoding="cdr", context=self.context)
+        clock = self.node.get_clock()
+
+        def forward(data, _log=channel.log, _now=clock.now):
+            _log(bytes(data), log_time=_now().nanoseconds)
+        self.channels[topic] = channel
+        self._subs[topic] = self.node.create_subscription(
+            msg_type, topic, forward, request_qos(topic, infos, DEPTH), raw=True)
+        self.node.get_logger().info(f"serving {topic} [{type_name}]")
+
+    def close(self) -> None:
+        """Stop the server and drop the subscriptions (idempotent)."""
+        with self._lock:
+            if self.server is None:
+                return
+            server, self.server = self.server, None
+        for sub in self._subs.values():
+            try:
+                self.node.destroy_subscription(sub)
+            except Exception:  # noqa: BLE001
+                pass
+        self._subs.clear()
+        server.stop()
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Console script ``live_view``: serve until SIGINT/SIGTERM."""
+    from eha_ftc_ros.bag.record_node import _make_executor
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = rclpy.context.Context()
+    rclpy.init(args=args, context=context,
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    executor = _make_executor(context)
+    node = Node("live_view", context=context)
+    view = None
+    try:
+        try:
+            view = LiveView(node)
+        except BagError as err:
+            node.get_logger().error(str(err))
+            return 2
+        executor.add_node(node)
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.1)
+        return 0
+    finally:
+        if view is not None:
+            view.close()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        context.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
