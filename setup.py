@@ -30,6 +30,8 @@ setup(
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
         ("share/" + PACKAGE + "/config/scenarios", glob("config/scenarios/*.yaml")),
+        ("share/" + PACKAGE + "/launch", glob("launch/*.launch.xml")),
+        ("share/" + PACKAGE + "/foxglove", glob("foxglove/*.json")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "cvxpy", "clarabel",
                       "numba", "mcap>=1.6",  # 1.6: Writer.flush()

@@ -1,0 +1,49 @@
+<!--
+  The EHA node graph: plant, fault_injector, estimator, controller, optionally the recorder and
+  the Foxglove live view. Needs a ROS 2 install with ros2launch (the PyPI wheels have none):
+
+    ros2 launch eha_ftc_ros eha_graph.launch.xml
+    ros2 launch eha_ftc_ros eha_graph.launch.xml mode:=lockstep record:=true bag:=bags/run1
+    ros2 launch eha_ftc_ros eha_graph.launch.xml ftc:=false rate_hz:=200.0 live_view:=true
+
+  Every file comes from the package's share directory unless given.
+-->
+<launch>
+  <arg name="mode" default="realtime" description="realtime (timers at rate_hz) or lockstep (sim time, runs the scenario once)"/>
+  <arg name="rate_hz" default="1000.0" description="realtime: the plant's sample rate, Hz"/>
+  <arg name="ftc" default="true" description="controller compensates the estimated fault (ftc_enabled)"/>
+  <arg name="scenario" default="$(find-pkg-share eha_ftc_ros)/config/scenarios/paper.yaml" description="scenario YAML"/>
+  <arg name="gains" default="$(find-pkg-share eha_ftc_ros)/config/uio_gains.yaml" description="estimator gains (synthesize_gains output, a ROS params file)"/>
+  <arg name="record" default="false" description="record every /eha topic, /diagnostics and /clock into the bag directory 'bag'"/>
+  <arg name="bag" default="bags/eha_graph" description="record: output bag directory (must not exist)"/>
+  <arg name="live_view" default="false" description="serve the graph to Foxglove on ws://localhost:8765"/>
+
+  <let name="sim_time" value="$(eval '\'$(var mode)\' == \'lockstep\'')"/>
+
+  <node pkg="eha_ftc_ros" exec="plant" name="plant" output="screen">
+    <param name="mode" value="$(var mode)"/>
+    <param name="scenario" value="$(var scenario)"/>
+    <param name="rate_hz" value="$(var rate_hz)"/>
+  </node>
+  <node pkg="eha_ftc_ros" exec="fault_injector" name="fault_injector" output="screen">
+    <param name="mode" value="$(var mode)"/>
+    <param name="scenario" value="$(var scenario)"/>
+    <param name="use_sim_time" value="$(var sim_time)"/>
+  </node>
+  <node pkg="eha_ftc_ros" exec="estimator" name="estimator" output="screen">
+    <param from="$(var gains)"/>
+    <param name="mode" value="$(var mode)"/>
+    <param name="scenario" value="$(var scenario)"/>
+    <param name="use_sim_time" value="$(var sim_time)"/>
+  </node>
+  <node pkg="eha_ftc_ros" exec="controller" name="controller" output="screen">
+    <param name="mode" value="$(var mode)"/>
+    <param name="scenario" value="$(var scenario)"/>
+    <param name="ftc_enabled" value="$(var ftc)"/>
+    <param name="use_sim_time" value="$(var sim_time)"/>
+  </node>
+  <node pkg="eha_ftc_ros" exec="record" name="recorder" output="screen" if="$(var record)">
+    <param name="output" value="$(var bag)"/>
+  </node>
+  <node pkg="eha_ftc_ros" exec="live_view" name="live_view" output="screen" if="$(var live_view)"/>
+</launch>
