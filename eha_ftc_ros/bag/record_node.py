@@ -246,6 +246,7 @@ class Recorder:
             self.writer.add_attachment(name, data)
         self._subs: Dict[str, object] = {}
         self._write_fns: Dict[str, object] = {}  # topic -> callback(data, info) that writes
+        self._now_ns = [time.time_ns]
         self._stamped: Dict[str, bool] = {}
         self._sub_reliability: Dict[str, ReliabilityPolicy] = {}
         self._skipped: Dict[str, str] = {}
@@ -291,6 +292,7 @@ class Recorder:
         """Subscribe to matching topics that appeared since the last call."""
         if self.closed:
             return
+        self._update_clock()
         try:
             names_and_types = self.node.get_topic_names_and_types()
         except Exception:  # context shutting down
@@ -378,37 +380,50 @@ class Recorder:
 
     def _create_sub(self, topic: str, msg_type, qos: QoSProfile) -> None:
         writer = self.writer
-        clock = self.node.get_clock()
         type_name = writer.topics().get(topic, "")
         stamped = self.log_time == "header" and _starts_with_stamp(type_name)
         unpack = _STAMP_LE.unpack_from
+        now = self._now_ns  # [fn]: the node clock's now in ns (see _update_clock)
+        write = writer.write
+        failed = self._writer_failed
 
-        def callback(data, info=None):
+        def write_one(data, info):
             if stamped and len(data) >= 12 and data[1] == 1:
                 sec, nsec = unpack(data, 4)
                 log = sec * 1_000_000_000 + nsec
-                received = clock.now().nanoseconds
+                received = now[0]()
                 if log < 0:
                     log = received
             else:
-                log = received = clock.now().nanoseconds
+                log = received = now[0]()
             publish, seq = received, 0
-            if isinstance(info, dict):
+            if info is not None:
                 publish = info.get("source_timestamp") or received
                 seq = info.get("publication_sequence_number") or 0
-            with self._lock:
-                if self.closed:
-                    return
-                try:
-                    writer.write(topic, data, log, publish, seq)
-                except BagError as err:
-                    self._writer_failed(err)
+            try:
+                write(topic, data, log, publish, seq)
+            except BagError as err:  # closed, or the disk is full
+                failed(err)
 
-        self._write_fns[topic] = callback
-        if not self.message_info:
-            # rclpy's EventsExecutor cannot pass message info (SystemError): one-argument form
-            def callback(data, _cb=callback):  # noqa: F811
-                _cb(data, None)
+        self._write_fns[topic] = write_one
+        if self.message_info:
+            callback = write_one
+        else:
+            # rclpy's EventsExecutor cannot pass message info (SystemError): one-argument
+            # form, the same body without info (one Python call per message, not two)
+            def callback(data):
+                if stamped and len(data) >= 12 and data[1] == 1:
+                    sec, nsec = unpack(data, 4)
+                    log = sec * 1_000_000_000 + nsec
+                    received = now[0]()
+                    if log < 0:
+                        log = received
+                else:
+                    log = received = now[0]()
+                try:
+                    write(topic, data, log, received, 0)
+                except BagError as err:
+                    failed(err)
 
         self._subs[topic] = self.node.create_subscription(msg_type, topic, callback, qos,
                                                           raw=True)
@@ -426,6 +441,16 @@ class Recorder:
         qos = self._request_qos(topic, infos)
         self._create_sub(topic, msg_type, qos)
         self.node.get_logger().info(f"resubscribed {topic} best effort")
+
+    def _update_clock(self) -> None:
+        """Receive times: ``time.time_ns`` while the node clock is plain ROS time (it then
+        equals system time, and costs a fraction of ``clock.now()``), the clock itself while
+        sim time (/clock) drives it. Re-checked with every discovery."""
+        clock = self.node.get_clock()
+        if getattr(clock, "ros_time_is_active", True):
+            self._now_ns[0] = lambda: clock.now().nanoseconds
+        else:
+            self._now_ns[0] = time.time_ns
 
     def _writer_failed(self, err: BagError) -> None:
         """Once the writer stopped (full disk, I/O error): say it in one line, record no more."""
@@ -555,6 +580,19 @@ def _make_executor(context):
     return SingleThreadedExecutor(context=context)
 
 
+def _spin_batches(executor, context):
+    """spin(timeout_s): handle every event that comes within ``timeout_s``.
+
+    EventsExecutor: one ``spin_until_future_complete`` on a future that never completes
+    handles them all in C++; ``spin_once`` there handles one event per call, and at 10k
+    messages/s its per-call cost was most of the recorder's CPU (profiled, bag_speed.py)."""
+    if not _is_events(executor):
+        return lambda timeout_s: executor.spin_once(timeout_sec=timeout_s)
+    from rclpy.task import Future
+    never = Future()
+    return lambda timeout_s: executor.spin_until_future_complete(never, timeout_sec=timeout_s)
+
+
 def _is_events(executor) -> bool:
     return type(executor).__name__ == "EventsExecutor"
 
@@ -591,8 +629,9 @@ def main(args: Optional[List[str]] = None) -> int:
             node.destroy_node()
             return 2
         executor.add_node(node)
+        spin = _spin_batches(executor, context)
         while not stop.is_set() and context.ok() and not recorder.failed:
-            executor.spin_once(timeout_sec=0.1)
+            spin(0.1)
         if recorder.failed:
             code = 1  # the bag was closed with what it had; the error said so
         else:

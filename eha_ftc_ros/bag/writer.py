@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import errno
 import os
+import struct
 import threading
 from pathlib import Path
 from typing import Dict, Optional, Union
 
 import yaml
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from .errors import BagError
@@ -109,6 +111,73 @@ _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE, "": CompressionType.NONE}
 
 
+class _FastAppend:
+    """Appends a Message record to the open chunk of a mcap ``Writer`` exactly as its
+    ``add_message`` does (the same bytes, statistics and message index), with one
+    ``struct.pack`` instead of a dataclass and seven RecordBuilder calls: mcap's per-message
+    Python was most of the recorder's cost (~20 of ~28 us per message, measured here).
+
+    It reaches into mcap 1.x internals (name-mangled ``_Writer__*``); :meth:`bind` returns
+    None when they are not as expected (another mcap version, no chunking), and the writer
+    then calls ``add_message``. The test suite compares both paths byte for byte.
+    """
+
+    HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish
+
+    def __init__(self, writer: Writer, chunk_size: int):
+        self.stats = writer._Writer__statistics
+        self.chunk = writer._Writer__chunk_builder
+        self.finalize = writer._Writer__finalize_chunk
+        self.chunk_size = int(chunk_size)
+
+    @classmethod
+    def bind(cls, writer: Writer, chunk_size: int) -> Optional["_FastAppend"]:
+        try:
+            fast = cls(writer, chunk_size)
+            chunk, stats = fast.chunk, fast.stats
+            ok = (chunk is not None and hasattr(chunk.record_writer, "_buffer")
+                  and isinstance(chunk.message_indices, dict)
+                  and all(hasattr(chunk, a) for a in ("num_messages", "message_start_time",
+                                                       "message_end_time"))
+                  and all(hasattr(stats, a) for a in ("message_count", "message_start_time",
+                                                       "message_end_time",
+                                                       "channel_message_counts")))
+            return fast if ok else None
+        except AttributeError:
+            return None
+
+    def __call__(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                 sequence: int) -> None:
+        stats, chunk = self.stats, self.chunk
+        if stats.message_count == 0:
+            stats.message_start_time = log_time
+        elif log_time < stats.message_start_time:
+            stats.message_start_time = log_time
+        if log_time > stats.message_end_time:
+            stats.message_end_time = log_time
+        stats.channel_message_counts[channel_id] += 1
+        stats.message_count += 1
+        if chunk.num_messages == 0:
+            chunk.message_start_time = log_time
+        elif log_time < chunk.message_start_time:
+            chunk.message_start_time = log_time
+        if log_time > chunk.message_end_time:
+            chunk.message_end_time = log_time
+        buf = chunk.record_writer._buffer
+        index = chunk.message_indices.get(channel_id)
+        if index is None:
+            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
+                                                                     records=[])
+        offset = buf.tell()
+        index.records.append((log_time, offset))
+        chunk.num_messages += 1
+        buf.write(self.HEADER.pack(0x05, 22 + len(data), channel_id, sequence, log_time,
+                                   publish_time))
+        buf.write(data)
+        if offset + 31 + len(data) > self.chunk_size:
+            self.finalize()
+
+
 class BagWriter:
     """Writes a rosbag2 MCAP bag directory (``bag_dir/metadata.yaml`` + ``bag_dir/NAME_0.mcap``).
 
@@ -120,7 +189,7 @@ class BagWriter:
 
     def __init__(self, bag_dir: PathLike, compression: Optional[str] = "zstd",
                  chunk_size: int = DEFAULT_CHUNK_SIZE, *, custom_data: Optional[Dict] = None,
-                 ros_distro: Optional[str] = None):
+                 ros_distro: Optional[str] = None, fast: bool = True):
         self.path = Path(bag_dir)
         if self.path.exists():
             raise BagError(f"refusing to overwrite existing path {str(self.path)!r}: "
@@ -144,6 +213,8 @@ class BagWriter:
                 self._writer = Writer(self._sink, chunk_size=int(chunk_size),
                                       compression=_COMPRESSION[key])
                 self._writer.start(profile="ros2", library=LIBRARY)
+                self._append = _FastAppend.bind(self._writer, int(chunk_size)) \
+                    if fast else None
             except BaseException:
                 self._sink.close()
                 raise
@@ -258,9 +329,19 @@ class BagWriter:
                 self._start_ns = log_time_ns
             if self._end_ns is None or log_time_ns > self._end_ns:
                 self._end_ns = log_time_ns
-            self._guarded(self._writer.add_message, channel_id=channel_id,
-                          log_time=log_time_ns, data=data, publish_time=publish,
-                          sequence=int(sequence) & 0xFFFFFFFF)
+            sequence = int(sequence) & 0xFFFFFFFF
+            if self._append is None:
+                self._guarded(self._writer.add_message, channel_id=channel_id,
+                              log_time=log_time_ns, data=data, publish_time=publish,
+                              sequence=sequence)
+                return
+            pos = self._sink._pos
+            try:
+                self._append(channel_id, log_time_ns, data, publish, sequence)
+            except OSError as err:
+                self._write_failed(err, pos)
+            if self._sink.disk_full is not None:
+                self._close_full()
 
     def add_attachment(self, name: str, data: Union[bytes, str],
                        media_type: str = "application/x-yaml",
@@ -287,29 +368,37 @@ class BagWriter:
         try:
             result = fn(*args, **kwargs)
         except OSError as err:
-            cause = err.strerror or str(err)
-            self.failed = cause
-            try:
-                self._sink.truncate(pos)
-            except OSError:
-                pass
+            self._write_failed(err, pos)
+        if self._sink.disk_full is not None and not self.closed and fn != self._finish_file:
+            self._close_full()
+        return result
+
+    def _write_failed(self, err: OSError, pos: int) -> None:
+        """Cut the file after its last complete record, close it, raise BagError."""
+        cause = err.strerror or str(err)
+        self.failed = cause
+        try:
+            self._sink.truncate(pos)
+        except OSError:
+            pass
+        self._sink.close()
+        self.closed = True
+        raise BagError(f"writing {str(self.mcap_path)!r} failed: {cause}; its complete "
+                       "chunks are recoverable: bag recover "
+                       f"{self.path} NEW_BAG") from None
+
+    def _close_full(self) -> None:
+        """The disk filled up (the reserve took the write): close the bag, raise BagError."""
+        full = self._sink.disk_full
+        self.failed = full.strerror or str(full)
+        try:
+            self._guarded(self._finish_file)
+        finally:
             self._sink.close()
             self.closed = True
-            raise BagError(f"writing {str(self.mcap_path)!r} failed: {cause}; its complete "
-                           "chunks are recoverable: bag recover "
-                           f"{self.path} NEW_BAG") from None
-        full = self._sink.disk_full
-        if full is not None and not self.closed and fn != self._finish_file:
-            self.failed = full.strerror or str(full)
-            try:
-                self._guarded(self._finish_file)
-            finally:
-                self._sink.close()
-                self.closed = True
-            raise BagError(f"writing {str(self.mcap_path)!r} failed: {self.failed}; closed it as "
-                           f"a readable bag with {self.message_count} messages (nothing more "
-                           "is recorded)")
-        return result
+        raise BagError(f"writing {str(self.mcap_path)!r} failed: {self.failed}; closed it as "
+                       f"a readable bag with {self.message_count} messages (nothing more "
+                       "is recorded)")
 
     def _release_reserve(self) -> None:
         self._sink.release_reserve()
