@@ -25,8 +25,8 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from .errors import BagError
 from .schema import message_class as _message_class
 
-__all__ = ["BagMessage", "BagReader", "DecodedMessage", "TimedBagMessage", "is_truncated",
-           "mcap_files"]
+__all__ = ["BagMessage", "BagReader", "DecodedMessage", "TimedBagMessage", "mcap_files",
+           "truncated_hint"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -93,13 +93,6 @@ def mcap_files(path: PathLike) -> List[Path]:
             raise BagError(f"{str(path)!r} holds no .mcap file")
         return files
     return [path]
-
-
-def is_truncated(path: PathLike) -> bool:
-    """True if a file of the bag ``path`` has no MCAP footer (its writer was killed).
-
-    BagError if ``path`` is missing or holds something that is not MCAP at all."""
-    return not all(_check_mcap_file(f) for f in mcap_files(path))
 
 
 class _Scanned:

@@ -16,14 +16,14 @@ import sys
 
 from .errors import BagError
 from .qos import default_qos_profiles, qos_profiles_to_yaml
-from .reader import BagMessage, BagReader, DecodedMessage, TimedBagMessage, is_truncated
+from .reader import BagMessage, BagReader, DecodedMessage, TimedBagMessage
 from .recover import main, recover
 from .schema import SEPARATOR, message_definition, parse_msg_dependencies, type_description_hash
 from .writer import BagWriter
 
 __all__ = [
     "BagError", "BagMessage", "BagReader", "BagWriter", "DecodedMessage", "SEPARATOR",
-    "TimedBagMessage", "default_qos_profiles", "is_truncated", "message_definition",
+    "TimedBagMessage", "default_qos_profiles", "message_definition",
     "parse_msg_dependencies", "qos_profiles_to_yaml", "recover", "type_description_hash",
 ]
 

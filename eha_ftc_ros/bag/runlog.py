@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Tuple
 
 import numpy as np
-import yaml
 
 from .errors import BagError
 from .reader import BagReader
@@ -196,7 +195,3 @@ def load_run(path, scenario=None, config_dir=None, strict=True, ftc: Optional[bo
     if ftc is None:
         ftc = bag_is_ftc(reader)
     return runlog_from_bag(reader, setup, bool(ftc), strict=strict), setup, reader
-
-
-def yaml_text(data) -> str:
-    return yaml.safe_dump(data, sort_keys=False)
