@@ -198,8 +198,10 @@ class _File:
             self.scanned = _scan_complete(self.path)
         return self.scanned.messages
 
-    def iter(self, topics: Optional[set], start_ns, end_ns) -> Iterator[Tuple]:
-        """(log_time, order, topic, type, data, publish_time) in log-time order."""
+    def iter(self, topics: Optional[set], start_ns, end_ns, ordered: bool = True
+             ) -> Iterator[Tuple]:
+        """(log_time, order, topic, type, data, publish_time) in log-time order (file order
+        if not ``ordered``)."""
         if self.summary is not None and self.summary.chunk_indexes:
             from mcap.reader import SeekingReader
             try:
@@ -208,7 +210,7 @@ class _File:
                     for i, (_schema, channel, msg) in enumerate(reader.iter_messages(
                             topics=sorted(topics) if topics is not None else None,
                             starting_at=start_ns, ending_before=end_ns,
-                            log_time_order=True)):
+                            log_time_order=ordered)):
                         yield (msg.log_time, i, channel.topic, self.type_of(channel),
                                msg.data, msg.publish_time)
             except BagError:
@@ -230,7 +232,8 @@ class _File:
                 continue
             msgs.append((msg.log_time, i, channel.topic, self.type_of(channel), msg.data,
                          msg.publish_time))
-        msgs.sort(key=lambda m: (m[0], m[1]))
+        if ordered:
+            msgs.sort(key=lambda m: (m[0], m[1]))
         yield from msgs
 
 
@@ -340,22 +343,28 @@ class BagReader:
 
     def messages(self, topics: Union[str, Iterable[str], None] = None,
                  start_ns: Optional[int] = None,
-                 end_ns: Optional[int] = None) -> Iterator[BagMessage]:
+                 end_ns: Optional[int] = None, *, ordered: bool = True) -> Iterator[BagMessage]:
         """:class:`BagMessage` (topic, type_name, log_time_ns, data) in log-time order.
 
         ``start_ns`` is inclusive, ``end_ns`` exclusive. Unknown topics raise at once.
+        ``ordered=False``: in file order instead, for consumers that key messages by their
+        own stamps (several times faster: mcap's log-time merge is pure Python).
         """
-        items = self._iter(self.check_topics(topics), start_ns, end_ns)
+        items = self._iter(self.check_topics(topics), start_ns, end_ns, ordered)
         return (BagMessage(i[2], i[3], i[0], i[4]) for i in items)
 
-    def messages_with_publish_time(self, topics=None, start_ns=None, end_ns=None
-                                   ) -> Iterator[TimedBagMessage]:
+    def messages_with_publish_time(self, topics=None, start_ns=None, end_ns=None, *,
+                                   ordered: bool = True) -> Iterator[TimedBagMessage]:
         """:class:`TimedBagMessage` (topic, type_name, log_time_ns, publish_time_ns, data)
-        in log-time order."""
-        items = self._iter(self.check_topics(topics), start_ns, end_ns)
+        in log-time order (file order if not ``ordered``)."""
+        items = self._iter(self.check_topics(topics), start_ns, end_ns, ordered)
         return (TimedBagMessage(i[2], i[3], i[0], i[5], i[4]) for i in items)
 
-    def _iter(self, wanted: Optional[set], start_ns, end_ns):
+    def _iter(self, wanted: Optional[set], start_ns, end_ns, ordered: bool = True):
+        if not ordered:
+            for f in self._files:
+                yield from f.iter(wanted, start_ns, end_ns, ordered=False)
+            return
         iters = [((t[0], n, t[1]) + t[2:] for t in f.iter(wanted, start_ns, end_ns))
                  for n, f in enumerate(self._files)]
         for item in heapq.merge(*iters, key=lambda t: (t[0], t[1], t[2])):
@@ -372,7 +381,8 @@ class BagReader:
 
     def decoded(self, topics: Union[str, Iterable[str], None] = None,
                 start_ns: Optional[int] = None,
-                end_ns: Optional[int] = None) -> Iterator[DecodedMessage]:
+                end_ns: Optional[int] = None, *, ordered: bool = True
+                ) -> Iterator[DecodedMessage]:
         """:class:`DecodedMessage` (topic, log_time_ns, msg) in log-time order (needs rclpy
         and the message packages).
 
@@ -384,7 +394,8 @@ class BagReader:
         classes = {ty: self.message_class(ty) for ty in set(types.values())}
 
         def gen():
-            for topic, type_name, log_time, data in self.messages(wanted, start_ns, end_ns):
+            for topic, type_name, log_time, data in self.messages(wanted, start_ns, end_ns,
+                                                                  ordered=ordered):
                 try:
                     msg = deserialize_message(data, classes[type_name])
                 except Exception as err:

@@ -126,7 +126,7 @@ def _collect(reader: BagReader, topics: Iterable[str], T_ns: int) -> Tuple[Dict[
     extract = {t: _FIELDS[t] for t in topics}
     for name in (c for t in topics for c, _ in _FIELDS[t]):
         cols[name] = {}
-    for topic, _log, msg in reader.decoded(topics):
+    for topic, _log, msg in reader.decoded(topics, ordered=False):  # keyed by stamp
         k = (stamp_ns(msg) + half) // T_ns
         for name, fn in extract[topic]:
             col = cols[name]

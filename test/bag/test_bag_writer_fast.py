@@ -40,5 +40,9 @@ def test_fast_append_writes_the_same_bytes(tmp_path):
         reader = BagReader(fast.parent)
         assert sum(reader.counts().values()) == 5000
         assert reader.metadata["message_count"] == 5000
-        times = [m.log_time_ns for m in reader.messages()]
+        ordered = list(reader.messages())
+        times = [m.log_time_ns for m in ordered]
         assert times == sorted(times)
+        unordered = list(reader.messages(ordered=False))  # file order: the same messages
+        assert [m.log_time_ns for m in unordered] != times
+        assert sorted(unordered) == sorted(ordered)
