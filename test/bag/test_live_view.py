@@ -83,6 +83,7 @@ async def _client(port, wanted, n_each, timeout_s):
     async with websockets.connect(uri, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
                                   max_size=None) as ws:
         channels, got, subscribed = {}, {}, {}
+        next_sid = [1]
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end:
             try:
@@ -94,11 +95,20 @@ async def _client(port, wanted, n_each, timeout_s):
                 if msg.get("op") == "advertise":
                     for ch in msg["channels"]:
                         channels[ch["topic"]] = ch
+                elif msg.get("op") == "status" and "unknown channel" in msg.get("message", "").lower():
+                    # foxglove-sdk 0.30.3 advertises a new channel before it accepts subscriptions
+                    # to it: a client that subscribes at once is refused; subscribe again
+                    cid = int(msg["message"].rsplit(":", 1)[1])
+                    for topic, ch in channels.items():
+                        if ch["id"] == cid:
+                            subscribed.pop(topic, None)
+                    await asyncio.sleep(0.05)
                 new = [channels[t] for t in wanted if t in channels and t not in subscribed]
                 if new:
                     subs = []
                     for ch in new:
-                        sid = len(subscribed) + 1
+                        sid = next_sid[0]
+                        next_sid[0] += 1
                         subscribed[ch["topic"]] = sid
                         subs.append({"id": sid, "channelId": ch["id"]})
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
