@@ -186,3 +186,15 @@ def test_unfinalised_bag_points_to_recover(tmp_path):
     reader = BagReader(recovered)
     assert reader.complete
     assert [m.msg.fluid_pressure for m in reader.decoded()] == [float(i) for i in range(30)]
+
+
+def test_analyze_full_disk_one_line_nothing_left(run, tmpfs):
+    """analyze --out on a disk that fills up while it writes the figures: one line naming --out
+    and the cause, exit 2, and the staging directory is gone (nothing looks valid)."""
+    disk = tmpfs("96k")
+    out = disk / "results"
+    r = _run("eha_ftc_ros.cli.analyze", run / "bags", "--out", out)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "No space left on device" in lines[0] and str(out) in lines[0], r.stderr
+    assert list(disk.iterdir()) == []
