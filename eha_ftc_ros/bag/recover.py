@@ -101,6 +101,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except BagError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # `bag info BAG | head`
+        sys.stderr.close()
+        return 0
     return 0
 
 
