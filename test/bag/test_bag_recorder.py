@@ -251,3 +251,5 @@ def test_recorder_stops_fast_while_graph_publishes(graph, tmp_path):
     assert values == [float(k) for k in range(len(values))], "a gap: a held message was lost"
     assert reported <= len(values) < i
     assert reader.metadata["message_count"] == reader.counts()["/eha/pressure"] == len(values)
+    print(f"bag: {len(values)} messages (gapless from 0), metadata.yaml {reader.metadata['message_count']}, "
+          f"{reported} reported written before the signal")
