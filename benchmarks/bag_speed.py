@@ -121,6 +121,60 @@ def sustained(rate: float, n_topics: int, seconds: float, profile: str = "") -> 
     return res
 
 
+def composed(sc: Path, n: int, tmp: Path) -> None:
+    """The four nodes on one executor in one process (test/nodes/graph_util.Graph), without and
+    with a Recorder on the same executor: lockstep steps/s and the recorder's cost there."""
+    from rclpy.node import Node
+
+    from eha_ftc_ros.bag.reader import BagReader
+    from eha_ftc_ros.bag.record_node import Recorder, _is_events
+    sys.path.insert(0, str(REPO / "test" / "nodes"))
+    from graph_util import Graph
+    rate = {}
+    for label in ("without recorder", "with recorder"):
+        recs = []
+
+        def recorder(ctx, out=tmp / "composed_bag"):
+            recs.append(Recorder(Node("recorder", context=ctx), output=str(out), log_time="header",
+                                 message_info=False))
+            return recs[-1]
+        g = Graph(sc, ftc=True, extra_nodes=[recorder] if label == "with recorder" else ())
+        try:
+            if recs and not _is_events(g.ex):
+                raise RuntimeError("the graph's executor passes message info: build the Recorder with it")
+            g.spin_until(lambda: g.nodes["plant"].started, 30)
+            t0 = time.perf_counter()
+            g.spin_until(g.done, 900)
+            dt = time.perf_counter() - t0
+            for rec in recs:
+                rec.drain()
+                rec.close()
+        finally:
+            g.close()
+        rate[label] = n / dt
+        extra = ""
+        if recs:
+            counts = BagReader(tmp / "composed_bag").counts()
+            extra = f", {sum(counts.values())} messages recorded ({min(counts.values())}-{max(counts.values())} per topic of {n} samples)"
+        print(f"composed lockstep {label:17s}: {rate[label]:7.0f} steps/s{extra}; load {os.getloadavg()[0]:.1f}")
+    print(f"recorder cost, composed: {100.0 * (1.0 - rate['with recorder'] / rate['without recorder']):.1f} % "
+          "of lockstep throughput")
+
+
+def _bench_scenario(tmp: Path, duration: float) -> Path:
+    doc = yaml.safe_load((REPO / "config" / "scenarios" / "paper.yaml").read_text())
+    doc["duration_s"], doc["windows_s"] = duration, [[0.0, duration]]
+    sc = tmp / "bench.yaml"
+    sc.write_text(yaml.safe_dump(doc))
+    return sc
+
+
+def _composed_only(duration: float) -> int:
+    tmp = Path(tempfile.mkdtemp(prefix="bag_speed_"))
+    composed(_bench_scenario(tmp, duration), int(round(duration / 0.001)) + 1, tmp)
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run")
@@ -130,10 +184,13 @@ def main() -> int:
     ap.add_argument("--topics", type=int, default=23, help="sustained: number of topics")
     ap.add_argument("--seconds", type=float, default=10.0, help="sustained: seconds per rate")
     ap.add_argument("--sustained-only", action="store_true", help="only the writer and sustained figures")
+    ap.add_argument("--composed-only", action="store_true", help="only the composed (one process) figures")
     ap.add_argument("--profile", default="", metavar="FILE",
                     help="sustained: run the recorder under cProfile, stats to FILE (last rate)")
     args = ap.parse_args()
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_speed_"))
+    if args.composed_only:
+        return _composed_only(args.duration)
     writer_cost()
     for rate in args.rates:
         sustained(rate, args.topics, args.seconds, args.profile)
@@ -158,7 +215,8 @@ def main() -> int:
         print(f"lockstep {label:17s}: {rate[label]:7.0f} steps/s ({len(log.t)} samples in {loop:.2f} s, "
               f"{wall:.1f} s with start-up)")
     cost = 100.0 * (1.0 - rate["with recorder"] / rate["without recorder"])
-    print(f"recorder cost: {cost:.1f} % of lockstep throughput (goal <= 20 %)")
+    print(f"recorder cost, 4 processes + recorder process: {cost:.1f} % of lockstep throughput (goal <= 20 %)")
+    composed(sc, len(log.t), tmp)
     mcap = next((tmp / "bag").glob("*.mcap"))
     size = mcap.stat().st_size
     reader = BagReader(tmp / "bag")
