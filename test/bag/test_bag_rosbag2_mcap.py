@@ -23,7 +23,7 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import FluidPressure, JointState  # noqa: E402
 
-from eha_ftc_ros.bag import qos, schema  # noqa: E402
+from eha_ftc_ros.bag import qos, schema as bag_schema  # noqa: E402
 from eha_ftc_ros.bag.errors import BagError  # noqa: E402
 from eha_ftc_ros.bag.reader import BagReader  # noqa: E402
 from eha_ftc_ros.bag.recover import recover  # noqa: E402
@@ -223,7 +223,7 @@ def test_schema_text_format(bag, type_name, deps):
     path, _, _ = bag
     encoding, text = BagReader(path).schema(type_name)
     assert encoding == "ros2msg"
-    assert (encoding, text) == schema.message_definition(type_name)
+    assert (encoding, text) == bag_schema.message_definition(type_name)
     sep = "\n" + "=" * 80 + "\n"
     parts = text.split(sep)
     assert parts[0] == _msg_text(type_name)  # root definition first, verbatim, no header line
@@ -260,7 +260,7 @@ float64[] data
 uint8 byte_value 3
 Local again
 """
-    assert schema.parse_msg_dependencies(text, "my_pkg") == [
+    assert bag_schema.parse_msg_dependencies(text, "my_pkg") == [
         "geometry_msgs/Point", "my_pkg/Local", "other_pkg/Thing", "std_msgs/Header"]
 
 
@@ -301,7 +301,7 @@ def test_metadata_yaml_jazzy(bag):
         counts[tm["name"]] = entry["message_count"]
     assert counts == BagReader(path).counts()
     # the JointState hash is the one ROS 2 computes (rclpy endpoint info gives the same)
-    assert schema.type_description_hash("sensor_msgs/msg/JointState") == \
+    assert bag_schema.type_description_hash("sensor_msgs/msg/JointState") == \
         "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
 
 

@@ -4,11 +4,9 @@ executable, parameter file and default file it names exists in the install; ever
 sets on a node is one that node's installed code declares (its name as a string literal in the
 executable's module or in the shared nodes/common.py)."""
 import ast
-import os
 import re
 import shutil
 import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
