@@ -13,7 +13,7 @@ Parameters (node ``recorder``):
 * ``discovery_period_s`` (double, 0.2): how often the graph is checked for new topics;
   topics that appear later are subscribed when they appear.
 * ``flush_period_s`` (double, 1.0): the chunk in progress is written to disk at least
-  this often, so a crash loses at most that much (see ``rosbag2_mcap.recover``).
+  this often, so a crash loses at most that much (see ``eha_ftc_ros.bag.recover``).
 * ``diagnostics_period_s`` (double, 1.0): period of the ``/diagnostics`` status
   ``recorder`` (``messages_written``, ``bytes_written``, ``topics``).
 * ``use_sim_time``: receive (log) times come from the node clock, so ``/clock`` if set.
@@ -39,9 +39,11 @@ receive time on the node clock, the publish time the DDS source timestamp. Subsc
 are RELIABLE (BEST_EFFORT if any publisher is best effort), KEEP_LAST 1000, TRANSIENT_LOCAL
 if every publisher is; ``/clock`` likewise (KEEP_LAST 1000; BEST_EFFORT KEEP_LAST 100
 if a publisher is best effort). The publishers' offered QoS is stored as the channel's
-``offered_qos_profiles``. SIGINT or SIGTERM stops recording: the messages already
-received by DDS are drained (spun until nothing new arrives for ``drain_s``, 0.3 s),
-then the bag is closed (footer, summary, ``metadata.yaml``).
+``offered_qos_profiles``. SIGINT or SIGTERM stops recording within a second, even while
+the graph keeps publishing: the messages the DDS readers already hold are taken and
+written (without spinning, so nothing new is accepted; at most ``STOP_DRAIN_S``, 0.5 s),
+then the bag is closed (footer, summary, ``metadata.yaml``). There is no ``drain_s``
+parameter any more (it spun until 0.3 s of silence, which a running graph never gives).
 """
 
 from __future__ import annotations
@@ -65,12 +67,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from eha_ftc_ros.bag.rosbag2_mcap import BagError, BagWriter
+from eha_ftc_ros.bag.errors import BagError
+from eha_ftc_ros.bag.writer import BagWriter
 
 DEFAULT_PREFIXES = ("/eha/",)
 DEFAULT_EXACT = ("/diagnostics", "/clock")
 DEPTH = 1000
 CLOCK_DEPTH = 100
+#: at SIGINT/SIGTERM, time allowed to write what the DDS readers hold (then the bag closes)
+STOP_DRAIN_S = 0.5
 
 
 def default_output() -> str:
@@ -100,7 +105,7 @@ def _starts_with_stamp(type_name: str) -> bool:
         return _stamp_cache[type_name]
     result = False
     try:
-        from eha_ftc_ros.bag.rosbag2_mcap import message_definition
+        from eha_ftc_ros.bag.schema import message_definition
         _enc, text = message_definition(type_name)
         for line in text.splitlines():
             line = line.split("#", 1)[0].strip()
@@ -133,6 +138,24 @@ def _parse_counts(items) -> Dict[str, int]:
 def _import_type(type_name: str):
     package, sub, name = type_name.split("/")
     return getattr(importlib.import_module(f"{package}.{sub}"), name)
+
+
+def request_qos(topic: str, infos, depth: int = DEPTH) -> QoSProfile:
+    """The QoS to subscribe ``topic`` with, given its publishers' endpoint ``infos``: reliable
+    unless a publisher is best effort, transient local if every publisher is, KEEP_LAST depth."""
+    offers = [i.qos_profile for i in infos]
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
+    if topic == "/clock" and not reliable:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CLOCK_DEPTH,
+                          reliability=ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.VOLATILE)
+    transient = bool(offers) and all(
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
+        else DurabilityPolicy.VOLATILE)
 
 
 class Recorder:
@@ -222,10 +245,13 @@ class Recorder:
         for name, data in att_files:
             self.writer.add_attachment(name, data)
         self._subs: Dict[str, object] = {}
+        self._write_fns: Dict[str, object] = {}  # topic -> callback(data, info) that writes
+        self._now_ns = [time.time_ns]
         self._stamped: Dict[str, bool] = {}
         self._sub_reliability: Dict[str, ReliabilityPolicy] = {}
         self._skipped: Dict[str, str] = {}
         self.closed = False
+        self.failed = ""  # set (one line) when the writer stopped early, e.g. on a full disk
 
         from diagnostic_msgs.msg import DiagnosticArray
         self._diag_pub = n.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -266,6 +292,7 @@ class Recorder:
         """Subscribe to matching topics that appeared since the last call."""
         if self.closed:
             return
+        self._update_clock()
         try:
             names_and_types = self.node.get_topic_names_and_types()
         except Exception:  # context shutting down
@@ -315,19 +342,7 @@ class Recorder:
             return []
 
     def _request_qos(self, topic: str, infos) -> QoSProfile:
-        offers = [i.qos_profile for i in infos]
-        reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
-        if topic == "/clock" and not reliable:
-            return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CLOCK_DEPTH,
-                              reliability=ReliabilityPolicy.BEST_EFFORT,
-                              durability=DurabilityPolicy.VOLATILE)
-        transient = bool(offers) and all(
-            q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
-            else DurabilityPolicy.VOLATILE)
+        return request_qos(topic, infos)
 
     def _subscribe(self, topic: str, type_name: str, infos) -> None:
         try:
@@ -346,10 +361,15 @@ class Recorder:
         if type_hash.endswith("_" + "0" * 64) or not type_hash.startswith("RIHS"):
             type_hash = None  # unset in the endpoint info: look it up from the .json
         with self._lock:
+            if self.writer.closed:
+                return
             try:
                 self.writer.add_topic(topic, type_name, offers, type_description_hash=type_hash,
                                       strict=False)
             except BagError as err:
+                if self.writer.failed:
+                    self._writer_failed(err)
+                    return
                 self._skipped[topic] = str(err)
                 self.node.get_logger().error(f"not recording {topic}: {err}")
                 return
@@ -360,36 +380,50 @@ class Recorder:
 
     def _create_sub(self, topic: str, msg_type, qos: QoSProfile) -> None:
         writer = self.writer
-        clock = self.node.get_clock()
         type_name = writer.topics().get(topic, "")
         stamped = self.log_time == "header" and _starts_with_stamp(type_name)
         unpack = _STAMP_LE.unpack_from
+        now = self._now_ns  # [fn]: the node clock's now in ns (see _update_clock)
+        write = writer.write
+        failed = self._writer_failed
 
-        def callback(data, info=None):
+        def write_one(data, info):
             if stamped and len(data) >= 12 and data[1] == 1:
                 sec, nsec = unpack(data, 4)
                 log = sec * 1_000_000_000 + nsec
-                received = clock.now().nanoseconds
+                received = now[0]()
                 if log < 0:
                     log = received
             else:
-                log = received = clock.now().nanoseconds
+                log = received = now[0]()
             publish, seq = received, 0
-            if isinstance(info, dict):
+            if info is not None:
                 publish = info.get("source_timestamp") or received
                 seq = info.get("publication_sequence_number") or 0
-            with self._lock:
-                if self.closed:
-                    return
-                try:
-                    writer.write(topic, data, log, publish, seq)
-                except BagError:
-                    pass
+            try:
+                write(topic, data, log, publish, seq)
+            except BagError as err:  # closed, or the disk is full
+                failed(err)
 
-        if not self.message_info:
-            # rclpy's EventsExecutor cannot pass message info (SystemError): one-argument form
-            def callback(data, _cb=callback):  # noqa: F811
-                _cb(data, None)
+        self._write_fns[topic] = write_one
+        if self.message_info:
+            callback = write_one
+        else:
+            # rclpy's EventsExecutor cannot pass message info (SystemError): one-argument
+            # form, the same body without info (one Python call per message, not two)
+            def callback(data):
+                if stamped and len(data) >= 12 and data[1] == 1:
+                    sec, nsec = unpack(data, 4)
+                    log = sec * 1_000_000_000 + nsec
+                    received = now[0]()
+                    if log < 0:
+                        log = received
+                else:
+                    log = received = now[0]()
+                try:
+                    write(topic, data, log, received, 0)
+                except BagError as err:
+                    failed(err)
 
         self._subs[topic] = self.node.create_subscription(msg_type, topic, callback, qos,
                                                           raw=True)
@@ -408,11 +442,30 @@ class Recorder:
         self._create_sub(topic, msg_type, qos)
         self.node.get_logger().info(f"resubscribed {topic} best effort")
 
+    def _update_clock(self) -> None:
+        """Receive times: ``time.time_ns`` while the node clock is plain ROS time (it then
+        equals system time, and costs a fraction of ``clock.now()``), the clock itself while
+        sim time (/clock) drives it. Re-checked with every discovery."""
+        clock = self.node.get_clock()
+        if getattr(clock, "ros_time_is_active", True):
+            self._now_ns[0] = lambda: clock.now().nanoseconds
+        else:
+            self._now_ns[0] = time.time_ns
+
+    def _writer_failed(self, err: BagError) -> None:
+        """Once the writer stopped (full disk, I/O error): say it in one line, record no more."""
+        if self.writer.failed and not self.failed:
+            self.failed = str(err)
+            self.node.get_logger().error(self.failed)
+
     # -- periodic --------------------------------------------------------------------------
     def _flush(self) -> None:
         with self._lock:
-            if not self.closed:
-                self.writer.flush_chunk()
+            if not self.closed and not self.writer.closed:
+                try:
+                    self.writer.flush_chunk()
+                except BagError as err:
+                    self._writer_failed(err)
 
     def diagnostics(self):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -443,6 +496,36 @@ class Recorder:
                 pass
 
     # -- shutdown --------------------------------------------------------------------------
+    def drain(self, max_s: float = 0.5) -> int:
+        """Write what the DDS readers already hold, without spinning; returns the count.
+
+        Takes every subscription's queued messages directly (``take_message``) until each
+        reader is empty, so nothing that had arrived is lost, and stops there: a graph that
+        keeps publishing cannot hold the recorder up. Messages whose DDS source time is
+        after this call are left unrecorded. ``max_s`` bounds the whole drain (seconds).
+        """
+        if self.closed:
+            return 0
+        t_cut = time.time_ns()
+        t_end = time.monotonic() + max(0.0, float(max_s))
+        taken = 0
+        for topic, sub in list(self._subs.items()):
+            write = self._write_fns.get(topic)
+            while write is not None and time.monotonic() < t_end:
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # noqa: BLE001 - destroyed or context shut down
+                    break
+                if got is None:
+                    break
+                data, info = got
+                if isinstance(info, dict) and (info.get("source_timestamp") or 0) > t_cut:
+                    break  # published after the stop: not part of the recording
+                write(data, info)
+                taken += 1
+        return taken
+
     def close(self) -> Path:
         """Stop recording and finalise the bag (idempotent). Returns the bag directory."""
         with self._lock:
@@ -497,27 +580,30 @@ def _make_executor(context):
     return SingleThreadedExecutor(context=context)
 
 
+def _spin_batches(executor, context):
+    """spin(timeout_s): handle every event that comes within ``timeout_s``.
+
+    EventsExecutor: one ``spin_until_future_complete`` on a future that never completes
+    handles them all in C++; ``spin_once`` there handles one event per call, and at 10k
+    messages/s its per-call cost was most of the recorder's CPU (profiled, bag_speed.py)."""
+    if not _is_events(executor):
+        return lambda timeout_s: executor.spin_once(timeout_sec=timeout_s)
+    from rclpy.task import Future
+    never = Future()
+    return lambda timeout_s: executor.spin_until_future_complete(never, timeout_sec=timeout_s)
+
+
 def _is_events(executor) -> bool:
     return type(executor).__name__ == "EventsExecutor"
 
 
-def drain(executor, recorder: "Recorder", quiet_s: float = 0.3, max_s: float = 10.0) -> None:
-    """Spin until no message was written for ``quiet_s`` (at most ``max_s``)."""
-    if recorder is None or quiet_s <= 0:
-        return
-    t_end = time.monotonic() + max_s
-    last = recorder.message_count
-    quiet_since = time.monotonic()
-    while time.monotonic() < t_end:
-        try:
-            executor.spin_once(timeout_sec=0.02)
-        except Exception:  # noqa: BLE001 - context shut down
-            return
-        now = time.monotonic()
-        if recorder.message_count != last:
-            last, quiet_since = recorder.message_count, now
-        elif now - quiet_since >= quiet_s:
-            return
+def drain(executor, recorder: "Recorder", quiet_s: float = 0.3, max_s: float = 0.5) -> None:
+    """Write what ``recorder``'s DDS readers hold (see :meth:`Recorder.drain`).
+
+    ``executor`` and ``quiet_s`` are unused; they stay for callers of the old signature,
+    which spun until ``quiet_s`` of silence (up to 10 s while a graph kept publishing)."""
+    if recorder is not None:
+        recorder.drain(max_s=max_s)
 
 
 def main(args: Optional[List[str]] = None) -> int:
@@ -543,12 +629,13 @@ def main(args: Optional[List[str]] = None) -> int:
             node.destroy_node()
             return 2
         executor.add_node(node)
-        while not stop.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.1)
-        drain(executor, recorder, float(_declare(node, "drain_s", 0.3,
-                                                 ParameterType.PARAMETER_DOUBLE,
-                                                 "spin this long without new messages "
-                                                 "before closing on a signal")))
+        spin = _spin_batches(executor, context)
+        while not stop.is_set() and context.ok() and not recorder.failed:
+            spin(0.1)
+        if recorder.failed:
+            code = 1  # the bag was closed with what it had; the error said so
+        else:
+            recorder.drain(max_s=STOP_DRAIN_S)
     finally:
         if recorder is not None:
             recorder.close()

@@ -28,9 +28,9 @@ from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Tuple
 
 import numpy as np
-import yaml
 
-from .rosbag2_mcap import BagError, BagReader
+from .errors import BagError
+from .reader import BagReader
 
 SENSORS = ("position", "head_pressure", "rod_pressure")
 
@@ -126,7 +126,7 @@ def _collect(reader: BagReader, topics: Iterable[str], T_ns: int) -> Tuple[Dict[
     extract = {t: _FIELDS[t] for t in topics}
     for name in (c for t in topics for c, _ in _FIELDS[t]):
         cols[name] = {}
-    for topic, _log, msg in reader.decoded(topics):
+    for topic, _log, msg in reader.decoded(topics, ordered=False):  # keyed by stamp
         k = (stamp_ns(msg) + half) // T_ns
         for name, fn in extract[topic]:
             col = cols[name]
@@ -195,7 +195,3 @@ def load_run(path, scenario=None, config_dir=None, strict=True, ftc: Optional[bo
     if ftc is None:
         ftc = bag_is_ftc(reader)
     return runlog_from_bag(reader, setup, bool(ftc), strict=strict), setup, reader
-
-
-def yaml_text(data) -> str:
-    return yaml.safe_dump(data, sort_keys=False)
