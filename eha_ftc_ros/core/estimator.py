@@ -171,7 +171,9 @@ class UIO:
     def correct(self, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Take the measurement y_k (order of measured_outputs); return (xhat, fhat, r)."""
         y = np.asarray(y, dtype=float)
-        if y.shape != (self.p,) or not np.all(np.isfinite(y)):
+        if y.shape != (self.p,):
+            raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
+        if self._init < 2 and not np.all(np.isfinite(y)):
             raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
         if self._init == 0:
             # first sample (assumed fault-free): a provisional state at rest, refined at sample 1
@@ -185,8 +187,11 @@ class UIO:
         xbar, innov, resid = np.empty(self.n_aug), np.empty(self.p), np.empty(self.p)
         # sample 0 takes the measurement as it is (no correction yet); the posterior stays physical
         # too (an absurd reading cannot push it out of the box)
-        self.clipped += _correct_kernel(self.prior, y, self.K, self.Cbar, self.C, self.lo, self.hi,
-                                        self._init > 0, xbar, innov, resid)
+        c = _correct_kernel(self.prior, y, self.K, self.Cbar, self.C, self.lo, self.hi, self._init > 0,
+                            xbar, innov, resid)
+        if c < 0:
+            raise ValueError(f"measurement must be {self.p} finite values, got {y!r}")
+        self.clipped += c
         self._init = min(self._init + 1, 2)
         self.xbar, self.innovation, self.residual = xbar, innov, resid
         self._corrected = True
@@ -271,6 +276,20 @@ def _gate_kernel(r, level, alpha, lo, hi, a_att, a_rel):
         alpha[i] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
 
 
+@numba.njit(cache=True)
+def _gate_rel_kernel(fhat, base, level, lo, hi, a_att, a_rel, level_out, alpha_out, fr_out):
+    """fr = fhat - base, then _gate_kernel on |fr| (level_out, alpha_out: new arrays)."""
+    for i in range(level.shape[0]):
+        fr = fhat[i] - base[i]
+        fr_out[i] = fr
+        a = abs(fr)
+        lv = level[i]
+        lv = lv + (a_att if a > lv else a_rel) * (a - lv)
+        level_out[i] = lv
+        v = (lv - lo[i]) / (hi[i] - lo[i])
+        alpha_out[i] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+
+
 class ResidualGate:
     """Fault residual coefficient alpha per faulty channel (0 = no compensation)."""
 
@@ -298,6 +317,27 @@ class ResidualGate:
         _gate_kernel(np.asarray(r_faulty, dtype=float), level, alpha, self.lo, self.hi, self.a_att, self.a_rel)
         self.level, self.alpha = level, alpha
         return alpha
+
+    def adapt(self, innovation_std: np.ndarray) -> None:
+        """Constant false-alarm rate: thresholds = the calibrated floors + noise_multiplier x
+        fault_noise_gain x the measured innovation std of each channel (high keeps its ratio to low)."""
+        p = self.params
+        lo0, hi0 = np.asarray(p.threshold_low, dtype=float), np.asarray(p.threshold_high, dtype=float)
+        extra = p.noise_multiplier * p.fault_noise_gain * np.asarray(innovation_std, dtype=float)
+        ratio = np.where(lo0 > 0, hi0 / np.where(lo0 > 0, lo0, 1.0), 2.0)
+        self.lo, self.hi = lo0 + extra, hi0 + ratio * extra
+
+    def step_relative(self, fhat: np.ndarray, baseline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """step(fhat - baseline) in one compiled call; returns (fhat - baseline, alpha)."""
+        self.k += 1
+        fr = np.empty_like(self.level)
+        if self.k <= self.arm_samples:
+            np.subtract(fhat, baseline, out=fr)
+            return fr, self.alpha
+        level, alpha = np.empty_like(self.level), np.empty_like(self.level)
+        _gate_rel_kernel(fhat, baseline, self.level, self.lo, self.hi, self.a_att, self.a_rel, level, alpha, fr)
+        self.level, self.alpha = level, alpha
+        return fr, alpha
 
     @property
     def armed(self) -> bool:
@@ -330,7 +370,7 @@ class MonitorParams:
         return {"innovation_bound": [float(v) for v in self.innovation_bound], "samples": int(self.samples)}
 
 
-@dataclass
+@dataclass(slots=True)
 class Estimate:
     """One corrected sample: state estimate (4,), fault estimate relative to the healthy baseline
     (q,), residual y - C xhat (p,), alpha (q,), and whether the monitor reset the observer now."""
@@ -356,10 +396,9 @@ class FaultEstimator:
             raise ConfigError(f"monitor.innovation_bound has {len(monitor.innovation_bound)} values for "
                               f"{self.uio.p} measured outputs")
         self.healthy = [i for i, s in enumerate(est.measured_outputs) if s not in est.faulty_sensors]
-        self.bound = np.asarray(monitor.innovation_bound, dtype=float) if monitor else None
+        self.bound = [float(v) for v in monitor.innovation_bound] if monitor else None
         self.arm_k = self.gate.arm_samples
         self.base_k0 = self.arm_k - int(round(gate.baseline_window_s / sample_period_s))
-        self.gate_params = gate
         self.fidx = [est.measured_outputs.index(s) for s in est.faulty_sensors]
         self.reset()
 
@@ -374,8 +413,7 @@ class FaultEstimator:
         self._base_nu = np.zeros(self.uio.q)
         self._base_n = 0
         self.noise_std = np.zeros(self.uio.q)
-        self.gate.lo = np.asarray(self.gate_params.threshold_low, dtype=float)
-        self.gate.hi = np.asarray(self.gate_params.threshold_high, dtype=float)
+        self.gate.adapt(self.noise_std)
         self.beyond = 0
         self.resets = 0
         self.last_event = ""
@@ -394,30 +432,25 @@ class FaultEstimator:
                 n = self._base_n
                 self.baseline = self._base_sum / n
                 self.noise_std = np.sqrt(np.maximum(self._base_sq / n - (self._base_nu / n) ** 2, 0.0))
-                g = self.gate_params
-                extra = g.noise_multiplier * g.fault_noise_gain * self.noise_std
-                self.gate.lo = np.asarray(g.threshold_low, dtype=float) + extra
-                lo0, hi0 = np.asarray(g.threshold_low, dtype=float), np.asarray(g.threshold_high, dtype=float)
-                ratio = np.where(lo0 > 0, hi0 / np.where(lo0 > 0, lo0, 1.0), 2.0)
-                self.gate.hi = hi0 + ratio * extra   # the noise term keeps the ramp's proportions
+                self.gate.adapt(self.noise_std)
         reset = False
         if self.bound is not None and self.healthy:
             nu = self.uio.innovation
-            if any(not abs(nu[i]) <= self.bound[i] for i in self.healthy):   # also catches nan
-                self.beyond += 1
-            else:
-                self.beyond = 0
+            beyond = False
+            for i in self.healthy:
+                if not abs(nu[i]) <= self.bound[i]:   # also catches nan
+                    beyond = True
+            self.beyond = self.beyond + 1 if beyond else 0
             if self.beyond >= self.monitor.samples:
                 reset = True
                 self.resets += 1
                 self.last_event = (f"observer diverged at sample {k}: innovation {nu.tolist()} beyond "
-                                   f"{self.bound.tolist()} for {self.beyond} samples; reset from the measurement")
+                                   f"{self.bound} for {self.beyond} samples; reset from the measurement")
                 self.beyond = 0
                 self.uio.reset()
                 self.gate.reset()
                 xhat, fhat, r = self.uio.correct(y)
-        fr = fhat - self.baseline
-        alpha = self.gate.step(fr)
+        fr, alpha = self.gate.step_relative(fhat, self.baseline)
         return Estimate(xhat, fr, r, alpha, reset)
 
     def predict(self, u: float) -> None:
