@@ -180,6 +180,7 @@ FAULT_KINDS = tuple(KIND_FIELDS)
 
 #: human-readable range of every fault field (docs/model.md has the same table with numbers)
 FIELD_RANGES = {
+    "name": "a non-empty string (default <sensor>_<kind>)",
     "onset_s": "finite, >= 0 s",
     "duration_s": ">= 0 s, .inf (or null) = forever",
     "magnitude": "|m| <= FULL_SCALE_MULTIPLE x full scale (noise: >= 0; paper_eq39: that / 9000 Pa)",
@@ -191,6 +192,8 @@ FIELD_RANGES = {
     "mean_off_s": "[sample period (default MIN_SAMPLE_PERIOD_S), LONGEST_FAULT_S] s",
     "samples": f"integer in [1, {MAX_DELAY_SAMPLES}]",
     "seed": "integer in [0, 2^63 - 1]",
+    "distribution": "uniform or gaussian",
+    "mode": "hold or zero",
     "points": f"1..{MAX_POINTS} points, t_rel_s >= 0 increasing, |value| <= FULL_SCALE_MULTIPLE x full scale",
 }
 
@@ -369,6 +372,59 @@ def validate_fault_spec(spec: Mapping[str, Any], sample_period_s: float | None =
     return out
 
 
+def field_range_text(sensor: str, field: str, sample_period_s: float | None = None) -> str:
+    """The range of ``field`` on ``sensor`` in numbers and units, for reasons and descriptions."""
+    lim, u = fault_size_limit(sensor), SENSOR_UNITS.get(sensor, "")
+    T = MIN_SAMPLE_PERIOD_S if sample_period_s is None else float(sample_period_s)
+    peak = max(abs(b[1]) for b in PAPER_EQ39_BREAKPOINTS)
+    return {
+        "magnitude": f"[-{lim:g}, {lim:g}] {u} (noise: [0, {lim:g}] {u}; paper_eq39: a factor in "
+                     f"[-{lim / peak:g}, {lim / peak:g}] of the {peak:g} Pa profile)",
+        "rate": f"|rate| <= {lim:g} {u} / min(duration_s, {LONGEST_FAULT_S:g} s); with max_abs <= {lim / T:g} {u}/s",
+        "max_abs": f"(0, {lim:g}] {u}, 0 = no saturation",
+        "gain": f"[0, {GAIN_MAX:g}]",
+        "mean_on_s": f"[{T:g}, {LONGEST_FAULT_S:g}] s", "mean_off_s": f"[{T:g}, {LONGEST_FAULT_S:g}] s",
+        "samples": f"integer [1, {MAX_DELAY_SAMPLES}]", "seed": f"integer [0, {MAX_SEED}]",
+        "points": f"flat [t0, v0, t1, v1, ...], t >= 0 s increasing, |v| <= {lim:g} {u}, <= {MAX_POINTS} points",
+    }.get(field, FIELD_RANGES.get(field, "see docs/model.md"))
+
+
+#: a kind and benign companion fields for checking one field on its own (validate_field)
+_FIELD_PROBES = {
+    "name": ("bias", {"magnitude": 0.0}), "onset_s": ("bias", {"magnitude": 0.0}),
+    "duration_s": ("bias", {"magnitude": 0.0}), "magnitude": ("bias", {}), "rate": ("ramp", {"max_abs": None}),
+    "max_abs": ("ramp", {"rate": 0.0}), "gain": ("gain", {}), "distribution": ("noise", {"magnitude": 0.0}),
+    "seed": ("noise", {"magnitude": 0.0}), "mean_on_s": ("dropout", {"mean_off_s": 1.0}),
+    "mean_off_s": ("dropout", {"mean_on_s": 1.0}), "mode": ("dropout", {"mean_on_s": 1.0, "mean_off_s": 1.0}),
+    "samples": ("delay", {}), "points": ("piecewise", {}),
+}
+FIELD_NAMES = tuple(_FIELD_PROBES)
+
+
+def validate_field(sensor: str, field: str, value: Any, sample_period_s: float | None = None) -> Any:
+    """Check one fault field on its own (no kind chosen yet) and return its normalised value.
+
+    The range is the loosest over the kinds that have the field: magnitude as a bias (|m| <=
+    fault_size_limit), rate as a saturated ramp (within the limit in one sample), the rest as in
+    validate_fault_spec; the full spec is checked again when a kind is set.  Raises ConfigError
+    "<field> ...: value, range" without the fault label.
+    """
+    if sensor not in SENSOR_NAMES:
+        raise ConfigError(f"unknown sensor {sensor!r} (one of {', '.join(SENSOR_NAMES)})")
+    if field not in _FIELD_PROBES:
+        raise ConfigError(f"unknown fault field {field!r} (one of kind, {', '.join(FIELD_NAMES)})")
+    kind, extra = _FIELD_PROBES[field]
+    spec = {"kind": kind, "sensor": sensor, **extra, field: value}
+    if field == "rate":
+        spec["max_abs"] = fault_size_limit(sensor)
+    try:
+        return validate_fault_spec(spec, sample_period_s)[field]
+    except ConfigError as exc:
+        msg = str(exc)
+        prefix = f"fault '{_label(spec)}': "
+        raise ConfigError(msg[len(prefix):] if msg.startswith(prefix) else msg) from None
+
+
 # --------------------------------------------------------------------------------------------
 # fault objects
 # --------------------------------------------------------------------------------------------
@@ -418,6 +474,11 @@ class Fault:
 
     def reset(self) -> None:
         """Forget all history (stateful kinds); seeded kinds restart their random sequence."""
+
+    def adopt_state(self, old: "Fault") -> None:
+        """Carry the history of ``old`` (same kind, same sensor) over to this fault, so that changing
+        one field of an active fault does not restart it: stuck keeps its frozen value, delay its
+        history.  Other kinds are functions of (t - onset) and their seed and need nothing."""
 
     def apply(self, t_s: float, value_in: float, healthy: float) -> float:
         """Faulted value at time ``t_s`` (s).
@@ -485,6 +546,10 @@ class StuckFault(Fault):
     def reset(self) -> None:
         self._last_healthy: float | None = None
         self._frozen: float | None = None
+
+    def adopt_state(self, old: "Fault") -> None:
+        if isinstance(old, StuckFault):
+            self._last_healthy, self._frozen = old._last_healthy, old._frozen
 
     def apply(self, t_s, value_in, healthy):
         if t_s < self.onset_s:
@@ -590,6 +655,10 @@ class DelayFault(Fault):
 
     def reset(self) -> None:
         self._hist: deque[float] = deque(maxlen=self._spec["samples"] + 1)
+
+    def adopt_state(self, old: "Fault") -> None:
+        if isinstance(old, DelayFault):
+            self._hist.extend(old._hist)
 
     def apply(self, t_s, value_in, healthy):
         h = self._hist

@@ -3,14 +3,15 @@
 Faults are parameters ``faults.<sensor>.<field>`` (kind, name, onset_s, duration_s and the
 kind's fields, see core.faults and fault_params), set atomically (``ros2 param set`` /
 set_parameters_atomically); ``~/clear`` removes every fault, ``~/start_scenario`` starts the
-``faults:`` of a YAML file now.
+``faults:`` of a YAML file now.  Types, validation, onset and lock-out semantics: fault_params.
 """
 from __future__ import annotations
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, JointState
@@ -26,6 +27,7 @@ SENSORS = FP.SENSORS
 
 class FaultInjectorNode(Node):
     def __init__(self, **kw):
+        kw.setdefault("allow_undeclared_parameters", True)  # so that faults.flow.kind reaches on_set's reason
         super().__init__("fault_injector", **kw)
         self.p = c.declare_common(self)
         self.enabled = c.declare(self, "injection_enabled", True, "accept fault changes (false: reject them)",
@@ -34,10 +36,12 @@ class FaultInjectorNode(Node):
                   ptype=c.T.PARAMETER_STRING)
         for s in SENSORS:
             c.declare(self, f"faults.{s}.kind", "", f"fault kind on {s}: '' (none) or one of {', '.join(F.FAULT_KINDS)}",
-                      dynamic=True)
-            for f in FP.FIELDS:
-                c.declare(self, f"faults.{s}.{f}", None, f"fault field {f} on {s} (see core.faults; points = "
-                          "flat [t0, v0, t1, v1, ...]; unset = default)", dynamic=True)
+                      ptype=c.T.PARAMETER_STRING)
+            for f in FP.FIELDS:  # typed, without a value: unset = the core default (fault_params)
+                t = Parameter.Type[FP.FIELD_TYPES[f]]
+                self.declare_parameter(f"faults.{s}.{f}", t, ParameterDescriptor(type=t.value, description=(
+                    f"fault field {f} on {s}, range {F.field_range_text(s, f)} (see core.faults; points = "
+                    "flat [t0, v0, t1, v1, ...]; unset = default)")))
         s = self.setup = c.load(self.p)
         self.st = c.Stamper(s.plant_cfg.sample_period_s)
         self.n = c.n_samples(s)
@@ -53,6 +57,7 @@ class FaultInjectorNode(Node):
         self.last_inj = (0.0, 0.0, 0.0)
         if self.lockstep:
             self.L_h, self.L_y = np.zeros((self.n, 3)), np.zeros((self.n, 3))
+        self.add_pre_set_parameters_callback(self.pre_set)
         self.add_on_set_parameters_callback(self.on_set)
 
         P, q = self.create_publisher, c.data_qos(self.p["mode"])
@@ -136,21 +141,39 @@ class FaultInjectorNode(Node):
         self.faults = F.FaultSet(self.scenario_list + [f for f in self.param_faults.values() if f is not None])
         self.get_logger().info(f"faults now: {[f.spec for f in self.faults.faults]}")
 
+    def get_parameter(self, name):
+        """As Node's, but a typed field without a value reads NOT_SET (ros2 param get / dump work; unset = default)."""
+        try:
+            return super().get_parameter(name)
+        except ParameterUninitializedException:
+            return Parameter(name, Parameter.Type.NOT_SET, None)
+
+    def field_value(self, sensor, field):
+        """Current value of faults.<sensor>.<field>, None while unset (= the core default)."""
+        return self.get_parameter(f"faults.{sensor}.{field}").value
+
+    def pre_set(self, params):
+        kinds = {s: self.field_value(s, "kind") for s in SENSORS}
+        return [Parameter(n, Parameter.Type[t], v) for n, t, v in FP.pre_set(
+            [(p.name, p.type_.name, p.value) for p in params], self.enabled, kinds)]
+
     def on_set(self, params):
         try:
             enabled, touched = FP.parse_request(
-                [(p.name, p.value, p.type_ == Parameter.Type.NOT_SET) for p in params], self.enabled)
-            new = FP.build_request(touched, lambda s, f: self.get_parameter(f"faults.{s}.{f}").value, self.now_s())
-        except ConfigError as exc:
+                [(p.name, p.value, p.type_ == Parameter.Type.NOT_SET) for p in params], self.enabled,
+                self.has_parameter, self.st.T)
+            new = FP.build_request(touched, self.field_value, self.now_s(),
+                                   {**self.param_faults, **self.pending}, self.st.T)
+        except (ConfigError, ValueError, TypeError, OverflowError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        if self.enabled and not enabled:  # lock-out: every active fault goes (pre_set cleared the kinds)
+            self.pending_scenario = []
+            new = {s: None for s in SENSORS}
         self.enabled = enabled
         self.pending.update(new)
         return SetParametersResult(successful=True)
 
-    def on_clear(self, req, resp):
-        if not self.enabled:
-            resp.success, resp.message = False, FP.DISABLED
-            return resp
+    def on_clear(self, req, resp):  # always allowed, also while injection is disabled
         r = self.set_parameters_atomically([Parameter(f"faults.{s}.kind", value="") for s in SENSORS])
         self.pending_scenario = []
         self.pending.update({s: None for s in SENSORS})

@@ -7,7 +7,28 @@ Parameters ``faults.<sensor>.<field>`` map onto ``core.faults`` specs:
   value and the touched fields per sensor, rejecting what cannot be a fault request;
 * :func:`build_fault` - the Fault of one sensor from the request and the current values
   (``None`` = no fault), validated by ``core.faults.make_fault``;
-* :func:`scenario_faults` - the ``faults:`` of a YAML file, onsets shifted to start now.
+* :func:`scenario_faults` - the ``faults:`` of a YAML file, onsets shifted to start now;
+* :data:`FIELD_TYPES` and :func:`pre_set` - the parameter types and the request rewrite that runs
+  before rclpy's own checks (see below).
+
+Semantics (docs/interfaces.md, docs/model.md):
+
+* **Types, unset = default.**  Every field is declared statically typed *without* a value
+  (``declare_parameter(name, Parameter.Type.DOUBLE)``): ``ros2 param describe`` shows its type, an
+  unset field means the core default.  :func:`pre_set` turns an integer given for a double field
+  into a double (``ros2 param set ... magnitude 6000`` works) and sends a value of the wrong type
+  (``nan`` is the *string* 'nan' for ros2 param set: YAML's NaN is ``.nan``) to our own check, so
+  the reason names the field, the value and the expected type instead of rclpy's generic one.
+* **Every field is checked when it is set**, also while no kind is active
+  (``core.faults.validate_field``); the whole fault is checked again when a kind is set.
+* **Changing a field of an active fault keeps its onset** (a 5-s bias stays 5 s from where it
+  started; stuck keeps its frozen value, delay its history).  Setting ``kind`` (even to the same
+  kind) or ``onset_s`` re-arms it: onset = max(now, onset_s).
+* **injection_enabled false** is a lock-out: it removes every active fault (parameter and scenario
+  faults, from the next sample; the kinds read '' again) and refuses new ones.  Removing faults
+  (``~/clear``, kind '') is always accepted.
+* **Unknown names** (``faults.flow.kind``) reach our check (the node allows undeclared parameters
+  for that) and are refused with a reason that lists the valid sensors / fields.
 
 Errors are ``core.params.ConfigError`` (a ValueError) with a message for the caller.
 """
@@ -24,17 +45,83 @@ KIND_FIELDS = {k: tuple(v) for k, v in F.KIND_FIELDS.items()}
 FIELDS = ("name", "onset_s", "duration_s") + tuple(dict.fromkeys(f for v in KIND_FIELDS.values() for f in v))
 NONE_KINDS = ("", "none")
 DISABLED = "fault injection is disabled (injection_enabled is false)"
+#: parameter type name of every field (rclpy Parameter.Type member names)
+FIELD_TYPES = {"kind": "STRING", "name": "STRING", "onset_s": "DOUBLE", "duration_s": "DOUBLE",
+               "magnitude": "DOUBLE", "rate": "DOUBLE", "max_abs": "DOUBLE", "gain": "DOUBLE",
+               "distribution": "STRING", "seed": "INTEGER", "mean_on_s": "DOUBLE", "mean_off_s": "DOUBLE",
+               "mode": "STRING", "samples": "INTEGER", "points": "DOUBLE_ARRAY"}
+assert set(FIELD_TYPES) == {"kind", *FIELDS}
+#: a wrongly typed field value is renamed to this prefix + its name by pre_set, then refused by parse_request
+BAD_TYPE = "__bad_type__."
 
 
-def parse_request(params: Iterable[tuple[str, Any, bool]], enabled: bool) -> tuple[bool, dict]:
+def is_none_kind(kind) -> bool:
+    return kind is None or (isinstance(kind, str) and kind.strip().lower() in NONE_KINDS)
+
+
+def _field_of(name: str):
+    """(sensor, field) of a declared fault parameter name, else None."""
+    parts = name.split(".")
+    if len(parts) == 3 and parts[0] == "faults" and parts[1] in SENSORS and parts[2] in FIELD_TYPES:
+        return parts[1], parts[2]
+    return None
+
+
+def pre_set(params: Iterable[tuple[str, str, Any]], enabled: bool, active_kinds: Mapping[str, Any]) -> list:
+    """Rewrite one request before rclpy checks it: ``params`` are (name, type name, value).
+
+    Returns (name, type name, value) tuples: an INTEGER for a DOUBLE field becomes a DOUBLE, a
+    value of another wrong type is renamed to BAD_TYPE + name (so that parse_request refuses it
+    with a reason), and a request that sets injection_enabled false gets kind '' for every sensor
+    whose kind is set (the lock-out removes the faults; ``active_kinds``: sensor -> current kind).
+    """
+    out = []
+    disabling = False
+    for name, tname, value in params:
+        sf = _field_of(name)
+        if name == "injection_enabled" and tname == "BOOL" and value is False and enabled:
+            disabling = True
+        if sf is not None and tname != FIELD_TYPES[sf[1]] and tname != "NOT_SET":
+            want = FIELD_TYPES[sf[1]]
+            if want == "DOUBLE" and tname == "INTEGER" and abs(value) <= 2 ** 53:
+                tname, value = "DOUBLE", float(value)
+            elif want == "DOUBLE_ARRAY" and tname == "INTEGER_ARRAY":
+                tname, value = "DOUBLE_ARRAY", [float(v) for v in value]
+            else:
+                name = BAD_TYPE + name + "." + tname
+        out.append((name, tname, value))
+    if disabling:
+        named = {n for n, _, _ in out}
+        out += [(f"faults.{s}.kind", "STRING", "") for s, k in active_kinds.items()
+                if not is_none_kind(k) and f"faults.{s}.kind" not in named]
+    return out
+
+
+def _nan_hint(value) -> str:
+    if isinstance(value, str) and value.strip().lower().lstrip("+-.") in ("nan", "inf", "infinity"):
+        return " (YAML writes NaN as .nan and infinity as .inf: ros2 param set sent the string " \
+               f"{value!r}; NaN is refused anyway, only duration_s may be .inf)"
+    return ""
+
+
+def parse_request(params: Iterable[tuple[str, Any, bool]], enabled: bool, declared: Callable[[str], bool] = None,
+                  sample_period_s: float | None = None) -> tuple[bool, dict]:
     """``params``: (name, value, is_unset) per parameter of one request.
 
     Returns (injection_enabled after the request, {sensor: {field: value}}).  Raises
-    ConfigError for a non-bool ``injection_enabled``, an unset fault field, or a fault change
-    while injection is (or becomes) disabled.
+    ConfigError for a non-bool ``injection_enabled``, an unknown sensor / field / parameter
+    (``declared(name)`` tells whether a non-fault name is declared), a field value of the wrong
+    type or out of its range (core.faults.validate_field), an unset fault field, or a fault
+    change while injection is (or becomes) disabled -- removing a fault (kind '') is always allowed.
     """
     touched: dict[str, dict] = {}
     for name, value, unset in params:
+        if name.startswith(BAD_TYPE):
+            name, _, tname = name[len(BAD_TYPE):].rpartition(".")
+            sensor, field = _field_of(name)
+            raise ConfigError(f"{name} = {value!r}: expected a {FIELD_TYPES[field].lower().replace('_', ' ')}, "
+                              f"got a {tname.lower().replace('_', ' ')}{_nan_hint(value)}; "
+                              f"range: {F.field_range_text(sensor, field)}")
         if name == "injection_enabled":
             if not isinstance(value, bool):
                 raise ConfigError("injection_enabled must be a bool")
@@ -44,25 +131,55 @@ def parse_request(params: Iterable[tuple[str, Any, bool]], enabled: bool) -> tup
             if len(parts) != 3:
                 raise ConfigError(f"{name}: expected faults.<sensor>.<field>")
             _, sensor, field = parts
+            if sensor not in SENSORS:
+                raise ConfigError(f"{name}: unknown sensor {sensor!r} (valid sensors: {', '.join(SENSORS)})")
+            if field not in FIELD_TYPES:
+                raise ConfigError(f"{name}: unknown fault field {field!r} (valid fields: {', '.join(FIELD_TYPES)})")
             if unset:
                 raise ConfigError(f"{name}: cannot unset a fault field; set faults.<sensor>.kind to '' "
                                   "to remove the fault")
+            if field == "kind":
+                if not isinstance(value, str) or not (is_none_kind(value) or value in KIND_FIELDS):
+                    raise ConfigError(f"{name} = {value!r}: unknown kind (one of '', {', '.join(F.FAULT_KINDS)})")
+            else:
+                try:
+                    check = points_pairs(value) if field == "points" else value
+                    if not (field == "max_abs" and value == 0):
+                        F.validate_field(sensor, field, check, sample_period_s)
+                except ConfigError as exc:
+                    raise ConfigError(f"{name} = {value!r}: {exc}; range: "
+                                      f"{F.field_range_text(sensor, field, sample_period_s)}") from None
             touched.setdefault(sensor, {})[field] = value
-    if touched and not enabled:
-        raise ConfigError(f"{DISABLED}: request rejected")
+        elif declared is not None and not declared(name):
+            raise ConfigError(f"unknown parameter {name!r} (fault fields are faults.<sensor>.<field>, sensors: "
+                              f"{', '.join(SENSORS)})")
+    removing_only = all(set(req) == {"kind"} and is_none_kind(req["kind"]) for req in touched.values())
+    if touched and not enabled and not removing_only:
+        raise ConfigError(f"{DISABLED}: request rejected (removing faults is always allowed: ~/clear)")
     return enabled, touched
 
 
-def build_fault(sensor: str, req: Mapping[str, Any], current: Callable[[str], Any], now_s: float):
+def points_pairs(v) -> list:
+    """Flat [t0, v0, t1, v1, ...] -> [[t0, v0], [t1, v1], ...] (ConfigError on odd length)."""
+    v = list(v)
+    if len(v) % 2 or not v:
+        raise ConfigError("points must be a flat list [t0, v0, t1, v1, ...] of even length")
+    return [[v[i], v[i + 1]] for i in range(0, len(v), 2)]
+
+
+def build_fault(sensor: str, req: Mapping[str, Any], current: Callable[[str], Any], now_s: float,
+                active=None, sample_period_s: float | None = None):
     """The Fault on ``sensor`` after a request: fields from ``req``, else ``current(field)``.
 
-    An onset in the past or unset is ``now_s``; ``max_abs`` 0 = no saturation; ``points`` is a
+    An onset in the past or unset is ``now_s``; but when ``active`` (the sensor's current Fault)
+    has the same kind and the request sets neither ``kind`` nor ``onset_s``, its onset is kept
+    (changing a field does not re-arm the fault).  ``max_abs`` 0 = no saturation; ``points`` is a
     flat list [t0, v0, t1, v1, ...].  Returns None for kind '' / 'none'.
     """
     def val(f):
         return req[f] if f in req else current(f)
     kind = val("kind")
-    if kind is None or (isinstance(kind, str) and kind.strip().lower() in NONE_KINDS):
+    if is_none_kind(kind):
         return None
     if kind not in KIND_FIELDS:
         raise ConfigError(f"unknown kind {kind!r} (one of {', '.join(F.FAULT_KINDS)})")
@@ -71,13 +188,8 @@ def build_fault(sensor: str, req: Mapping[str, Any], current: Callable[[str], An
         v = val(f)
         if v is None:
             continue
-        if isinstance(v, float) and math.isnan(v):
-            raise ConfigError(f"{f} must be finite, got nan")
         if f == "points":
-            v = list(v)
-            if len(v) % 2 or not v:
-                raise ConfigError("points must be a flat list [t0, v0, t1, v1, ...] of even length")
-            v = [[v[i], v[i + 1]] for i in range(0, len(v), 2)]
+            v = points_pairs(v)
         elif f == "max_abs" and v == 0:
             v = None
         spec[f] = v
@@ -85,16 +197,27 @@ def build_fault(sensor: str, req: Mapping[str, Any], current: Callable[[str], An
     if onset is not None and not (isinstance(onset, (int, float)) and not isinstance(onset, bool)
                                   and math.isfinite(onset)):
         raise ConfigError(f"onset_s must be a finite number, got {onset!r}")
-    spec["onset_s"] = max(now_s, float(onset if onset is not None else 0.0))
-    return F.make_fault(spec)
+    if active is not None and active.kind == kind and "kind" not in req and "onset_s" not in req:
+        spec["onset_s"] = active.onset_s
+    else:
+        spec["onset_s"] = max(now_s, float(onset if onset is not None else 0.0))
+    F.validate_fault_spec(spec, sample_period_s)
+    fault = F.make_fault(spec)
+    if active is not None and active.kind == kind and spec["onset_s"] == active.onset_s:
+        fault.adopt_state(active)
+    return fault
 
 
-def build_request(touched: Mapping[str, Mapping], current: Callable[[str, str], Any], now_s: float) -> dict:
-    """{sensor: Fault | None} for every touched sensor; errors are prefixed ``faults.<sensor>: ``."""
+def build_request(touched: Mapping[str, Mapping], current: Callable[[str, str], Any], now_s: float,
+                  active: Mapping[str, Any] | None = None, sample_period_s: float | None = None) -> dict:
+    """{sensor: Fault | None} for every touched sensor (``active``: sensor -> its current Fault or
+    None); errors are prefixed ``faults.<sensor>: ``."""
     out = {}
+    active = active or {}
     for sensor, req in touched.items():
         try:
-            out[sensor] = build_fault(sensor, req, lambda f, s=sensor: current(s, f), now_s)
+            out[sensor] = build_fault(sensor, req, lambda f, s=sensor: current(s, f), now_s, active.get(sensor),
+                                      sample_period_s)
         except (ConfigError, ValueError, TypeError) as exc:
             raise ConfigError(f"faults.{sensor}: {exc}") from None
     return out

@@ -161,7 +161,7 @@ def test_bad_requests_rejected_and_change_nothing(tmp_path):
         assert not r.successful and "disabled" in r.reason
         seen["injection disabled"] = r.reason
         res = call(g, node, Trigger, "/fault_injector/clear", Trigger.Request())
-        assert not res.success and "disabled" in res.message
+        assert res.success, res.message          # removing faults is always possible (#8 item 4)
         res = call(g, node, Trigger, "/fault_injector/start_scenario", Trigger.Request())
         assert not res.success
         got = call(g, node, GetParameters, "/fault_injector/get_parameters", GetParameters.Request(
@@ -169,7 +169,8 @@ def test_bad_requests_rejected_and_change_nothing(tmp_path):
         assert got.values[0].string_value == ""
         assert got.values[1].type == ParameterType.PARAMETER_NOT_SET
         assert got.values[2].type == ParameterType.PARAMETER_NOT_SET
-        assert len(g.nodes["fault_injector"].faults) == 0 and not g.nodes["fault_injector"].pending
+        inj = g.nodes["fault_injector"]   # disabling and ~/clear only ever schedule removals
+        assert len(inj.faults) == 0 and all(f is None for f in inj.pending.values())
 
     col, _ = run_graph(sc, ftc=True, topics=(POS, INJ), before_start=bad)
     print("\n" + "\n".join(f"{k}: {v}" for k, v in seen.items()))
