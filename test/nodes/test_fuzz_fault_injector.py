@@ -391,3 +391,84 @@ def test_fuzz_parameter_services(door, case):
 
 
 FUZZ_COUNTS = {"cases": 0, "accepted": 0, "refusals": 0}
+
+
+def test_fuzz_controller_and_estimator_parameter_services(tmp_path):
+    """The controller's and estimator's parameters (mostly read-only today; diagnostics_period_samples
+    is dynamic) through their real services: a reply within 2 s, a reason on each refusal, no change
+    on a refusal, and both nodes still answer."""
+    import rclpy
+    from rcl_interfaces.srv import ListParameters
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from eha_ftc_ros.nodes import common as c
+    from eha_ftc_ros.nodes.controller_node import ControllerNode
+    from eha_ftc_ros.nodes.estimator_node import EstimatorNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    sc = temp_scenario(tmp_path, duration_s=1.0, faults=[])
+    over = [Parameter("scenario", value=str(sc)), Parameter("mode", value="realtime")]
+    nodes = {"controller": ControllerNode(context=ctx, parameter_overrides=over),
+             "estimator": EstimatorNode(context=ctx, parameter_overrides=over)}
+    cli = Node("fuzz_client", context=ctx)
+    ex = c.make_executor(ctx)
+    for n in list(nodes.values()) + [cli]:
+        ex.add_node(n)
+    clients = {}
+    counts = {"cases": 0, "refusals": 0, "accepted": 0}
+
+    def call(srv, name, req):
+        if name not in clients:
+            clients[name] = cli.create_client(srv, name)
+            assert clients[name].wait_for_service(timeout_sec=10.0), name
+        fut = clients[name].call_async(req)
+        t_end = time.monotonic() + REPLY_S
+        while not fut.done() and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.01)
+        assert fut.done(), f"{name}: no reply within {REPLY_S} s"
+        return fut.result()
+
+    try:
+        names = {n: sorted(call(ListParameters, f"/{n}/list_parameters", ListParameters.Request()).result.names)
+                 for n in nodes}
+        # a statically typed parameter without a value (the estimator's gains.* when no --params-file
+        # set them) makes get_parameters answer nothing for the whole request: compare the others
+        readable = {n: [p for p in names[n] if call(GetParameters, f"/{n}/get_parameters",
+                                                    GetParameters.Request(names=[p])).values] for n in nodes}
+
+        def get(n):
+            r = call(GetParameters, f"/{n}/get_parameters", GetParameters.Request(names=readable[n]))
+            assert len(r.values) == len(readable[n])
+            return [value_of(v) for v in r.values]
+
+        @settings(max_examples=120, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck),
+                  database=None)
+        @seed(11)
+        @given(node=st.sampled_from(sorted(nodes)), data=st.data())
+        def case(node, data):
+            name = data.draw(st.one_of(st.sampled_from(names[node]), st.sampled_from(["bogus", "gains.X"])))
+            value = data.draw(VALUES)
+            before = get(node)
+            req = SetParameters.Request(parameters=[ParameterMsg(name=name, value=pval(value))])
+            r = call(SetParameters, f"/{node}/set_parameters", req).results[0]
+            counts["cases"] += 1
+            if r.successful:
+                counts["accepted"] += 1
+                return
+            counts["refusals"] += 1
+            assert r.reason.strip(), (name, value)
+            after = get(node)
+            assert all(same(a, b) for a, b in zip(before, after)), f"refused {name}={value!r} changed a parameter"
+
+        case()
+        print(f"\ncontroller/estimator fuzz: {counts}")
+        assert counts["refusals"] > 50
+    finally:
+        for n in list(nodes.values()) + [cli]:
+            ex.remove_node(n)
+            n.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
