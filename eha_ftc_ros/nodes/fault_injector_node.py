@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -30,7 +30,8 @@ class FaultInjectorNode(Node):
         kw.setdefault("allow_undeclared_parameters", True)  # so that faults.flow.kind reaches on_set's reason
         super().__init__("fault_injector", **kw)
         self.p = c.declare_common(self)
-        self.enabled = c.declare(self, "injection_enabled", True, "accept fault changes (false: reject them)",
+        self.enabled = c.declare(self, "injection_enabled", True,
+                                 "accept fault changes (false: lock-out, removes the active faults, refuses new ones)",
                                  dynamic=True)
         c.declare(self, "scenario_faults", "", "YAML with a faults: list for ~/start_scenario ('' = the scenario)",
                   ptype=c.T.PARAMETER_STRING)
@@ -38,10 +39,15 @@ class FaultInjectorNode(Node):
             c.declare(self, f"faults.{s}.kind", "", f"fault kind on {s}: '' (none) or one of {', '.join(F.FAULT_KINDS)}",
                       ptype=c.T.PARAMETER_STRING)
             for f in FP.FIELDS:  # typed, without a value: unset = the core default (fault_params)
-                t = Parameter.Type[FP.FIELD_TYPES[f]]
-                self.declare_parameter(f"faults.{s}.{f}", t, ParameterDescriptor(type=t.value, description=(
+                t, rng = Parameter.Type[FP.FIELD_TYPES[f]], FP.ros_range(s, f)
+                d = ParameterDescriptor(type=t.value, description=(
                     f"fault field {f} on {s}, range {F.field_range_text(s, f)} (see core.faults; points = "
-                    "flat [t0, v0, t1, v1, ...]; unset = default)")))
+                    "flat [t0, v0, t1, v1, ...]; unset = default)"))
+                if rng is not None and t == Parameter.Type.INTEGER:
+                    d.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1], step=1)]
+                elif rng is not None:
+                    d.floating_point_range = [FloatingPointRange(from_value=rng[0], to_value=rng[1], step=0.0)]
+                self.declare_parameter(f"faults.{s}.{f}", t, d)
         s = self.setup = c.load(self.p)
         self.st = c.Stamper(s.plant_cfg.sample_period_s)
         self.n = c.n_samples(s)

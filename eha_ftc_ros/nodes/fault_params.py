@@ -19,6 +19,8 @@ Semantics (docs/interfaces.md, docs/model.md):
   into a double (``ros2 param set ... magnitude 6000`` works) and sends a value of the wrong type
   (``nan`` is the *string* 'nan' for ros2 param set: YAML's NaN is ``.nan``) to our own check, so
   the reason names the field, the value and the expected type instead of rclpy's generic one.
+  magnitude, max_abs, gain, samples and seed carry their outer bound as a ROS descriptor range
+  (:func:`ros_range`), which rclpy enforces with its own reason (name, min, max, value).
 * **Every field is checked when it is set**, also while no kind is active
   (``core.faults.validate_field``); the whole fault is checked again when a kind is set.
 * **Changing a field of an active fault keeps its onset** (a 5-s bias stays 5 s from where it
@@ -53,6 +55,14 @@ FIELD_TYPES = {"kind": "STRING", "name": "STRING", "onset_s": "DOUBLE", "duratio
 assert set(FIELD_TYPES) == {"kind", *FIELDS}
 #: a wrongly typed field value is renamed to this prefix + its name by pre_set, then refused by parse_request
 BAD_TYPE = "__bad_type__."
+
+
+def ros_range(sensor: str, field: str):
+    """(lo, hi) of the field for its ParameterDescriptor (integer_range / floating_point_range), the
+    outer bound over the kinds; None where ROS has no range (arrays, strings, kind-dependent ones)."""
+    lim = F.fault_size_limit(sensor)
+    return {"magnitude": (-lim, lim), "max_abs": (0.0, lim), "gain": (0.0, F.GAIN_MAX),
+            "samples": (1, F.MAX_DELAY_SAMPLES), "seed": (0, F.MAX_SEED)}.get(field)
 
 
 def is_none_kind(kind) -> bool:

@@ -209,10 +209,13 @@ BAD_FIELDS = [
     ("faults.rod_pressure.magnitude", "nan", ["faults.rod_pressure.magnitude", ".nan", "expected a double"]),
     ("faults.rod_pressure.duration_s", -1.0, ["faults.rod_pressure.duration_s", "-1.0", ">= 0"]),
     ("faults.rod_pressure.magnitude", "lots", ["faults.rod_pressure.magnitude", "'lots'", "expected a double"]),
-    ("faults.rod_pressure.magnitude", 1e308, ["1e+308", "outside its range [-5e+07, 5e+07]"]),
-    ("faults.rod_pressure.samples", 2 ** 63 - 1, ["samples", "9223372036854775807", "[1, 1000]"]),
+    # ranges that ROS descriptors carry are refused by rclpy itself (its reason names min, max, value)
+    ("faults.rod_pressure.magnitude", 1e308, ["faults.rod_pressure.magnitude", "1e+308", "Max: 50000000.0"]),
+    ("faults.rod_pressure.samples", 2 ** 63 - 1, ["faults.rod_pressure.samples", "9223372036854775807", "Max: 1000"]),
     ("faults.rod_pressure.mean_on_s", 1e-12, ["mean_on_s", "1e-12", "[0.001, 3600]"]),
-    ("faults.position.gain", 1e308, ["faults.position.gain", "[0, 10]"]),
+    ("faults.position.gain", 1e308, ["faults.position.gain", "Max: 10.0"]),
+    ("faults.position.magnitude", 0.2, ["faults.position.magnitude", "Max: 0.14"]),
+    ("faults.rod_pressure.rate", 1e308, ["faults.rod_pressure.rate", "outside its range"]),
     ("faults.head_pressure.points", [0.0, 1.0, 1.0], ["points", "even length"]),
 ]
 
@@ -238,6 +241,10 @@ def test_fields_are_typed_and_unset_means_default(door):
     assert d["faults.rod_pressure.points"].type == ParameterType.PARAMETER_DOUBLE_ARRAY
     assert d["faults.rod_pressure.kind"].type == ParameterType.PARAMETER_STRING
     assert "range" in d["faults.rod_pressure.magnitude"].description
+    fr = d["faults.rod_pressure.magnitude"].floating_point_range[0]
+    assert (fr.from_value, fr.to_value) == (-F.fault_size_limit("rod_pressure"), F.fault_size_limit("rod_pressure"))
+    ir = d["faults.rod_pressure.samples"].integer_range[0]
+    assert (ir.from_value, ir.to_value) == (1, F.MAX_DELAY_SAMPLES)
     # unset reads NOT_SET and the kind's default applies (noise: seed 0, uniform)
     assert door.get(["faults.rod_pressure.seed"])["faults.rod_pressure.seed"] is None
     # an integer for a double field is taken as a double (ros2 param set ... magnitude 600)
