@@ -2,8 +2,7 @@
 
 Two engines give the same report (``replay --open-loop`` and ``replay --open-loop --node``):
 
-* :func:`open_loop` -- offline, no ROS graph: the core UIO and ResidualGate the estimator node
-  runs;
+* :func:`open_loop` -- offline, no ROS graph: the core FaultEstimator the estimator node runs;
 * :func:`open_loop_node` -- a fresh estimator node process (:mod:`.processes`), fed sample by
   sample in lockstep over its own ROS domain.
 
@@ -25,11 +24,10 @@ __all__ = ["compare_estimates", "estimator_inputs", "load_other_gains", "offline
 
 def load_other_gains(setup, gains):
     """(design, gains) for a gains file made with other design settings than the recording's
-    (e.g. ``synthesize_gains --phi 0.01``): the LMI settings are taken from the file's
-    certificate (lipschitz_phi, rho_max); the model, the sensors and the scaling must match."""
-    import dataclasses
+    (e.g. ``synthesize_gains --bandwidth 5``): the design settings are taken from the file's
+    certificate (``certificate.design``); the model and the sensors must match."""
     from ..core.params import ConfigError, read_ros_params
-    from ..core.synthesis import GainsError, build_design, check_gains
+    from ..core.synthesis import EstimatorConfig, GainsError, build_design, check_gains
     path = Path(gains)
     if not path.is_file():
         raise ConfigError(f"gains file {str(path)!r} not found")
@@ -42,37 +40,38 @@ def load_other_gains(setup, gains):
             if k in sec and tuple(sec[k]) != tuple(getattr(est, k)):
                 raise ConfigError(f"{path}: gains are for {k} {list(sec[k])}, the recording used "
                                   f"{list(getattr(est, k))}") from None
-        cert = sec.get("certificate") or {}
-        over = {k: float(cert[k]) for k in ("lipschitz_phi", "rho_max") if k in cert}
+        design_sec = (sec.get("certificate") or {}).get("design")
+        if not isinstance(design_sec, dict):
+            raise first from None
         try:
-            design = build_design(setup.plant_cfg, dataclasses.replace(est, **over))
+            other = EstimatorConfig.from_params({"measured_outputs": est.measured_outputs,
+                                                 "faulty_sensors": est.faulty_sensors, "design": design_sec})
+            design = build_design(setup.plant_cfg, other)
             return design, check_gains(sec, design, str(path))
-        except GainsError:
+        except (GainsError, ConfigError):
             raise first from None
 
 
-def offline_estimates(log, design, K, gate_p, T):
-    """The core UIO + ResidualGate on a RunLog's readings and commands: dict xhat/fhat/alpha/residual."""
-    from ..core.estimator import UIO, ResidualGate
+def offline_estimates(log, design, K, gate_p, T, monitor_p=None):
+    """The core FaultEstimator (what the estimator node runs) on a RunLog's readings and commands:
+    dict xhat/fhat/alpha/residual."""
+    from ..core.estimator import FaultEstimator
     from ..core.faults import SENSOR_NAMES
     est = design.est
-    uio = UIO(design, K)
-    gate = ResidualGate(gate_p, T)
+    fe = FaultEstimator(design, K, gate_p, monitor_p, T)
     meas_idx = [SENSOR_NAMES.index(s) for s in est.measured_outputs]
-    gate_idx = [list(est.measured_outputs).index(s) for s in est.faulty_sensors]
     n = len(log.t)
     q, p = len(est.faulty_sensors), len(est.measured_outputs)
     new = {"xhat": np.zeros((n, 4)), "fhat": np.zeros((n, q)), "alpha": np.zeros((n, q)),
            "residual": np.zeros((n, p))}
     for k in range(n):
-        xhat, fhat, r = uio.correct([log.y[k, i] for i in meas_idx])
-        alpha = gate.step(r[gate_idx])
-        new["xhat"][k], new["fhat"][k], new["residual"][k], new["alpha"][k] = xhat, fhat, r, alpha
-        uio.predict(log.u[k])
+        e = fe.correct([log.y[k, i] for i in meas_idx])
+        new["xhat"][k], new["fhat"][k], new["residual"][k], new["alpha"][k] = e.xhat, e.fhat, e.residual, e.alpha
+        fe.predict(log.u[k])
     return new
 
 
-def compare_estimates(bag, gains, log, setup, new, gate_p, engine="offline (core UIO + ResidualGate)"):
+def compare_estimates(bag, gains, log, setup, new, gate_p, engine="offline (core FaultEstimator)"):
     """The open-loop report: new estimates (dict xhat/fhat/alpha/residual) against the recorded ones."""
     from ..core.simulate import RunLog, run_summary
     est = setup.design.est
@@ -110,20 +109,20 @@ def compare_estimates(bag, gains, log, setup, new, gate_p, engine="offline (core
 
 
 def open_loop(bag, gains=None, scenario=None, config_dir=None):
-    """Re-run UIO + ResidualGate on a bag's recorded readings and commands.
+    """Re-run the FaultEstimator on a bag's recorded readings and commands.
 
     Returns (report dict, recorded RunLog, new estimates dict with xhat/fhat/alpha/residual).
     """
     from ..bag.runlog import load_run
-    from ..core.simulate import gate_params_from
+    from ..core.simulate import gate_params_from, monitor_params_from
     log, setup, _reader = load_run(bag, scenario, config_dir)
     design = setup.design
     if gains is not None:
         design, g = load_other_gains(setup, gains)
-        gate_p = gate_params_from(g, str(gains))
+        gate_p, mon_p = gate_params_from(g, str(gains)), monitor_params_from(g, str(gains))
     else:
-        g, gate_p = setup.gains, setup.gate_params
-    new = offline_estimates(log, design, g["K"], gate_p, setup.plant_cfg.sample_period_s)
+        g, gate_p, mon_p = setup.gains, setup.gate_params, setup.monitor_params
+    new = offline_estimates(log, design, g["K"], gate_p, setup.plant_cfg.sample_period_s, mon_p)
     return compare_estimates(bag, gains, log, setup, new, gate_p), log, new
 
 
@@ -198,9 +197,9 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
     wait for its /eha/estimate/alpha of k, k's /eha/pump/command, ...), and reads back the
     estimates the node logs to its ``log_path`` .npz when it exits after the last sample.
 
-    Gains made with other LMI settings (e.g. ``synthesize_gains --phi 0.01``) are accepted as
-    in the offline path: the node gets a copy of the scenario whose ``estimator`` overrides set
-    the gains' certified lipschitz_phi / rho_max, so its configuration hash matches.
+    Gains made with other design settings (e.g. ``synthesize_gains --bandwidth 5``) are accepted
+    as in the offline path: the node gets a copy of the scenario whose ``estimator`` overrides set
+    the gains' design settings (``certificate.design``), so its configuration hash matches.
 
     Returns (report dict, recorded RunLog, new estimates dict), like :func:`open_loop`.
     """
@@ -239,11 +238,11 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
             design, g = load_other_gains(setup, gains)
             gate_p = gate_params_from(g, str(gains))
             params_file = Path(gains).resolve()
-            over = {k: getattr(design.est, k) for k in ("lipschitz_phi", "rho_max")
-                    if getattr(design.est, k) != getattr(setup.design.est, k)}
-            if over:  # the node builds its design from the scenario: give it the gains' LMI settings
+            mine, theirs = setup.design.est.to_dict()["design"], design.est.to_dict()["design"]
+            over = {k: v for k, v in theirs.items() if v != mine.get(k)}
+            if over:  # the node builds its design from the scenario: give it the gains' design settings
                 doc = yaml.safe_load(scenario_path.read_text()) or {}
-                doc["estimator"] = {**(doc.get("estimator") or {}), **{k: float(v) for k, v in over.items()}}
+                doc["estimator"] = {**(doc.get("estimator") or {}), **over}
                 scenario_path = work / "scenario_for_gains.yaml"
                 scenario_path.write_text(yaml.safe_dump(doc, sort_keys=False))
         else:

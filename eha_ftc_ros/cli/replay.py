@@ -37,8 +37,8 @@ random in 100-230), publishes the recorded /eha/sensors/all (built from the per-
 /eha/sensors/* when the bag lacks it) and /eha/pump/command sample by sample -- k's reading,
 then wait for the node's /eha/estimate/alpha of k, then k's command -- so nothing is dropped,
 and compares the estimates the node logs at its end with the recorded ones (same outputs as
-above). Gains made with another --phi / --rho-max are given to the node with a scenario copy
-whose estimator overrides carry the gains' certified settings. ``--wait-timeout`` bounds the
+above). Gains made with other design settings (synthesize_gains --bandwidth, ...) are given to the
+node with a scenario copy whose estimator overrides carry the gains' design settings. ``--wait-timeout`` bounds the
 node's start-up and each sample.
 
 Exit codes: 0 ok, 2 bad input (missing / corrupt / truncated bag, topic not in the bag,

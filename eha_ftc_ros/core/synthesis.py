@@ -441,6 +441,7 @@ def gains_to_params(design: Design, gains: Gains, calibration: dict | None = Non
     cert["fault_noise_gain"] = steady_fault_noise_gain(design, gains.K)
     cert["format_version"] = GAINS_FORMAT_VERSION
     cert["P_scaled"] = [float(v) for v in gains.P.ravel()]   # the Lyapunov matrix: lets anyone re-check the grid
+    cert["design"] = design.est.to_dict()["design"]           # the design inputs (replay with other gains)
     cert["scaling"] = {k: float(v) for k, v in design.est.scaling.items()}
     params = {
         "measured_outputs": list(design.est.measured_outputs),

@@ -46,3 +46,15 @@ def run(work):
 def n_samples():
     """Samples of the shared run (t = 0 ... DURATION at 1 kHz)."""
     return int(round(DURATION / 0.001)) + 1
+
+
+@pytest.fixture(scope="session")
+def other_gains(work):
+    """Gains with another design (fault bandwidth 5 Hz instead of 10; a 4-run calibration keeps it
+    quick): another configuration hash, other estimates."""
+    import subprocess
+    g = work / "g_bw5.yaml"
+    r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.synthesize_gains", "--bandwidth", "5", "--runs", "4",
+                        "--workers", "1", "--out", str(g)], cwd=str(REPO), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    return g

@@ -142,10 +142,8 @@ def test_open_loop_same_gains_is_exactly_zero(run, work):
     assert rep["recorded"]["detection_delay_s"] == rep["replayed"]["detection_delay_s"] is not None
 
 
-def test_open_loop_other_gains_table_and_plot(run, work):
-    g = work / "g.yaml"
-    r = run_cli("eha_ftc_ros.cli.synthesize_gains", ["--phi", "0.01", "--out", g])
-    assert r.returncode == 0, r.stderr
+def test_open_loop_other_gains_table_and_plot(run, work, other_gains):
+    g = other_gains
     out = work / "open_loop"
     r = run_cli("eha_ftc_ros.cli.replay", ["--open-loop", run / "bags" / "ftc", "--gains", g, "--out", out])
     assert r.returncode == 0, r.stderr

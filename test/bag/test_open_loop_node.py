@@ -4,8 +4,8 @@ recorded /eha/sensors/all and /eha/pump/command are fed, sample by sample, to a 
 recorded ones.
 
 - with the gains of the recording the node's estimates equal the recorded ones exactly;
-- with other gains (``synthesize_gains --phi 0.01``: another config hash) the node accepts
-  them (scenario copy with the gains' certified lipschitz_phi), the differences are nonzero
+- with other gains (``synthesize_gains --bandwidth 5``: another config hash) the node accepts
+  them (scenario copy with the gains' design settings), the differences are nonzero
   and reported (table, JSON, PNG), and equal the offline path's;
 - a bag without /eha/sensors/all: the combined message is built from /eha/sensors/*;
 - bad input (gains of another sensor configuration, a bag without the pump commands):
@@ -43,14 +43,6 @@ def run_cli(module, args, timeout=120):
                           env=env_for(next(DOMAINS)), capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.fixture(scope="module")
-def other_gains(work):
-    g = work / "g_phi001.yaml"
-    r = run_cli("eha_ftc_ros.cli.synthesize_gains", ["--phi", "0.01", "--out", g])
-    assert r.returncode == 0, r.stderr
-    return g
-
-
 def test_node_same_gains_is_exactly_zero(run, n_samples):
     from eha_ftc_ros.cli.open_loop import open_loop_node
     rep, log, new = open_loop_node(run / "bags" / "ftc", domain_id=next(DOMAINS))
@@ -78,7 +70,7 @@ def test_node_other_gains_table_json_plot(run, work, other_gains, n_samples):
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "open_loop.json").read_text())
     assert rep["estimator"].startswith("estimator node")
-    assert rep["node"]["estimator_overrides"] == {"lipschitz_phi": 0.01}
+    assert rep["node"]["estimator_overrides"] == {"fault_bandwidth_hz": 5.0}
     assert rep["node"]["samples_fed"] == n_samples
     d = rep["differences"]
     assert d["fault_estimate_rod_pressure_pa"]["max_abs"] > 0 and d["fault_estimate_rod_pressure_pa"]["rms"] > 0
