@@ -33,8 +33,8 @@ estimator:
       verify_grid_points: 4900
       solver: CLARABEL
       status: optimal
-      solve_time_s: 36.401298
-      setup_time_s: 3.602938
+      solve_time_s: 16.181577
+      setup_time_s: 6.138235
       h2_bound_scaled: 0.03105281063944504
       config_hash: 7d7d8f3e7811c7182134db1594ef73176fdaeaabc3351e9831cf516172ada8c3
       sampled_lipschitz_scaled: 6.611586412417389
@@ -46,6 +46,24 @@ estimator:
         -3.8082753804717897, 15.307070911592556, 3.5797891843136402, -0.3706505930865453, -0.7732347895096808,
         -1.6978523177842673, -6.681670647023028, -0.3706505930865453, 1.1211781433645591, -0.15336135770793327,
         19.052402164130903, 2.3119167071156634, -0.7732347895096808, -0.15336135770793327, 10.467014926120802]
+      design:
+        rho_max: 0.9995
+        fault_weight: 1.0
+        state_weight: 0.001
+        min_pbh_margin: 0.001
+        operating_position_m: 0.0
+        fault_bandwidth_hz: 10.0
+        noise_std: {position_m: 1.0e-05, head_pressure_pa: 1000.0, rod_pressure_pa: 1000.0}
+        model_error_std: {position_m: 1.0e-07, velocity_m_s: 1.0e-05, head_pressure_pa: 200.0, rod_pressure_pa: 200.0}
+        region:
+          position_m: [-0.028, 0.028]
+          velocity_m_s: [-0.045, 0.045]
+          head_pressure_offset_pa: [-100000.0, 100000.0]
+          rod_pressure_offset_pa: [-10000.0, 10000.0]
+          design_points: [7, 7, 3, 3]
+          verify_points: [14, 14, 5, 5]
+        scaling: {position_m: 0.02, velocity_m_s: 0.025, head_pressure_pa: 100000.0, rod_pressure_pa: 100000.0,
+          fault_pa: 10000.0, disturbance_n: 1.0}
       scaling: {position_m: 0.02, velocity_m_s: 0.025, head_pressure_pa: 100000.0, rod_pressure_pa: 100000.0,
         fault_pa: 10000.0, disturbance_n: 1.0}
       calibration:

@@ -34,8 +34,8 @@ estimator:
       verify_grid_points: 4900
       solver: CLARABEL
       status: optimal
-      solve_time_s: 20.449613
-      setup_time_s: 0.812216
+      solve_time_s: 15.579132
+      setup_time_s: 6.711964
       h2_bound_scaled: 0.00373527704838383
       config_hash: f6518ffbb172096fbe5985d8452e8d0275bd1d5ed803ee00d481ccee551aab85
       sampled_lipschitz_scaled: 6.611586412417389
@@ -47,6 +47,24 @@ estimator:
         -2.483607275559727, 15.050296097995162, 2.8901656544148904, -1.0712857102689994, 13.425176465994827,
         0.7592873009929594, -8.093126858989043, -1.0712857102689994, 1.6241459071344633, -4.9911789718437625,
         47.85608631637764, 402.8392599764489, 13.425176465994827, -4.9911789718437625, 808.4932050876586]
+      design:
+        rho_max: 0.9995
+        fault_weight: 1.0
+        state_weight: 0.001
+        min_pbh_margin: 0.001
+        operating_position_m: 0.0
+        fault_bandwidth_hz: 10.0
+        noise_std: {position_m: 1.0e-05, head_pressure_pa: 1000.0, rod_pressure_pa: 1000.0}
+        model_error_std: {position_m: 1.0e-07, velocity_m_s: 1.0e-05, head_pressure_pa: 200.0, rod_pressure_pa: 200.0}
+        region:
+          position_m: [-0.028, 0.028]
+          velocity_m_s: [-0.045, 0.045]
+          head_pressure_offset_pa: [-100000.0, 100000.0]
+          rod_pressure_offset_pa: [-10000.0, 10000.0]
+          design_points: [7, 7, 3, 3]
+          verify_points: [14, 14, 5, 5]
+        scaling: {position_m: 0.02, velocity_m_s: 0.025, head_pressure_pa: 100000.0, rod_pressure_pa: 100000.0,
+          fault_pa: 100000.0, disturbance_n: 1.0}
       scaling: {position_m: 0.02, velocity_m_s: 0.025, head_pressure_pa: 100000.0, rod_pressure_pa: 100000.0,
         fault_pa: 100000.0, disturbance_n: 1.0}
       calibration:
