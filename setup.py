@@ -17,6 +17,7 @@ EXECUTABLES = {
     "record": "eha_ftc_ros.bag.record_node:main",
     "replay": "eha_ftc_ros.cli.replay:main",
     "analyze": "eha_ftc_ros.cli.analyze:main",
+    "campaign": "eha_ftc_ros.cli.campaign:main",
 }
 
 setup(
@@ -28,9 +29,11 @@ setup(
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
         ("share/" + PACKAGE + "/config/scenarios", glob("config/scenarios/*.yaml")),
+        ("share/" + PACKAGE + "/config/campaigns", glob("config/campaigns/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "cvxpy", "clarabel",
-                      "numba", "mcap", "mcap-ros2-support"],
+                      "numba", "mcap", "mcap-ros2-support",
+                      "dask", "distributed", "pyarrow", "tqdm"],
     extras_require={
         # ROS 2 Jazzy from PyPI wheels, for machines without a system ROS 2 install.
         "ros-wheels": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces", "ros-jazzy-std-srvs"],

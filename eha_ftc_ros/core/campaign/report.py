@@ -1,0 +1,448 @@
+"""Campaign statistics and the report: DIR/report.md, PNG figures, and DIR/worst/ with the scenario
+YAML of each of the worst runs (``simulate DIR/worst/run_XXXXXX.yaml`` reproduces it).
+
+Detection statistics are those of the FTC run (the system as deployed); "FTC worse" is a run whose
+signed eta is negative in some window.  Probabilities carry a Wilson 95 % interval; the median
+detection delay a distribution-free 95 % interval (binomial order statistics).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pyarrow as pa
+import yaml
+
+from .spec import KINDS_WITHOUT_MAGNITUDE, NO_FAULT, axis_kind
+from .store import ResultDir, atomic_write_bytes
+
+Z95 = 1.959963984540054
+WORST_N = 10
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float, float]:
+    """(p, lo, hi): the proportion k/n and its Wilson score interval (NaNs when n = 0)."""
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return p, max(0.0, c - h), min(1.0, c + h)
+
+
+def median_ci(x, z: float = Z95) -> tuple[float, float, float]:
+    """(median, lo, hi): the sample median and its distribution-free ~95 % interval from the order
+    statistics at n/2 -+ z sqrt(n)/2 (NaNs for an empty sample)."""
+    v = np.sort(np.asarray([a for a in x if a is not None and math.isfinite(a)], dtype=float))
+    n = v.size
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    j = max(0, int(math.floor(n / 2 - z * math.sqrt(n) / 2)))
+    k = min(n - 1, int(math.ceil(n / 2 + z * math.sqrt(n) / 2)))
+    return float(np.median(v)), float(v[j]), float(v[k])
+
+
+class Table:
+    """Column access to the campaign table: ``t[name]`` is a numpy array (None -> NaN for numbers)."""
+
+    def __init__(self, table: pa.Table):
+        self.raw = table
+        self.cols = table.to_pydict()
+        self.n = table.num_rows
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.cols
+
+    def num(self, name: str) -> np.ndarray:
+        return np.array([math.nan if v is None else float(v) for v in self.cols[name]], dtype=float)
+
+    def obj(self, name: str) -> np.ndarray:
+        return np.array(self.cols[name], dtype=object)
+
+    def axes(self) -> list[str]:
+        out = []
+        for c in self.cols:
+            try:
+                axis_kind(c)
+                out.append(c)
+            except ValueError:
+                pass
+        return out
+
+
+def fault_kind_of(t: Table) -> np.ndarray:
+    """The fault kind of each run (the fault.kind axis, else the scenario's first fault)."""
+    if "fault.kind" in t:
+        return t.obj("fault.kind")
+    out = []
+    for s in t.cols["scenario"]:
+        f = (json.loads(s).get("faults") or [{}]) if s else [{}]
+        out.append(f[0].get("kind", NO_FAULT) if f else NO_FAULT)
+    return np.array(out, dtype=object)
+
+
+def statistics(t: Table) -> dict:
+    """The headline numbers and per-kind table of a campaign (plain types)."""
+    status = t.obj("status")
+    ok = status == "ok"
+    kinds = fault_kind_of(t)
+    missed = t.obj("ftc.missed_detection")
+    faulty = ok & np.array([m is not None for m in missed])
+    detected = faulty & np.array([m is False for m in missed])
+    delay = t.num("ftc.detection_delay_s")
+    fa = t.num("ftc.false_alarm_rate")
+    free = ok & (kinds == NO_FAULT)
+    worse = t.obj("ftc_worse")
+    imp = t.num("rmse_improvement_percent")
+    out: dict[str, Any] = {
+        "runs": t.n, "ok": int(ok.sum()), "diverged": int((status == "diverged").sum()),
+        "error": int((status == "error").sum()),
+        "faulty_runs": int(faulty.sum()), "fault_free_runs": int(free.sum()),
+        "detection_probability": wilson(int(detected.sum()), int(faulty.sum())),
+        "median_detection_delay_s": median_ci(delay[detected]),
+        "p90_detection_delay_s": float(np.nanpercentile(delay[detected], 90)) if detected.any() else math.nan,
+        "false_alarm_rate_mean": float(np.nanmean(fa[ok])) if np.isfinite(fa[ok]).any() else math.nan,
+        "fault_free_runs_with_false_alarm": wilson(int(np.sum(fa[free] > 0)), int(np.isfinite(fa[free]).sum())),
+        "ftc_worse_runs": wilson(int(sum(bool(w) for w in worse[ok])), int(ok.sum())),
+        "median_rmse_improvement_percent": median_ci(imp[ok & (kinds != NO_FAULT)]),
+        "wall_time_s_mean": float(np.nanmean(t.num("wall_time_s"))) if t.n else math.nan,
+        "standin_metrics": sorted({s for v in t.cols.get("standin_metrics", []) if v for s in v.split(",")}),
+    }
+    per_kind = {}
+    for k in sorted(set(kinds.tolist())):
+        m = kinds == k
+        fk, dk = faulty & m, detected & m
+        per_kind[k] = {"runs": int(m.sum()), "ok": int((ok & m).sum()),
+                       "detection_probability": wilson(int(dk.sum()), int(fk.sum())),
+                       "median_detection_delay_s": median_ci(delay[dk])[0],
+                       "median_rmse_improvement_percent": median_ci(imp[ok & m])[0],
+                       "ftc_worse_fraction": wilson(int(sum(bool(w) for w in worse[ok & m])), int((ok & m).sum()))[0],
+                       "false_alarm_rate_mean": float(np.nanmean(fa[ok & m])) if np.isfinite(fa[ok & m]).any() else math.nan}
+    out["per_kind"] = per_kind
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# figures (each: title, axis labels with units, legend)
+# --------------------------------------------------------------------------------------------
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def fig_detection_vs_magnitude(t: Table, path: Path, bins: int = 8) -> Path:
+    """P(detected) (FTC run, Wilson 95 %) versus fault magnitude, one curve per fault kind."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    kinds = fault_kind_of(t)
+    missed = t.obj("ftc.missed_detection")
+    ok = t.obj("status") == "ok"
+    faulty = ok & np.array([m is not None for m in missed])
+    det = np.array([m is False for m in missed])
+    if "fault.magnitude" in t:
+        mag = np.abs(t.num("fault.magnitude"))
+        fin = mag[faulty & np.isfinite(mag)]
+        edges = np.unique(np.quantile(fin, np.linspace(0, 1, bins + 1))) if fin.size else np.array([0.0, 1.0])
+        for k in sorted(set(kinds[faulty].tolist()) - set(KINDS_WITHOUT_MAGNITUDE)):
+            m = faulty & (kinds == k)
+            xs, ps, lo, hi = [], [], [], []
+            for a, b in zip(edges[:-1], edges[1:]):
+                sel = m & (mag >= a) & ((mag <= b) if b == edges[-1] else (mag < b))
+                if sel.sum() == 0:
+                    continue
+                p, l, h = wilson(int((sel & det).sum()), int(sel.sum()))
+                xs.append(float(np.mean(mag[sel])))
+                ps.append(p)
+                lo.append(p - l)
+                hi.append(h - p)
+            if xs:
+                ax.errorbar(xs, ps, yerr=[lo, hi], marker="o", capsize=3, label=k)
+        ax.set_xlabel("fault magnitude |m| [sensor units, Pa for pressures] (stuck, dropout, delay: no magnitude)")
+        if np.nanmin(fin, initial=np.inf) > 0 and np.nanmax(fin, initial=0) / max(np.nanmin(fin, initial=np.inf), 1e-300) > 50:
+            ax.set_xscale("log")
+    else:
+        ks = sorted(set(kinds[faulty].tolist()))
+        for j, k in enumerate(ks):
+            sel = faulty & (kinds == k)
+            p, l, h = wilson(int((sel & det).sum()), int(sel.sum()))
+            ax.errorbar([j], [p], yerr=[[p - l], [h - p]], marker="o", capsize=3, label=k)
+        ax.set_xticks(range(len(ks)), ks)
+        ax.set_xlabel("fault kind")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_ylabel("detection probability (alpha > 0 after onset)")
+    ax.set_title("Detection probability vs fault magnitude, per kind (Wilson 95 %)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=2, title="fault kind")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_delay_histogram(t: Table, path: Path) -> Path:
+    """Histogram of the detection delay (ms) of the detected faults, stacked by kind."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    kinds = fault_kind_of(t)
+    d = t.num("ftc.detection_delay_s") * 1e3
+    ok = t.obj("status") == "ok"
+    sel = ok & np.isfinite(d)
+    ks = sorted(set(kinds[sel].tolist()))
+    if sel.any():
+        hi = max(1.0, float(np.max(d[sel])))
+        edges = np.linspace(0.0, hi, 31)
+        ax.hist([d[sel & (kinds == k)] for k in ks], bins=edges, stacked=True, label=ks)
+        med = float(np.median(d[sel]))
+        ax.axvline(med, color="k", ls="--", label=f"median {med:.1f} ms")
+    ax.set_xlabel("detection delay [ms]")
+    ax.set_ylabel("runs")
+    ax.set_title(f"Detection delay of detected faults (FTC run, {int(sel.sum())} runs)")
+    ax.legend(fontsize=8, title="fault kind")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def noise_axes(t: Table) -> list[str]:
+    return [a for a in t.axes() if a.startswith("noise.") and a.endswith(".amplitude")]
+
+
+def fig_false_alarm_vs_noise(t: Table, path: Path, bins: int = 10) -> Path | None:
+    """False-alarm rate (fraction of fault-free samples with alpha > 0) vs the noise amplitude axis:
+    every run as a dot, binned means as a line.  None if the campaign has no noise axis."""
+    axes = noise_axes(t)
+    if not axes:
+        return None
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ok = t.obj("status") == "ok"
+    fa = t.num("ftc.false_alarm_rate")
+    kinds = fault_kind_of(t)
+    for a in axes:
+        x = t.num(a)
+        sel = ok & np.isfinite(x) & np.isfinite(fa)
+        free = sel & (kinds == NO_FAULT)
+        ax.scatter(x[sel & ~free], fa[sel & ~free], s=6, alpha=0.3, label=f"{a}: faulty runs")
+        if free.any():
+            ax.scatter(x[free], fa[free], s=14, marker="x", label=f"{a}: fault-free runs")
+        if sel.sum() > 1:
+            edges = np.linspace(np.min(x[sel]), np.max(x[sel]), bins + 1)
+            cx, cy = [], []
+            for lo, hi in zip(edges[:-1], edges[1:]):
+                m = sel & (x >= lo) & (x <= hi)
+                if m.any():
+                    cx.append(0.5 * (lo + hi))
+                    cy.append(float(np.mean(fa[m])))
+            ax.plot(cx, cy, "k-", lw=2, label=f"{a}: binned mean")
+    ax.set_xlabel("sensor noise amplitude [Pa] (uniform half-width / gaussian std)")
+    ax.set_ylabel("false-alarm rate [fraction of fault-free samples]")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_title("False-alarm rate vs sensor noise level")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig_improvement_per_kind(t: Table, path: Path) -> Path:
+    """Box plot per fault kind of the RMSE improvement by FTC, (rmse_noFTC - rmse_FTC)/rmse_noFTC [%]."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    kinds = fault_kind_of(t)
+    ok = t.obj("status") == "ok"
+    imp = t.num("rmse_improvement_percent")
+    ks = sorted(set(kinds[ok].tolist()))
+    data = [imp[ok & (kinds == k) & np.isfinite(imp)] for k in ks]
+    ax.boxplot(data, tick_labels=ks, showfliers=True, flierprops={"markersize": 3})
+    ax.axhline(0.0, color="r", ls="--", label="no improvement (FTC = no FTC)")
+    ax.set_xlabel("fault kind")
+    ax.set_ylabel("RMSE improvement by FTC [%]")
+    ax.set_title("FTC improvement per fault kind (RMS position error over the run)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def map_axes(t: Table) -> list[tuple[str, str]]:
+    """Pairs (x, y) of numeric axes for the FTC-worse map: reference axes against uncertainty (plant)
+    axes; else pairs among the reference and uncertainty axes; at most 4."""
+    ax = [a for a in t.axes() if axis_kind(a)[0] in ("reference", "plant")]
+    ref = [a for a in ax if a.startswith("reference.")]
+    unc = [a for a in ax if a.startswith("plant.")]
+    pairs = [(r, u) for r in ref for u in unc] or [(a, b) for i, a in enumerate(ax) for b in ax[i + 1:]]
+    if not pairs and ax:
+        pairs = [(ax[0], ax[0])]
+    return pairs[:4]
+
+
+def fig_worse_map(t: Table, path: Path) -> Path | None:
+    """Where FTC is worse than no FTC (some window with signed eta < 0), over reference and
+    uncertainty axes: every run coloured by its RMSE improvement, FTC-worse runs circled red."""
+    pairs = map_axes(t)
+    if not pairs:
+        return None
+    plt = _plt()
+    n = len(pairs)
+    fig, axs = plt.subplots(1, n, figsize=(4.8 * n + 1.2, 4.4), squeeze=False, layout="constrained")
+    ok = t.obj("status") == "ok"
+    imp = t.num("rmse_improvement_percent")
+    worse = np.array([bool(w) for w in t.obj("ftc_worse")]) & ok
+    sc = None
+    for a, (xn, yn) in zip(axs[0], pairs):
+        x, y = t.num(xn), t.num(yn)
+        sc = a.scatter(x[ok], y[ok], c=np.clip(imp[ok], -100, 100), cmap="RdYlGn", vmin=-100, vmax=100, s=10,
+                       label="run (colour: RMSE improvement %)")
+        a.scatter(x[worse], y[worse], s=40, facecolors="none", edgecolors="r", lw=0.8,
+                  label=f"FTC worse in a window ({int(worse.sum())})")
+        dv = t.obj("status") == "diverged"
+        if dv.any():
+            a.scatter(x[dv], y[dv], s=40, marker="x", c="k", label=f"diverged ({int(dv.sum())})")
+        a.set_xlabel(xn)
+        a.set_ylabel(yn)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="upper right")
+    fig.colorbar(sc, ax=axs[0].tolist(), label="RMSE improvement by FTC [%]")
+    fig.suptitle("Where FTC is worse than no FTC (reference and model-uncertainty axes)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+def worst_runs(t: Table, n: int = WORST_N) -> list[int]:
+    """Row numbers of the ``n`` worst runs: errors and divergences first, then the largest
+    position error with FTC (max over the windows of ftc e_max)."""
+    status = t.obj("status")
+    ecols = [c for c in t.cols if c.startswith("ftc.e_max_mm.w")]
+    m = np.vstack([t.num(c) for c in ecols]) if ecols and t.n else np.full((1, t.n), np.nan)
+    emax = np.array([np.max(col[np.isfinite(col)]) if np.isfinite(col).any() else np.nan for col in m.T])
+    rank = {"error": 0, "diverged": 1, "ok": 2}
+    order = sorted(range(t.n), key=lambda r: (rank.get(status[r], 3), -(emax[r] if math.isfinite(emax[r]) else math.inf)))
+    return order[:n]
+
+
+def _fmt(v, spec=".3g") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    return format(v, spec)
+
+
+def _pci(w, pct=True) -> str:
+    p, lo, hi = w
+    if not math.isfinite(p):
+        return "n/a"
+    f = 100.0 if pct else 1.0
+    return f"{p * f:.1f} % [{lo * f:.1f}, {hi * f:.1f}]" if pct else f"{p:.3g} [{lo:.3g}, {hi:.3g}]"
+
+
+def write_report(out: str | Path) -> Path:
+    """Write DIR/report.md, DIR/figures/*.png and DIR/worst/*.yaml from DIR's table; returns report.md."""
+    rd = ResultDir(out)
+    t = Table(rd.read())
+    spec_doc = yaml.safe_load((rd.path / "spec.yaml").read_text()) if (rd.path / "spec.yaml").exists() else {}
+    figs = rd.path / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    st = statistics(t)
+    made = {"Detection probability vs fault magnitude": fig_detection_vs_magnitude(t, figs / "detection_vs_magnitude.png"),
+            "Detection-delay histogram": fig_delay_histogram(t, figs / "detection_delay_hist.png"),
+            "False-alarm rate vs noise level": fig_false_alarm_vs_noise(t, figs / "false_alarm_vs_noise.png"),
+            "FTC improvement per fault kind": fig_improvement_per_kind(t, figs / "ftc_improvement_per_kind.png"),
+            "Where FTC is worse": fig_worse_map(t, figs / "ftc_worse_map.png")}
+    wdir = rd.path / "worst"
+    wdir.mkdir(exist_ok=True)
+    for old in wdir.glob("run_*.yaml"):
+        old.unlink()
+    worst = worst_runs(t)
+    ecols = [c for c in t.cols if c.startswith("ftc.e_max_mm.w")]
+    wl = []
+    for r in worst:
+        idx = t.cols["index"][r]
+        sc = json.loads(t.cols["scenario"][r]) if t.cols["scenario"][r] else None
+        p = wdir / f"run_{idx:06d}.yaml"
+        if sc is not None:
+            head = (f"# campaign {spec_doc.get('name', '?')} run {idx}: status {t.cols['status'][r]}"
+                    f"{' (' + t.cols['message'][r] + ')' if t.cols['message'][r] else ''}\n"
+                    f"# reproduce: simulate {p.name} --out results/run_{idx:06d}\n")
+            atomic_write_bytes(p, (head + yaml.safe_dump(sc, sort_keys=False)).encode())
+        emax = max((t.cols[c][r] for c in ecols if t.cols[c][r] is not None), default=None)
+        pts = ", ".join(f"{a}={_fmt(t.cols[a][r]) if not isinstance(t.cols[a][r], str) else t.cols[a][r]}"
+                        for a in t.axes())
+        wl.append(f"| {idx} | {t.cols['status'][r]} | {_fmt(emax, '.3f')} | "
+                  f"{_fmt(t.cols['no_ftc.rmse_mm'][r], '.3f')} / {_fmt(t.cols['ftc.rmse_mm'][r], '.3f')} | "
+                  f"{_fmt(t.cols['rmse_improvement_percent'][r], '.1f')} | {pts} | "
+                  f"[{p.name}](worst/{p.name}) |")
+    md = [f"# Campaign report: {spec_doc.get('name', rd.path.name)}", ""]
+    if spec_doc.get("description"):
+        md += [str(spec_doc["description"]).strip(), ""]
+    sm = spec_doc.get("sampling", {})
+    md += [f"{st['runs']} runs ({sm.get('method', '?')} design, campaign seed {spec_doc.get('seed', '?')}): "
+           f"{st['ok']} ok, {st['diverged']} diverged, {st['error']} error. "
+           f"Mean wall time per run (both simulations): {_fmt(st['wall_time_s_mean'], '.3f')} s.", "",
+           "## Headline (FTC run; 95 % intervals)", "",
+           "| quantity | value |", "|---|---|",
+           f"| detection probability (faulty runs, {st['faulty_runs']}) | {_pci(st['detection_probability'])} |",
+           f"| median detection delay | {_fmt(st['median_detection_delay_s'][0] * 1e3, '.1f')} ms "
+           f"[{_fmt(st['median_detection_delay_s'][1] * 1e3, '.1f')}, {_fmt(st['median_detection_delay_s'][2] * 1e3, '.1f')}] |",
+           f"| 90th percentile detection delay | {_fmt(st['p90_detection_delay_s'] * 1e3, '.1f')} ms |",
+           f"| false-alarm rate (mean over runs, fraction of fault-free samples with alpha > 0) | "
+           f"{_fmt(st['false_alarm_rate_mean'] * 100 if math.isfinite(st['false_alarm_rate_mean']) else math.nan, '.2f')} % |",
+           f"| fault-free runs with any false alarm ({st['fault_free_runs']}) | {_pci(st['fault_free_runs_with_false_alarm'])} |",
+           f"| runs where FTC is worse than no FTC in some window | {_pci(st['ftc_worse_runs'])} |",
+           f"| median RMSE improvement by FTC (faulty runs) | {_fmt(st['median_rmse_improvement_percent'][0], '.1f')} % "
+           f"[{_fmt(st['median_rmse_improvement_percent'][1], '.1f')}, {_fmt(st['median_rmse_improvement_percent'][2], '.1f')}] |",
+           "", "## Per fault kind", "",
+           "| kind | runs | ok | P(detect) | median delay [ms] | median RMSE improvement [%] | FTC worse [%] | false-alarm rate [%] |",
+           "|---|---|---|---|---|---|---|---|"]
+    for k, s in st["per_kind"].items():
+        md.append(f"| {k} | {s['runs']} | {s['ok']} | {_pci(s['detection_probability'])} | "
+                  f"{_fmt(s['median_detection_delay_s'] * 1e3, '.1f')} | {_fmt(s['median_rmse_improvement_percent'], '.1f')} | "
+                  f"{_fmt(s['ftc_worse_fraction'] * 100, '.1f')} | {_fmt(s['false_alarm_rate_mean'] * 100, '.2f')} |")
+    md += ["", "## Figures", ""]
+    for title, p in made.items():
+        md += [f"### {title}", "", f"![{title}](figures/{p.name})" if p else
+               "(not drawn: the campaign has no axis of this kind)", ""]
+    md += [f"## The {len(worst)} worst runs", "",
+           "Errors and divergences first, then the largest max |e| with FTC. Each YAML in `worst/` is the exact "
+           "`simulate` scenario of the run (`simulate worst/run_XXXXXX.yaml --out ...` gives the same numbers).", "",
+           "| run | status | FTC max e [mm] | RMSE no FTC / FTC [mm] | RMSE improvement [%] | axis values | scenario |",
+           "|---|---|---|---|---|---|---|"] + wl
+    errs = [(t.cols["index"][r], t.cols["message"][r]) for r in range(t.n) if t.cols["status"][r] != "ok"]
+    if errs:
+        md += ["", "## Failed runs", ""] + [f"- run {i}: {m}" for i, m in errs[:50]]
+        if len(errs) > 50:
+            md.append(f"- ... and {len(errs) - 50} more (see the table's status/message columns)")
+    md += ["", "## Definitions", "",
+           "- detection: alpha > 0 at or after the fault's onset (detection delay: first such sample minus the onset); "
+           "missed: never; false-alarm rate: fraction of fault-free samples (after the gate arms) with alpha > 0.",
+           "- signed eta per window: (e_max noFTC - e_max FTC) / e_max noFTC x 100 (negative: FTC worse).",
+           "- RMSE improvement: (rmse noFTC - rmse FTC) / rmse noFTC x 100 over the whole run.",
+           "- table: `runs.parquet`, one row per run (schema in docs/campaign.md)."]
+    if st["standin_metrics"]:
+        md.append(f"- STAND-IN metrics computed by the campaign (not yet in results_for): {', '.join(st['standin_metrics'])}.")
+    path = rd.path / "report.md"
+    atomic_write_bytes(path, ("\n".join(md) + "\n").encode())
+    atomic_write_bytes(rd.path / "summary.json", (json.dumps(_plain(st), indent=2, allow_nan=False) + "\n").encode())
+    return path
+
+
+def _plain(o):
+    if isinstance(o, Mapping):
+        return {str(k): _plain(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_plain(v) for v in o]
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    return o

@@ -1,0 +1,146 @@
+"""The results directory of a campaign: Parquet parts written as batches finish, one table at the end.
+
+    DIR/spec.yaml        the normalised spec (with its sha256 in DIR/campaign.json)
+    DIR/parts/*.parquet  one file per finished batch (a kill loses only the batches in flight)
+    DIR/runs.parquet     every run, one row each, sorted by index (parts merged into it at the end)
+
+Every file is written to a temporary name in the same folder and renamed, so a reader never sees
+a half-written file.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import uuid
+from pathlib import Path
+from typing import Iterable
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import yaml
+
+from ..params import ConfigError
+from .run import columns
+from .spec import CampaignSpec
+
+TABLE = "runs.parquet"
+PARTS = "parts"
+_ARROW = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "str": pa.string(),
+          "list_int": pa.list_(pa.int64())}
+
+
+def schema(spec: CampaignSpec) -> pa.Schema:
+    """The Arrow schema of the campaign table (columns of run.columns)."""
+    return pa.schema([(c, _ARROW[t]) for c, t in columns(spec)],
+                     metadata={"campaign": spec.name, "spec_sha256": spec.hash()})
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_table(path: Path, table: pa.Table) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def rows_to_table(spec: CampaignSpec, rows: list[dict]) -> pa.Table:
+    return pa.Table.from_pylist(rows, schema=schema(spec))
+
+
+class ResultDir:
+    """A campaign's output directory (see the module docstring)."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    @property
+    def table_path(self) -> Path:
+        return self.path / TABLE
+
+    def has_results(self) -> bool:
+        return self.table_path.exists() or any((self.path / PARTS).glob("*.parquet"))
+
+    def start(self, spec: CampaignSpec, resume: bool) -> None:
+        """Claim the directory for ``spec``: refuse one that holds another campaign, or results
+        without ``resume``."""
+        meta = self.path / "campaign.json"
+        if meta.exists():
+            try:
+                old = json.loads(meta.read_text()).get("spec_sha256")
+            except (OSError, ValueError):
+                old = None
+            if old != spec.hash():
+                raise ConfigError(f"{self.path} holds the results of another campaign spec (use another --out)")
+        if self.has_results() and not resume:
+            raise ConfigError(f"{self.path} already holds results: pass --resume to continue, or use another --out")
+        self.path.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(self.path / "spec.yaml", yaml.safe_dump(spec.doc, sort_keys=False).encode())
+        atomic_write_bytes(meta, (json.dumps({"campaign": spec.name, "spec_sha256": spec.hash(),
+                                              "runs": spec.runs}, indent=2) + "\n").encode())
+
+    def write_part(self, spec: CampaignSpec, rows: list[dict]) -> Path:
+        """One finished batch as its own Parquet file."""
+        first = min(r["index"] for r in rows)
+        p = self.path / PARTS / f"part-{first:08d}-{len(rows)}-{uuid.uuid4().hex[:8]}.parquet"
+        atomic_write_table(p, rows_to_table(spec, rows))
+        return p
+
+    def _tables(self) -> Iterable[pa.Table]:
+        if self.table_path.exists():
+            yield pq.read_table(self.table_path)
+        for p in sorted((self.path / PARTS).glob("*.parquet")):
+            yield pq.read_table(p)
+
+    def read(self) -> pa.Table:
+        """Every run recorded so far (table + parts), one row per index (the last written wins)."""
+        tables = list(self._tables())
+        if not tables:
+            raise ConfigError(f"{self.path}: no campaign results ({TABLE} or {PARTS}/) found")
+        t = pa.concat_tables(tables, promote_options="default")
+        idx = t.column("index").to_pylist()
+        last = {i: k for k, i in enumerate(idx)}
+        keep = sorted(last.values(), key=lambda k: idx[k])
+        return t.take(keep)
+
+    def done_indices(self) -> set:
+        try:
+            return set(self.read().column("index").to_pylist())
+        except ConfigError:
+            return set()
+
+    def consolidate(self, spec: CampaignSpec | None = None) -> pa.Table:
+        """Merge the parts into runs.parquet (atomically), then remove the parts."""
+        t = self.read()
+        if spec is not None:
+            t = t.cast(schema(spec))
+        parts = sorted((self.path / PARTS).glob("*.parquet"))
+        atomic_write_table(self.table_path, t)
+        for p in parts:
+            p.unlink(missing_ok=True)
+        return t
+
+    def spec(self, config_dir: str | Path | None = None) -> CampaignSpec:
+        p = self.path / "spec.yaml"
+        if not p.exists():
+            raise ConfigError(f"{self.path}: no spec.yaml (not a campaign directory)")
+        return CampaignSpec(yaml.safe_load(p.read_text()), str(p), None, config_dir)

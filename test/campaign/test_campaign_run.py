@@ -1,0 +1,109 @@
+"""The smoke campaign on a LocalCluster: table, report, reproducibility of single runs, resume."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pyarrow.parquet as pq
+import yaml
+
+from eha_ftc_ros.core.campaign.report import statistics, Table
+from eha_ftc_ros.core.campaign.run import columns, run_one
+from eha_ftc_ros.core.campaign.spec import CampaignSpec
+from eha_ftc_ros.core.simulate import Scenario, load_setup, results_for, run
+
+from conftest import ROOT, SMOKE, child_env
+
+
+def rows_by_index(path):
+    return {r["index"]: r for r in pq.read_table(path).to_pylist()}
+
+
+def same(a, b):
+    """Rows equal in every column but the wall time."""
+    return {k: (a[k], b[k]) for k in a if k != "wall_time_s" and a[k] != b[k]}
+
+
+def test_smoke_campaign_writes_the_table_and_the_report(smoke_result):
+    out, rc = smoke_result
+    spec = CampaignSpec.from_yaml(SMOKE)
+    t = pq.read_table(out / "runs.parquet")
+    assert t.num_rows == spec.runs == 20
+    assert t.column_names == [c for c, _ in columns(spec)]
+    assert sorted(t.column("index").to_pylist()) == list(range(20))
+    assert not list((out / "parts").glob("*.parquet"))          # merged into the table
+    status = t.column("status").to_pylist()
+    assert set(status) <= {"ok", "diverged", "error"} and status.count("ok") >= 10
+    assert rc == (1 if set(status) != {"ok"} else 0)             # failed runs are reported, not fatal
+    st = statistics(Table(t))
+    assert st["runs"] == 20 and st["faulty_runs"] + st["fault_free_runs"] <= st["ok"]
+    md = (out / "report.md").read_text()
+    for png in ("detection_vs_magnitude", "detection_delay_hist", "false_alarm_vs_noise",
+                "ftc_improvement_per_kind", "ftc_worse_map"):
+        assert (out / "figures" / f"{png}.png").stat().st_size > 10_000
+        assert f"figures/{png}.png" in md
+    worst = sorted((out / "worst").glob("run_*.yaml"))
+    assert len(worst) == 10
+    assert "detection probability" in md and "| run | status |" in md
+
+
+def test_one_run_alone_equals_its_row(smoke_result):
+    out, _ = smoke_result
+    spec = CampaignSpec.from_yaml(SMOKE)
+    rows = rows_by_index(out / "runs.parquet")
+    ok = [i for i, r in rows.items() if r["status"] == "ok" and r["fault.kind"] != "none"]
+    i = ok[len(ok) // 2]
+    assert same(run_one(CampaignSpec.from_yaml(SMOKE), i), rows[i]) == {}    # fresh spec, fresh process cache ok
+    # ... and through the worst-run path: the scenario YAML run by the simulate core from scratch
+    doc = json.loads(rows[i]["scenario"])
+    sc = Scenario.from_dict(yaml.safe_load(yaml.safe_dump(doc)))
+    setup = load_setup(sc)
+    res = results_for(setup, run(setup, ftc=False), run(setup, ftc=True))
+    assert res["ftc"]["rmse_mm"] == rows[i]["ftc.rmse_mm"]
+    assert res["no_ftc"]["e_max_mm"] == [rows[i][f"no_ftc.e_max_mm.w{w}"] for w in range(2)]
+    # a worst-run YAML is a valid simulate scenario of the same run
+    w = sorted((out / "worst").glob("run_*.yaml"))[0]
+    j = int(w.stem.split("_")[1])
+    assert Scenario.from_yaml(w).name == f"smoke_{j:06d}"
+    assert yaml.safe_load(w.read_text()) == json.loads(rows[j]["scenario"])
+
+
+def test_cli_rerun_reports_equality(smoke_result, capsys):
+    from eha_ftc_ros.cli.campaign import main
+    out, _ = smoke_result
+    assert main(["rerun", str(out), "3"]) == 0
+    assert json.loads(capsys.readouterr().out)["equal"] is True
+
+
+def test_resume_after_a_kill_gives_the_uninterrupted_table(smoke_result, tmp_path):
+    out_full, _ = smoke_result
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "eha_ftc_ros.cli.campaign", str(SMOKE), "--out", str(out), "--workers", "1",
+           "--batch-size", "2", "--no-progress", "--no-report"]
+    p = subprocess.Popen(cmd, env=child_env(), cwd=ROOT, start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while len(list((out / "parts").glob("*.parquet"))) < 2:
+            assert p.poll() is None, "the campaign ended before it could be killed"
+            assert time.monotonic() < deadline, "no batch finished in time"
+            time.sleep(0.05)
+    finally:
+        os.killpg(p.pid, signal.SIGKILL)     # the CLI and its LocalCluster workers
+        p.wait()
+    parts = list((out / "parts").glob("*.parquet"))
+    assert 2 <= sum(pq.read_table(x).num_rows for x in parts) < 20
+    assert not (out / "runs.parquet").exists()
+    # without --resume the directory is refused; with it, only the missing runs run
+    r = subprocess.run(cmd, env=child_env(), cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 2 and "--resume" in r.stderr
+    r = subprocess.run(cmd[:-4] + ["--workers", "2", "--resume", "--no-progress", "--no-report"],
+                       env=child_env(), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode in (0, 1), r.stderr
+    assert "already done" in r.stdout and " 0 already done" not in r.stdout
+    a, b = rows_by_index(out / "runs.parquet"), rows_by_index(out_full / "runs.parquet")
+    assert sorted(a) == sorted(b) == list(range(20))
+    assert {i: same(a[i], b[i]) for i in a if same(a[i], b[i])} == {}

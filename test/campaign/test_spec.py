@@ -1,0 +1,127 @@
+"""The campaign spec: designs, seeds, and refusal of bad specs (one error line, exit 2)."""
+import numpy as np
+import pytest
+import yaml
+
+from eha_ftc_ros.cli.campaign import main
+from eha_ftc_ros.core.campaign.spec import CampaignSpec, run_seed
+from eha_ftc_ros.core.params import ConfigError
+
+from conftest import SMOKE
+
+BASE = {"duration_s": 4.0, "windows_s": [[0.0, 2.0], [2.0, 4.0]],
+        "faults": [{"kind": "bias", "sensor": "rod_pressure", "onset_s": 2.0, "magnitude": 1000.0}]}
+
+
+def spec(**over):
+    doc = {"name": "t", "seed": 5, "base": BASE, "sampling": {"method": "grid"},
+           "axes": {"fault.magnitude": {"values": [100.0, 1000.0]}}}
+    doc.update(over)
+    return doc
+
+
+def test_grid_is_the_cartesian_product_with_repeats():
+    sp = CampaignSpec(spec(axes={"fault.kind": {"values": ["none", "bias", "ramp"]},
+                                 "fault.magnitude": {"range": [100.0, 900.0], "steps": 3}},
+                           sampling={"method": "grid", "repeats": 2}))
+    assert sp.runs == 18
+    pts = {(p["fault.kind"], p["fault.magnitude"]) for p in sp.design()}
+    assert pts == {(k, m) for k in ("none", "bias", "ramp") for m in (100.0, 500.0, 900.0)}
+
+
+def test_latin_hypercube_has_one_sample_per_stratum_and_is_seeded():
+    doc = spec(sampling={"method": "lhs", "runs": 50},
+               axes={"fault.magnitude": {"range": [0.0, 5000.0]}, "reference.amplitude_m": {"range": [0.01, 0.02]}})
+    d1 = CampaignSpec(doc).design()
+    m = np.array([p["fault.magnitude"] for p in d1])
+    assert sorted(np.floor(m / 100.0).astype(int).tolist()) == list(range(50))   # one per stratum
+    a = np.array([p["reference.amplitude_m"] for p in d1])
+    assert sorted(np.floor((a - 0.01) / 0.0002 + 1e-9).astype(int).tolist()) == list(range(50))
+    assert CampaignSpec(doc).design() == d1
+    assert CampaignSpec({**doc, "seed": 6}).design() != d1
+
+
+def test_random_point_depends_on_seed_and_index_only():
+    doc = spec(sampling={"method": "random", "runs": 10}, axes={"fault.magnitude": {"range": [0.0, 1.0]}})
+    big = CampaignSpec({**doc, "sampling": {"method": "random", "runs": 1000}})
+    assert CampaignSpec(doc).point(7) == big.point(7)
+    assert CampaignSpec(doc).point(7) != CampaignSpec(doc).point(8)
+    assert run_seed(5, 7) == run_seed(5, 7) != run_seed(5, 8)
+
+
+def test_run_scenario_applies_axes_and_seeds():
+    sp = CampaignSpec(spec(sampling={"method": "grid"},
+                           axes={"fault.kind": {"values": ["ramp", "none"]}, "noise.pressures.amplitude": {"values": [50.0]},
+                                 "plant.leakage_coefficient_m3_per_s_pa.scale": {"values": [2.0]}}))
+    d0, d1 = sp.scenario_doc(0), sp.scenario_doc(1)
+    assert d0["faults"] == [{"kind": "ramp", "sensor": "rod_pressure", "onset_s": 2.0, "rate": 1000.0, "max_abs": 1000.0}]
+    assert d1["faults"] == []
+    assert d0["sensor_noise"]["rod_pressure"]["amplitude"] == 50.0 == d0["sensor_noise"]["head_pressure"]["amplitude"]
+    assert d0["sensor_noise"]["rod_pressure"]["seed"] != d1["sensor_noise"]["rod_pressure"]["seed"]
+    assert d0["plant_overrides"] == {"leakage_coefficient_m3_per_s_pa": {"scale": 2.0}}
+
+
+BAD = [
+    ({"colour": "red"}, "unknown key"),
+    ({"seed": "one"}, "seed must be an integer"),
+    ({"axes": {"fault.magnitude": {"values": []}}}, "is empty"),
+    ({"axes": {"fault.magnitude": {"range": [5.0, 1.0]}}}, "lo <= hi"),
+    ({"axes": {"fault.wobble": {"values": [1.0]}}}, "unknown axis"),
+    ({"axes": {"fault.kind": {"values": ["bias", "melt"]}}}, "unknown kind"),
+    ({"axes": {"reference.amplitude_m": {"values": [0.02, 0.05]}}}, "outside the envelope"),
+    ({"axes": {"reference.frequency_rad_s": {"values": [1.0, 4.0]}}}, "velocity envelope"),
+    ({"axes": {"plant.mass_kg.scale": {"values": [1000.0]}}}, "outside the envelope"),
+    ({"axes": {"fault.onset_s": {"values": [1.0, 9.0]}}}, "not before the end"),
+    ({"axes": {}}, "no axes"),
+    ({"sampling": {"method": "sobol"}}, "sampling.method"),
+    ({"sampling": {"method": "lhs"}}, "sampling.runs is required"),
+    ({"sampling": {"method": "grid", "runs": 5}}, "the grid has 2 points"),
+    ({"uncertainty": {"pump_displacement_m3_per_rad": {"scale": "wide"}}}, "range must be"),
+    ({"base": {"duration_s": -1.0}}, "duration_s"),
+]
+
+
+@pytest.mark.parametrize("over,needle", BAD, ids=[b[1] for b in BAD])
+def test_bad_spec_is_refused_with_one_line_and_exit_2(tmp_path, capsys, over, needle):
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(spec(**over)))
+    out = tmp_path / "out"
+    assert main([str(p), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("campaign: error:") and needle in err[0], err
+    assert not (out / "runs.parquet").exists()
+
+
+def test_unreadable_yaml_and_missing_file(tmp_path, capsys):
+    p = tmp_path / "bad.yaml"
+    p.write_text("axes: [unclosed\n")
+    assert main([str(p), "--out", str(tmp_path / "o")]) == 2
+    assert main([str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "not valid YAML" in err[0] and "not found" in err[1]
+
+
+def test_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()   # nothing listens there now
+    rc = main([str(SMOKE), "--out", str(tmp_path / "o"), "--scheduler", f"tcp://127.0.0.1:{port}",
+               "--scheduler-timeout", "2", "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "cannot reach the Dask scheduler" in err[0], err
+    assert not (tmp_path / "o" / "runs.parquet").exists()
+
+
+def test_shipped_campaigns_are_valid():
+    for name, n_min in (("smoke", 15), ("fault_sweep", 100), ("monte_carlo", 1000)):
+        sp = CampaignSpec.from_yaml(SMOKE.parent / f"{name}.yaml")
+        assert sp.runs >= n_min
+    sweep = CampaignSpec.from_yaml(SMOKE.parent / "fault_sweep.yaml")
+    assert {"fault.kind", "fault.magnitude", "fault.onset_s"} <= set(sweep.axes) and sweep.method == "grid"
+
+
+def test_spec_error_is_config_error():
+    with pytest.raises(ConfigError):
+        CampaignSpec(spec(axes={"noise.pressures.amplitude": {"values": [-1.0]}}))
