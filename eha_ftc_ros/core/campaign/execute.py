@@ -32,6 +32,8 @@ class CampaignStats:
     failures: int
     wall_s: float
     run_wall_sum_s: float      # sum of the runs' own wall times
+    startup_s: float           # connecting / starting the cluster
+    compute_s: float           # cluster ready to last result (submission included)
     workers: int
     batch_size: int
     tasks: int
@@ -90,6 +92,7 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
     t0 = time.perf_counter()
     failures, run_sum, n_run = 0, 0.0, 0
     with dask_client(scheduler, workers, scheduler_timeout_s) as client:
+        t_up = time.perf_counter()
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
         bs = batch_size or spec.batch_size or default_batch_size(len(todo), n_workers)
         from distributed import as_completed
@@ -119,13 +122,15 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
                 bar.update(len(rows))
                 bar.set_postfix(failures=failures, refresh=False)
                 fut.release()
+            t_end = time.perf_counter()
         finally:
             bar.close()
             for f in futures:
                 f.cancel()
     wall = time.perf_counter() - t0
     rd.consolidate(spec)
-    return CampaignStats(spec.runs, len(done), n_run, failures, wall, run_sum, n_workers, bs, len(futures))
+    return CampaignStats(spec.runs, len(done), n_run, failures, wall, run_sum, t_up - t0, t_end - t_up,
+                         n_workers, bs, len(futures))
 
 
 def error_row(spec: CampaignSpec, index: int, message: str) -> dict:

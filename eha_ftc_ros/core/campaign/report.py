@@ -98,11 +98,13 @@ def statistics(t: Table) -> dict:
     free = ok & (kinds == NO_FAULT)
     worse = t.obj("ftc_worse")
     imp = t.num("rmse_improvement_percent")
+    clean = faulty & (fa == 0)          # no alarm in the fault-free part: detection is not inherited
     out: dict[str, Any] = {
         "runs": t.n, "ok": int(ok.sum()), "diverged": int((status == "diverged").sum()),
         "error": int((status == "error").sum()),
         "faulty_runs": int(faulty.sum()), "fault_free_runs": int(free.sum()),
         "detection_probability": wilson(int(detected.sum()), int(faulty.sum())),
+        "detection_probability_without_false_alarm": wilson(int((detected & clean).sum()), int(clean.sum())),
         "median_detection_delay_s": median_ci(delay[detected]),
         "p90_detection_delay_s": float(np.nanpercentile(delay[detected], 90)) if detected.any() else math.nan,
         "false_alarm_rate_mean": float(np.nanmean(fa[ok])) if np.isfinite(fa[ok]).any() else math.nan,
@@ -276,16 +278,18 @@ def fig_improvement_per_kind(t: Table, path: Path) -> Path:
     return path
 
 
-def map_axes(t: Table) -> list[tuple[str, str]]:
-    """Pairs (x, y) of numeric axes for the FTC-worse map: reference axes against uncertainty (plant)
-    axes; else pairs among the reference and uncertainty axes; at most 4."""
+def map_axes(t: Table, n_max: int = 6) -> list[tuple[str, str]]:
+    """Pairs (x, y) of numeric axes for the FTC-worse map: the reference axes against each other,
+    then reference against uncertainty (plant) axes; without both, pairs among what there is."""
     ax = [a for a in t.axes() if axis_kind(a)[0] in ("reference", "plant")]
     ref = [a for a in ax if a.startswith("reference.")]
     unc = [a for a in ax if a.startswith("plant.")]
-    pairs = [(r, u) for r in ref for u in unc] or [(a, b) for i, a in enumerate(ax) for b in ax[i + 1:]]
+    pairs = [(a, b) for i, a in enumerate(ref) for b in ref[i + 1:]] + [(r, u) for r in ref for u in unc]
+    if not pairs:
+        pairs = [(a, b) for i, a in enumerate(ax) for b in ax[i + 1:]]
     if not pairs and ax:
         pairs = [(ax[0], ax[0])]
-    return pairs[:4]
+    return pairs[:n_max]
 
 
 def fig_worse_map(t: Table, path: Path) -> Path | None:
@@ -296,12 +300,16 @@ def fig_worse_map(t: Table, path: Path) -> Path | None:
         return None
     plt = _plt()
     n = len(pairs)
-    fig, axs = plt.subplots(1, n, figsize=(4.8 * n + 1.2, 4.4), squeeze=False, layout="constrained")
+    ncol = min(n, 3)
+    nrow = math.ceil(n / ncol)
+    fig, axs = plt.subplots(nrow, ncol, figsize=(4.8 * ncol + 1.2, 4.2 * nrow), squeeze=False, layout="constrained")
+    for a in axs.flat[n:]:
+        a.set_visible(False)
     ok = t.obj("status") == "ok"
     imp = t.num("rmse_improvement_percent")
     worse = np.array([bool(w) for w in t.obj("ftc_worse")]) & ok
     sc = None
-    for a, (xn, yn) in zip(axs[0], pairs):
+    for a, (xn, yn) in zip(axs.flat, pairs):
         x, y = t.num(xn), t.num(yn)
         sc = a.scatter(x[ok], y[ok], c=np.clip(imp[ok], -100, 100), cmap="RdYlGn", vmin=-100, vmax=100, s=10,
                        label="run (colour: RMSE improvement %)")
@@ -314,7 +322,7 @@ def fig_worse_map(t: Table, path: Path) -> Path | None:
         a.set_ylabel(yn)
         a.grid(alpha=0.3)
         a.legend(fontsize=7, loc="upper right")
-    fig.colorbar(sc, ax=axs[0].tolist(), label="RMSE improvement by FTC [%]")
+    fig.colorbar(sc, ax=axs.ravel().tolist(), label="RMSE improvement by FTC [%]")
     fig.suptitle("Where FTC is worse than no FTC (reference and model-uncertainty axes)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -394,6 +402,8 @@ def write_report(out: str | Path) -> Path:
            "## Headline (FTC run; 95 % intervals)", "",
            "| quantity | value |", "|---|---|",
            f"| detection probability (faulty runs, {st['faulty_runs']}) | {_pci(st['detection_probability'])} |",
+           f"| detection probability, faulty runs without any false alarm ({_n_clean(t)}) | "
+           f"{_pci(st['detection_probability_without_false_alarm'])} |",
            f"| median detection delay | {_fmt(st['median_detection_delay_s'][0] * 1e3, '.1f')} ms "
            f"[{_fmt(st['median_detection_delay_s'][1] * 1e3, '.1f')}, {_fmt(st['median_detection_delay_s'][2] * 1e3, '.1f')}] |",
            f"| 90th percentile detection delay | {_fmt(st['p90_detection_delay_s'] * 1e3, '.1f')} ms |",
@@ -436,6 +446,12 @@ def write_report(out: str | Path) -> Path:
     atomic_write_bytes(path, ("\n".join(md) + "\n").encode())
     atomic_write_bytes(rd.path / "summary.json", (json.dumps(_plain(st), indent=2, allow_nan=False) + "\n").encode())
     return path
+
+
+def _n_clean(t: Table) -> int:
+    missed = t.obj("ftc.missed_detection")
+    faulty = (t.obj("status") == "ok") & np.array([m is not None for m in missed])
+    return int((faulty & (t.num("ftc.false_alarm_rate") == 0)).sum())
 
 
 def _plain(o):

@@ -68,10 +68,12 @@ def standin_metrics(setup: Setup, log: RunLog, run_res: Mapping) -> dict:
     armed = t >= setup.gate_params.arm_after_s
     alarm = np.any(log.alpha > 0, axis=1) if log.alpha.size else np.zeros(t.shape, bool)
     free = armed & ~_fault_window(setup.scenario, t)
+    with np.errstate(over="ignore", invalid="ignore"):
+        rms = (float(np.sqrt(np.mean((log.fhat[armed] - log.f_true[armed]) ** 2)))
+               if log.fhat.size and armed.any() else None)
     out = {"false_alarm_rate": float(np.mean(alarm[free])) if free.any() else None,
            "missed_detection": (run_res.get("detection_delay_s") is None) if setup.scenario.faults else None,
-           "fault_estimate_rms_error_pa": (float(np.sqrt(np.mean((log.fhat[armed] - log.f_true[armed]) ** 2)))
-                                           if log.fhat.size and armed.any() else None)}
+           "fault_estimate_rms_error_pa": rms}
     return out
 
 
