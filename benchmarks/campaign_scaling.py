@@ -106,8 +106,8 @@ def main() -> int:
         print(f"{w} worker(s): empty-task overhead {ovh[w]:.2f} ms/task = {ovh[w] / 1e3 / (per_run * st.batch_size) * 100:.2f} % "
               f"of a {st.batch_size}-run task; worker time not in runs: {idle * 1e3:.0f} ms/task "
               f"({idle / (per_run * st.batch_size) * 100:.1f} %, incl. start-up, tail and machine load)")
-    # extrapolation: 1e4 runs on 64 cores, batches of 16 runs
-    n, cores, b = 10_000, 64, 16
+    # extrapolation: 1e4 runs on 64 cores, batches of 4 runs (the default for that size)
+    n, cores, b = 10_000, 64, 4
     tasks = n / b
     t = (first - second) + tasks / cores * (b * per_run + max(ovh.values()) / 1e3)
     print(f"\nextrapolation: {n} runs on {cores} cores, {b} runs/task: {t:.0f} s "

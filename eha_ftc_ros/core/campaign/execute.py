@@ -54,6 +54,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, timeou
         except (OSError, TimeoutError, ValueError) as exc:
             raise SchedulerError(f"cannot reach the Dask scheduler {scheduler!r}: {' '.join(str(exc).split())[:200]}") from None
         try:
+            try:
+                client.wait_for_workers(1, timeout=max(timeout_s, 30.0))
+            except (TimeoutError, OSError):
+                raise SchedulerError(f"the Dask scheduler {scheduler!r} has no workers (waited {max(timeout_s, 30.0):g} s)") from None
             yield client
         finally:
             client.close()
@@ -73,8 +77,9 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, timeou
 
 
 def default_batch_size(n_runs: int, n_workers: int) -> int:
-    """Runs per task: about 8 tasks per worker for load balance, at most 16 runs (a few seconds)."""
-    return max(1, min(16, math.ceil(n_runs / max(1, 8 * n_workers))))
+    """Runs per task: at least ~8 tasks per worker, at most 4 runs (~1-2 s): a Dask task costs a few
+    ms, so small tasks keep the overhead < 1 % and the idle tail at the end of a campaign short."""
+    return max(1, min(4, math.ceil(n_runs / max(1, 8 * n_workers))))
 
 
 def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = None, workers: int | None = None,

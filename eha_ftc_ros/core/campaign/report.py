@@ -161,8 +161,8 @@ def fig_detection_vs_magnitude(t: Table, path: Path, bins: int = 8) -> Path:
                 p, l, h = wilson(int((sel & det).sum()), int(sel.sum()))
                 xs.append(float(np.mean(mag[sel])))
                 ps.append(p)
-                lo.append(p - l)
-                hi.append(h - p)
+                lo.append(max(0.0, p - l))      # rounding can put p a hair outside [l, h]
+                hi.append(max(0.0, h - p))
             if xs:
                 ax.errorbar(xs, ps, yerr=[lo, hi], marker="o", capsize=3, label=k)
         ax.set_xlabel("fault magnitude |m| [sensor units, Pa for pressures] (stuck, dropout, delay: no magnitude)")
@@ -173,7 +173,7 @@ def fig_detection_vs_magnitude(t: Table, path: Path, bins: int = 8) -> Path:
         for j, k in enumerate(ks):
             sel = faulty & (kinds == k)
             p, l, h = wilson(int((sel & det).sum()), int(sel.sum()))
-            ax.errorbar([j], [p], yerr=[[p - l], [h - p]], marker="o", capsize=3, label=k)
+            ax.errorbar([j], [p], yerr=[[max(0.0, p - l)], [max(0.0, h - p)]], marker="o", capsize=3, label=k)
         ax.set_xticks(range(len(ks)), ks)
         ax.set_xlabel("fault kind")
     ax.set_ylim(-0.05, 1.05)
@@ -321,7 +321,9 @@ def fig_worse_map(t: Table, path: Path) -> Path | None:
         a.set_xlabel(xn)
         a.set_ylabel(yn)
         a.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="upper right")
+
+    h, lab = axs.flat[0].get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     fig.colorbar(sc, ax=axs.ravel().tolist(), label="RMSE improvement by FTC [%]")
     fig.suptitle("Where FTC is worse than no FTC (reference and model-uncertainty axes)")
     fig.savefig(path, dpi=110)

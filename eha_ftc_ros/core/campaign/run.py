@@ -131,12 +131,17 @@ def run_one(spec: CampaignSpec, index: int, point: Mapping | None = None) -> dic
     point = spec.point(index) if point is None else point
     row.update({"index": int(index), "seed": run_seed(spec.seed, index), "status": "ok", "message": ""})
     row.update(point)
+    stage = "scenario"
     try:
         doc = spec.scenario_doc(index, point)
         row["scenario"] = json.dumps(doc, sort_keys=True, default=float)
         sc = Scenario.from_dict(doc)
         setup = setup_for(sc, spec.config_dir)
-        logs = {"no_ftc": run(setup, ftc=False), "ftc": run(setup, ftc=True)}
+        logs = {}
+        for r, ftc in (("no_ftc", False), ("ftc", True)):
+            stage = r
+            logs[r] = run(setup, ftc=ftc)
+        stage = "metrics"
         res = results_for(setup, logs["no_ftc"], logs["ftc"])
         standins = set()
         for r in ("no_ftc", "ftc"):
@@ -168,10 +173,11 @@ def run_one(spec: CampaignSpec, index: int, point: Mapping | None = None) -> dic
     except Exception as exc:  # noqa: BLE001 - a failing run is a result, never the end of the campaign
         # a core check that refuses non-finite numbers mid-run means the loop blew up: diverged
         text = str(exc).lower()
-        row["status"] = "diverged" if ("finite" in text or "nan" in text) and row["scenario"] else "error"
+        blew_up = isinstance(exc, OverflowError) or any(w in text for w in ("finite", "nan", "infinity"))
+        row["status"] = "diverged" if blew_up and row["scenario"] else "error"
         last = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
         where = f" ({Path(last.filename).name}:{last.lineno})" if last else ""
-        row["message"] = " ".join(f"{type(exc).__name__}: {exc}".split())[:500] + where
+        row["message"] = f"{stage}: " + " ".join(f"{type(exc).__name__}: {exc}".split())[:500] + where
     row["wall_time_s"] = time.perf_counter() - t0
     for c, t in cols:   # plain types, NaN -> None
         v = row[c]
