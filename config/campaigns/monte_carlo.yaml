@@ -4,7 +4,7 @@
 name: monte_carlo
 description: >-
   1200 runs of 8 s: LHS over fault kind (incl. fault-free), magnitude 50 Pa - 8 kPa (log), onset,
-  rod- and head-side pressure noise up to 300 Pa with quantisation, reference amplitude/frequency/offset,
+  rod- and head-side pressure noise up to 150 Pa (the gate's threshold is 50 Pa) with quantisation up to 20 Pa, reference amplitude/frequency/offset,
   and plant mismatch (pump displacement +-2 %, leakage x0.5-2, bulk modulus +-20 %, damping +-30 %).
 seed: 7
 base:
@@ -18,8 +18,8 @@ axes:
   fault.kind: {values: [none, bias, ramp, stuck, gain, noise, dropout, delay]}
   fault.magnitude: {range: [50.0, 8000.0], scale: log}
   fault.onset_s: {range: [1.0, 5.0]}
-  noise.pressures.amplitude: {range: [0.0, 300.0]}
-  noise.pressures.quantization: {range: [0.0, 50.0]}
+  noise.pressures.amplitude: {range: [0.0, 150.0]}
+  noise.pressures.quantization: {range: [0.0, 20.0]}
   reference.amplitude_m: {range: [0.005, 0.024]}
   reference.frequency_rad_s: {range: [0.5, 2.0]}
   reference.offset_m: {range: [-0.004, 0.004]}

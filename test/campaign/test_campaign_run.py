@@ -42,7 +42,7 @@ def test_smoke_campaign_writes_the_table_and_the_report(smoke_result):
     assert st["runs"] == 20 and st["faulty_runs"] + st["fault_free_runs"] <= st["ok"]
     md = (out / "report.md").read_text()
     for png in ("detection_vs_magnitude", "detection_delay_hist", "false_alarm_vs_noise",
-                "ftc_improvement_per_kind", "ftc_worse_map"):
+                "ftc_improvement_per_kind", "ftc_worse_map", "status_vs_reference"):
         assert (out / "figures" / f"{png}.png").stat().st_size > 10_000
         assert f"figures/{png}.png" in md
     worst = sorted((out / "worst").glob("run_*.yaml"))

@@ -331,6 +331,52 @@ def fig_worse_map(t: Table, path: Path) -> Path | None:
     return path
 
 
+def reference_extremes(t: Table) -> dict:
+    """Per run, from its scenario: lowest and highest reference position (offset -+ amplitude, mm)
+    and the reference's peak speed (amplitude x frequency, mm/s); NaN where the scenario is missing."""
+    lo, hi, v = [], [], []
+    for s in t.cols["scenario"]:
+        r = (json.loads(s).get("reference") or {}) if s else None
+        if r is None:
+            lo.append(math.nan), hi.append(math.nan), v.append(math.nan)
+            continue
+        a, o, w = float(r.get("amplitude_m", 0.02)), float(r.get("offset_m", 0.0)), float(r.get("frequency_rad_s", 1.25))
+        lo.append((o - abs(a)) * 1e3)
+        hi.append((o + abs(a)) * 1e3)
+        v.append(abs(a * w) * 1e3)
+    return {"lowest reference position [mm]": np.array(lo), "highest reference position [mm]": np.array(hi),
+            "peak reference speed [mm/s]": np.array(v)}
+
+
+def fig_status_vs_reference(t: Table, path: Path, bins: int = 10) -> Path:
+    """Share of diverged / failed runs (Wilson 95 %) versus the reference's extremes: lowest and
+    highest position and peak speed, each binned over the runs."""
+    plt = _plt()
+    ext = reference_extremes(t)
+    bad = t.obj("status") != "ok"
+    fig, axs = plt.subplots(1, 3, figsize=(13, 4.2), layout="constrained")
+    for a, (name, x) in zip(axs, ext.items()):
+        fin = np.isfinite(x)
+        if fin.sum() > 1 and np.ptp(x[fin]) > 0:
+            edges = np.linspace(np.min(x[fin]), np.max(x[fin]), bins + 1)
+            cx, p, el, eh, n = [], [], [], [], []
+            for i, (l, h) in enumerate(zip(edges[:-1], edges[1:])):
+                m = fin & (x >= l) & ((x <= h) if i == bins - 1 else (x < h))
+                if m.any():
+                    pp, pl, ph = wilson(int((bad & m).sum()), int(m.sum()))
+                    cx.append(0.5 * (l + h)), p.append(pp), el.append(max(0.0, pp - pl)), eh.append(max(0.0, ph - pp))
+            a.errorbar(cx, p, yerr=[el, eh], marker="o", capsize=3, label="diverged or failed")
+        a.set_xlabel(name)
+        a.set_ylabel("share of runs")
+        a.set_ylim(-0.05, 1.05)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle(f"Diverged or failed runs vs the reference's extremes ({int(bad.sum())} of {t.n}; Wilson 95 %)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 # --------------------------------------------------------------------------------------------
 def worst_runs(t: Table, n: int = WORST_N) -> list[int]:
     """Row numbers of the ``n`` worst runs: errors and divergences first, then the largest
@@ -370,7 +416,8 @@ def write_report(out: str | Path) -> Path:
             "Detection-delay histogram": fig_delay_histogram(t, figs / "detection_delay_hist.png"),
             "False-alarm rate vs noise level": fig_false_alarm_vs_noise(t, figs / "false_alarm_vs_noise.png"),
             "FTC improvement per fault kind": fig_improvement_per_kind(t, figs / "ftc_improvement_per_kind.png"),
-            "Where FTC is worse": fig_worse_map(t, figs / "ftc_worse_map.png")}
+            "Where FTC is worse": fig_worse_map(t, figs / "ftc_worse_map.png"),
+            "Diverged runs vs the reference": fig_status_vs_reference(t, figs / "status_vs_reference.png")}
     wdir = rd.path / "worst"
     wdir.mkdir(exist_ok=True)
     for old in wdir.glob("run_*.yaml"):
