@@ -125,3 +125,14 @@ def test_shipped_campaigns_are_valid():
 def test_spec_error_is_config_error():
     with pytest.raises(ConfigError):
         CampaignSpec(spec(axes={"noise.pressures.amplitude": {"values": [-1.0]}}))
+
+
+def test_resume_refuses_a_directory_of_another_spec(tmp_path, capsys):
+    from eha_ftc_ros.core.campaign.store import ResultDir
+    out = tmp_path / "o"
+    ResultDir(out).start(CampaignSpec(spec(seed=9)), resume=False)
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(spec()))
+    assert main([str(p), "--out", str(out), "--resume", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "another campaign spec" in err[0]

@@ -150,12 +150,18 @@ def fig_detection_vs_magnitude(t: Table, path: Path, bins: int = 8) -> Path:
     if "fault.magnitude" in t:
         mag = np.abs(t.num("fault.magnitude"))
         fin = mag[faulty & np.isfinite(mag)]
-        edges = np.unique(np.quantile(fin, np.linspace(0, 1, bins + 1))) if fin.size else np.array([0.0, 1.0])
-        for k in sorted(set(kinds[faulty].tolist()) - set(KINDS_WITHOUT_MAGNITUDE)):
+        levels = np.unique(fin)
+        if 0 < levels.size <= 12:        # a grid: one point per magnitude
+            groups = [(v, v) for v in levels]
+        else:                            # sampled: quantile bins
+            edges = np.unique(np.quantile(fin, np.linspace(0, 1, bins + 1))) if fin.size else np.array([0.0, 1.0])
+            groups = list(zip(edges[:-1], edges[1:]))
+        styles = [("o", "-"), ("s", "--"), ("^", "-."), ("v", ":"), ("D", "-"), ("P", "--"), ("X", "-.")]
+        for j, k in enumerate(sorted(set(kinds[faulty].tolist()) - set(KINDS_WITHOUT_MAGNITUDE))):
             m = faulty & (kinds == k)
             xs, ps, lo, hi = [], [], [], []
-            for a, b in zip(edges[:-1], edges[1:]):
-                sel = m & (mag >= a) & ((mag <= b) if b == edges[-1] else (mag < b))
+            for a, b in groups:
+                sel = m & (mag >= a) & ((mag <= b) if b == groups[-1][1] else (mag < b)) if a != b else m & (mag == a)
                 if sel.sum() == 0:
                     continue
                 p, l, h = wilson(int((sel & det).sum()), int(sel.sum()))
@@ -164,7 +170,8 @@ def fig_detection_vs_magnitude(t: Table, path: Path, bins: int = 8) -> Path:
                 lo.append(max(0.0, p - l))      # rounding can put p a hair outside [l, h]
                 hi.append(max(0.0, h - p))
             if xs:
-                ax.errorbar(xs, ps, yerr=[lo, hi], marker="o", capsize=3, label=k)
+                mk, ls = styles[j % len(styles)]
+                ax.errorbar(xs, ps, yerr=[lo, hi], marker=mk, ls=ls, capsize=3, alpha=0.85, label=k)
         ax.set_xlabel("fault magnitude |m| [sensor units, Pa for pressures] (stuck, dropout, delay: no magnitude)")
         if np.nanmin(fin, initial=np.inf) > 0 and np.nanmax(fin, initial=0) / max(np.nanmin(fin, initial=np.inf), 1e-300) > 50:
             ax.set_xscale("log")
@@ -366,11 +373,13 @@ def fig_status_vs_reference(t: Table, path: Path, bins: int = 10) -> Path:
                     pp, pl, ph = wilson(int((bad & m).sum()), int(m.sum()))
                     cx.append(0.5 * (l + h)), p.append(pp), el.append(max(0.0, pp - pl)), eh.append(max(0.0, ph - pp))
             a.errorbar(cx, p, yerr=[el, eh], marker="o", capsize=3, label="diverged or failed")
+            a.legend(fontsize=8)
+        else:
+            a.text(0.5, 0.5, "constant over the campaign", ha="center", va="center", transform=a.transAxes)
         a.set_xlabel(name)
         a.set_ylabel("share of runs")
         a.set_ylim(-0.05, 1.05)
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
     fig.suptitle(f"Diverged or failed runs vs the reference's extremes ({int(bad.sum())} of {t.n}; Wilson 95 %)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -379,15 +388,24 @@ def fig_status_vs_reference(t: Table, path: Path, bins: int = 10) -> Path:
 
 # --------------------------------------------------------------------------------------------
 def worst_runs(t: Table, n: int = WORST_N) -> list[int]:
-    """Row numbers of the ``n`` worst runs: errors and divergences first, then the largest
-    position error with FTC (max over the windows of ftc e_max)."""
-    status = t.obj("status")
+    """Row numbers of the ``n`` worst completed (ok) runs: the largest position error with FTC
+    (max over the windows of ftc e_max)."""
+    ok = t.obj("status") == "ok"
     ecols = [c for c in t.cols if c.startswith("ftc.e_max_mm.w")]
     m = np.vstack([t.num(c) for c in ecols]) if ecols and t.n else np.full((1, t.n), np.nan)
-    emax = np.array([np.max(col[np.isfinite(col)]) if np.isfinite(col).any() else np.nan for col in m.T])
-    rank = {"error": 0, "diverged": 1, "ok": 2}
-    order = sorted(range(t.n), key=lambda r: (rank.get(status[r], 3), -(emax[r] if math.isfinite(emax[r]) else math.inf)))
-    return order[:n]
+    emax = np.array([np.max(col[np.isfinite(col)]) if np.isfinite(col).any() else -np.inf for col in m.T])
+    return sorted((r for r in range(t.n) if ok[r]), key=lambda r: -emax[r])[:n]
+
+
+def mildest_failures(t: Table, n: int = WORST_N) -> list[int]:
+    """Row numbers of up to ``n`` diverged or failed runs with the mildest reference (smallest peak
+    |position| offset -+ amplitude, then smallest peak speed): the most alarming failures."""
+    ext = reference_extremes(t)
+    peak = np.maximum(np.abs(ext["lowest reference position [mm]"]), np.abs(ext["highest reference position [mm]"]))
+    speed = ext["peak reference speed [mm/s]"]
+    bad = [r for r in range(t.n) if t.cols["status"][r] != "ok"]
+    key = lambda r: (np.nan_to_num(peak[r], nan=np.inf), np.nan_to_num(speed[r], nan=np.inf))  # noqa: E731
+    return sorted(bad, key=key)[:n]
 
 
 def _fmt(v, spec=".3g") -> str:
@@ -420,27 +438,38 @@ def write_report(out: str | Path) -> Path:
             "Diverged runs vs the reference": fig_status_vs_reference(t, figs / "status_vs_reference.png")}
     wdir = rd.path / "worst"
     wdir.mkdir(exist_ok=True)
-    for old in wdir.glob("run_*.yaml"):
+    for old in wdir.glob("*.yaml"):
         old.unlink()
-    worst = worst_runs(t)
+    worst, failed = worst_runs(t), mildest_failures(t)
+    ext = reference_extremes(t)
     ecols = [c for c in t.cols if c.startswith("ftc.e_max_mm.w")]
+
+    def write_yaml(r, prefix):
+        idx = t.cols["index"][r]
+        p = wdir / f"{prefix}_{idx:06d}.yaml"
+        if t.cols["scenario"][r]:
+            msg = t.cols["message"][r]
+            head = (f"# campaign {spec_doc.get('name', '?')} run {idx}: status {t.cols['status'][r]}"
+                    f"{' (' + msg + ')' if msg else ''}\n# reproduce: simulate {p.name} --out results/{p.stem}\n")
+            atomic_write_bytes(p, (head + yaml.safe_dump(json.loads(t.cols["scenario"][r]), sort_keys=False)).encode())
+        return p
+
+    def values(r):
+        return ", ".join(f"{a}={t.cols[a][r] if isinstance(t.cols[a][r], str) else _fmt(t.cols[a][r])}" for a in t.axes())
+
     wl = []
     for r in worst:
-        idx = t.cols["index"][r]
-        sc = json.loads(t.cols["scenario"][r]) if t.cols["scenario"][r] else None
-        p = wdir / f"run_{idx:06d}.yaml"
-        if sc is not None:
-            head = (f"# campaign {spec_doc.get('name', '?')} run {idx}: status {t.cols['status'][r]}"
-                    f"{' (' + t.cols['message'][r] + ')' if t.cols['message'][r] else ''}\n"
-                    f"# reproduce: simulate {p.name} --out results/run_{idx:06d}\n")
-            atomic_write_bytes(p, (head + yaml.safe_dump(sc, sort_keys=False)).encode())
+        p = write_yaml(r, "run")
         emax = max((t.cols[c][r] for c in ecols if t.cols[c][r] is not None), default=None)
-        pts = ", ".join(f"{a}={_fmt(t.cols[a][r]) if not isinstance(t.cols[a][r], str) else t.cols[a][r]}"
-                        for a in t.axes())
-        wl.append(f"| {idx} | {t.cols['status'][r]} | {_fmt(emax, '.3f')} | "
+        wl.append(f"| {t.cols['index'][r]} | {_fmt(emax, '.3f')} | "
                   f"{_fmt(t.cols['no_ftc.rmse_mm'][r], '.3f')} / {_fmt(t.cols['ftc.rmse_mm'][r], '.3f')} | "
-                  f"{_fmt(t.cols['rmse_improvement_percent'][r], '.1f')} | {pts} | "
-                  f"[{p.name}](worst/{p.name}) |")
+                  f"{_fmt(t.cols['rmse_improvement_percent'][r], '.1f')} | {values(r)} | [{p.name}](worst/{p.name}) |")
+    fl = []
+    for r in failed:
+        p = write_yaml(r, "failed")
+        fl.append(f"| {t.cols['index'][r]} | {t.cols['status'][r]} | "
+                  f"{_fmt(ext['lowest reference position [mm]'][r], '.1f')} / {_fmt(ext['highest reference position [mm]'][r], '.1f')} | "
+                  f"{_fmt(ext['peak reference speed [mm/s]'][r], '.1f')} | {t.cols['message'][r]} | {values(r)} | [{p.name}](worst/{p.name}) |")
     md = [f"# Campaign report: {spec_doc.get('name', rd.path.name)}", ""]
     if spec_doc.get("description"):
         md += [str(spec_doc["description"]).strip(), ""]
@@ -474,13 +503,19 @@ def write_report(out: str | Path) -> Path:
         md += [f"### {title}", "", f"![{title}](figures/{p.name})" if p else
                "(not drawn: the campaign has no axis of this kind)", ""]
     md += [f"## The {len(worst)} worst runs", "",
-           "Errors and divergences first, then the largest max |e| with FTC. Each YAML in `worst/` is the exact "
-           "`simulate` scenario of the run (`simulate worst/run_XXXXXX.yaml --out ...` gives the same numbers).", "",
-           "| run | status | FTC max e [mm] | RMSE no FTC / FTC [mm] | RMSE improvement [%] | axis values | scenario |",
-           "|---|---|---|---|---|---|---|"] + wl
+           "The completed runs with the largest max |e| with FTC. Each YAML in `worst/` is the exact `simulate` "
+           "scenario of the run (`simulate worst/run_XXXXXX.yaml --out ...` gives the same numbers).", "",
+           "| run | FTC max e [mm] | RMSE no FTC / FTC [mm] | RMSE improvement [%] | axis values | scenario |",
+           "|---|---|---|---|---|---|"] + wl
+    if fl:
+        md += ["", f"## Diverged or failed runs with the mildest reference ({len(fl)} of "
+               f"{st['diverged'] + st['error']})", "",
+               "Sorted by the reference's peak |position|, then its peak speed; scenarios in `worst/failed_*.yaml`.", "",
+               "| run | status | reference lowest / highest [mm] | peak speed [mm/s] | message | axis values | scenario |",
+               "|---|---|---|---|---|---|---|"] + fl
     errs = [(t.cols["index"][r], t.cols["message"][r]) for r in range(t.n) if t.cols["status"][r] != "ok"]
     if errs:
-        md += ["", "## Failed runs", ""] + [f"- run {i}: {m}" for i, m in errs[:50]]
+        md += ["", "## All diverged or failed runs", ""] + [f"- run {i}: {m}" for i, m in errs[:50]]
         if len(errs) > 50:
             md.append(f"- ... and {len(errs) - 50} more (see the table's status/message columns)")
     md += ["", "## Definitions", "",
