@@ -109,7 +109,7 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
         for k in range(0, len(todo), bs):
             idx = todo[k:k + bs]
             items = [(i, design[i] if design is not None else spec.point(i)) for i in idx]
-            fut = client.submit(run_batch, doc_f, str(spec.config_dir), items, pure=False,
+            fut = client.submit(run_batch, doc_f, spec.config_dir_arg, items, pure=False,
                                 key=f"campaign-{spec.name}-{idx[0]}-{len(idx)}-{os.getpid()}-{int(t0)}")
             futures.append(fut)
             meta[fut.key] = idx

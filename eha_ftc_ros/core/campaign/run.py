@@ -187,8 +187,9 @@ def run_one(spec: CampaignSpec, index: int, point: Mapping | None = None) -> dic
     return row
 
 
-def run_batch(spec_doc: Mapping, config_dir: str, items: list) -> list[dict]:
-    """A Dask task: the rows of the runs ``items`` [(index, point), ...] of the spec ``spec_doc``."""
+def run_batch(spec_doc: Mapping, config_dir: str | None, items: list) -> list[dict]:
+    """A Dask task: the rows of the runs ``items`` [(index, point), ...] of the spec ``spec_doc``;
+    ``config_dir`` None = the worker's own package config/ (on another host, another path)."""
     spec = _spec_from_doc(spec_doc, config_dir)
     return [run_one(spec, int(i), p) for i, p in items]
 
@@ -196,7 +197,7 @@ def run_batch(spec_doc: Mapping, config_dir: str, items: list) -> list[dict]:
 _SPECS: dict = {}
 
 
-def _spec_from_doc(doc: Mapping, config_dir: str) -> CampaignSpec:
+def _spec_from_doc(doc: Mapping, config_dir: str | None) -> CampaignSpec:
     key = (json.dumps(doc, sort_keys=True, default=str), str(config_dir))
     sp = _SPECS.get(key)
     if sp is None:

@@ -264,6 +264,7 @@ class CampaignSpec:
         unknown = sorted(set(doc) - SPEC_KEYS)
         if unknown:
             raise _err(f"{where}: unknown key(s) {unknown} (allowed: {sorted(SPEC_KEYS)})")
+        self.config_dir_arg = str(config_dir) if config_dir else None   # None: each process's package config/
         self.config_dir = Path(config_dir) if config_dir else package_config_dir()
         self.name = doc.get("name", "campaign")
         if not isinstance(self.name, str) or not self.name or "/" in self.name:
