@@ -4,7 +4,8 @@
     campaign report DIR                                                           report of a result
     campaign rerun DIR INDEX                                                      one run alone vs its row
 
-Exit status: 0 done, 1 some runs failed (the table and report are still written), 2 bad input.
+Exit status: 0 every run ok, 1 some runs diverged or failed (the table and report are still written),
+2 bad input.
 """
 from __future__ import annotations
 
@@ -58,11 +59,11 @@ def main_run(argv) -> int:
     rate = st.runs_run / st.wall_s if st.wall_s > 0 else math.nan
     print(f"campaign {spec.name}: {st.runs_run} runs in {st.wall_s:.1f} s ({rate:.2f} runs/s, {st.workers} workers, "
           f"{st.tasks} tasks of <= {st.batch_size} runs); {st.runs_done_before} already done; "
-          f"{st.failures} failed; table {Path(args.out) / 'runs.parquet'}")
+          f"{st.failures} failed ({st.failures_total} in the table); table {Path(args.out) / 'runs.parquet'}")
     if not args.no_report:
         from ..core.campaign.report import write_report
         print(f"wrote {write_report(args.out)}")
-    return 1 if st.failures else 0
+    return 1 if st.failures_total else 0
 
 
 def main_report(argv) -> int:

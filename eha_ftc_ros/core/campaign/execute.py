@@ -29,7 +29,8 @@ class CampaignStats:
     runs_total: int
     runs_done_before: int
     runs_run: int
-    failures: int
+    failures: int              # of the runs run now: status diverged or error
+    failures_total: int        # of every run in the table
     wall_s: float
     run_wall_sum_s: float      # sum of the runs' own wall times
     startup_s: float           # connecting / starting the cluster
@@ -133,8 +134,9 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
             for f in futures:
                 f.cancel()
     wall = time.perf_counter() - t0
-    rd.consolidate(spec)
-    return CampaignStats(spec.runs, len(done), n_run, failures, wall, run_sum, t_up - t0, t_end - t_up,
+    table = rd.consolidate(spec)
+    not_ok = sum(s != "ok" for s in table.column("status").to_pylist())
+    return CampaignStats(spec.runs, len(done), n_run, failures, not_ok, wall, run_sum, t_up - t0, t_end - t_up,
                          n_workers, bs, len(futures))
 
 
