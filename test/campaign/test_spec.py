@@ -136,3 +136,27 @@ def test_resume_refuses_a_directory_of_another_spec(tmp_path, capsys):
     assert main([str(p), "--out", str(out), "--resume", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "another campaign spec" in err[0]
+
+
+def test_uncertainty_and_envelope_files_of_the_config_dir(tmp_path, capsys):
+    import shutil
+    from conftest import ROOT
+    cdir = tmp_path / "config"
+    shutil.copytree(ROOT / "config", cdir)
+    (cdir / "uncertainty.yaml").write_text(yaml.safe_dump({"uncertainty": {
+        "pump_displacement_m3_per_rad": {"scale": [0.98, 1.02]}, "bulk_modulus_pa": {"value": [8.0e8, 1.2e9]}}}))
+    sp = CampaignSpec(spec(uncertainty="config", sampling={"method": "lhs", "runs": 8}), config_dir=cdir)
+    assert {"plant.pump_displacement_m3_per_rad.scale", "plant.bulk_modulus_pa"} <= set(sp.axes)
+    b = [p["plant.bulk_modulus_pa"] for p in sp.design()]
+    assert 8.0e8 <= min(b) and max(b) <= 1.2e9
+    # the lead's envelope narrows the reference: 0.02 m amplitude is then refused
+    (cdir / "envelope.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+        "position_m": [-0.0247, 0.0247], "reference": {"amplitude_m": [0.0, 0.015]}}}}))
+    with pytest.raises(ConfigError, match="outside the envelope"):
+        CampaignSpec(spec(axes={"reference.amplitude_m": {"values": [0.01, 0.02]}}), config_dir=cdir)
+    with pytest.raises(ConfigError, match="position envelope"):
+        CampaignSpec(spec(axes={"reference.amplitude_m": {"values": [0.01, 0.015]},
+                                "reference.offset_m": {"values": [0.0, 0.012]}}), config_dir=cdir)
+    (cdir / "uncertainty.yaml").unlink()
+    with pytest.raises(ConfigError, match="does not exist"):
+        CampaignSpec(spec(uncertainty="config"), config_dir=cdir)

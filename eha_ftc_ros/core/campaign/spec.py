@@ -90,7 +90,7 @@ def _num(where: str, v: Any, *, integer: bool = False, minimum: float | None = N
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
             raise _err(f"{where} must be an integer, got {type(v).__name__} {v!r}")
     elif not _is_num(v):
-        hint = " (a YAML 1.1 float needs a decimal point: 6.0e3, not 6e3)" if isinstance(v, str) else ""
+        hint = " (YAML 1.1 floats need a point and a signed exponent: 6.0e+3, not 6e3)" if isinstance(v, str) else ""
         raise _err(f"{where} must be a number, got {type(v).__name__} {v!r}{hint}")
     x = float(v)
     if not math.isfinite(x):
