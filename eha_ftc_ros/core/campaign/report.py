@@ -491,7 +491,13 @@ def write_report(out: str | Path) -> Path:
            f"| runs where FTC is worse than no FTC in some window | {_pci(st['ftc_worse_runs'])} |",
            f"| median RMSE improvement by FTC (faulty runs) | {_fmt(st['median_rmse_improvement_percent'][0], '.1f')} % "
            f"[{_fmt(st['median_rmse_improvement_percent'][1], '.1f')}, {_fmt(st['median_rmse_improvement_percent'][2], '.1f')}] |",
-           "", "## Per fault kind", "",
+           ]
+    far = st["false_alarm_rate_mean"]
+    if math.isfinite(far) and far > 0.2:
+        md += ["", f"**Warning:** the gate is on in {far * 100:.0f} % of the fault-free samples: a fault is then "
+               "\"detected\" because the alarm was already raised, so the detection probability and delay above "
+               "say little; see the row without false alarms and the false-alarm figure."]
+    md += ["", "## Per fault kind", "",
            "| kind | runs | ok | P(detect) | median delay [ms] | median RMSE improvement [%] | FTC worse [%] | false-alarm rate [%] |",
            "|---|---|---|---|---|---|---|---|"]
     for k, s in st["per_kind"].items():
