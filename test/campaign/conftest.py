@@ -1,19 +1,12 @@
-import os
 import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
-SMOKE = ROOT / "config" / "campaigns" / "smoke.yaml"
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-
-def child_env():
-    """The environment of a child process that imports this source tree (whole, see NOTES on the wheels)."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    return env
+from campaign_util import SMOKE  # noqa: E402
 
 
 @pytest.fixture(scope="session")

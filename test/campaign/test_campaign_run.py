@@ -15,7 +15,7 @@ from eha_ftc_ros.core.campaign.run import columns, run_one
 from eha_ftc_ros.core.campaign.spec import CampaignSpec
 from eha_ftc_ros.core.simulate import Scenario, load_setup, results_for, run
 
-from conftest import ROOT, SMOKE, child_env
+from campaign_util import ROOT, SMOKE, child_env
 
 
 def rows_by_index(path):

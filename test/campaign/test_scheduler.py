@@ -16,7 +16,7 @@ from eha_ftc_ros.cli.campaign import main
 from eha_ftc_ros.core.campaign.run import run_one
 from eha_ftc_ros.core.campaign.spec import CampaignSpec
 
-from conftest import ROOT, SMOKE, child_env
+from campaign_util import ROOT, SMOKE, child_env
 
 
 def _dask_cli():

@@ -7,7 +7,7 @@ from eha_ftc_ros.cli.campaign import main
 from eha_ftc_ros.core.campaign.spec import CampaignSpec, run_seed
 from eha_ftc_ros.core.params import ConfigError
 
-from conftest import SMOKE
+from campaign_util import SMOKE
 
 BASE = {"duration_s": 4.0, "windows_s": [[0.0, 2.0], [2.0, 4.0]],
         "faults": [{"kind": "bias", "sensor": "rod_pressure", "onset_s": 2.0, "magnitude": 1000.0}]}
@@ -140,7 +140,7 @@ def test_resume_refuses_a_directory_of_another_spec(tmp_path, capsys):
 
 def test_uncertainty_and_envelope_files_of_the_config_dir(tmp_path, capsys):
     import shutil
-    from conftest import ROOT
+    from campaign_util import ROOT
     cdir = tmp_path / "config"
     shutil.copytree(ROOT / "config", cdir)
     (cdir / "uncertainty.yaml").write_text(yaml.safe_dump({"uncertainty": {
