@@ -20,8 +20,8 @@ axes:
   fault.onset_s: {range: [1.0, 5.0]}
   noise.pressures.amplitude: {range: [0.0, 150.0]}
   noise.pressures.quantization: {range: [0.0, 20.0]}
-  reference.amplitude_m: {range: [0.005, 0.024]}
-  reference.frequency_rad_s: {range: [0.5, 2.0]}
+  reference.amplitude_m: {range: [0.005, 0.021]}
+  reference.frequency_rad_s: {range: [0.5, 1.9]}
   reference.offset_m: {range: [-0.004, 0.004]}
 uncertainty:
   pump_displacement_m3_per_rad: {scale: [0.98, 1.02]}

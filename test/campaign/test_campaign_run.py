@@ -47,7 +47,7 @@ def test_smoke_campaign_writes_the_table_and_the_report(smoke_result):
         assert f"figures/{png}.png" in md
     worst = sorted((out / "worst").glob("run_*.yaml"))
     assert len(worst) == 10
-    assert "detection probability" in md and "| run | status |" in md
+    assert "detection probability" in md and "| run | FTC max e [mm] |" in md
 
 
 def test_one_run_alone_equals_its_row(smoke_result):

@@ -43,7 +43,7 @@ class CampaignStats:
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None, timeout_s: float = 10.0):
     """A distributed.Client: to ``scheduler`` (tcp://host:port or a scheduler JSON file), or to a new
-    LocalCluster of ``workers`` processes (default: one per core), 1 thread each, no dashboard."""
+    LocalCluster of ``workers`` processes (default: one per core), 1 thread each, dashboard on a free port."""
     from distributed import Client, LocalCluster
     logging.getLogger("distributed").setLevel(logging.ERROR)
     if scheduler:
@@ -67,7 +67,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, timeou
     # numpy/BLAS threads per worker: one, so that n workers use n cores
     env = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     os.environ.update({k: os.environ.get(k, v) for k, v in env.items()})
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=logging.ERROR)
     client = Client(cluster)
     try:

@@ -227,8 +227,11 @@ def read_uncertainty(doc: Any, where: str) -> dict:
 
 def load_envelope(config_dir: Path, plant: PlantParams) -> dict:
     """Axis limits {axis name: [lo, hi]}: the stand-in limits, the plant's own limits, then those of
-    config/envelope.yaml when it exists (keys ``reference: {amplitude_m: [lo, hi], ...}``,
-    ``position_m: [lo, hi]``, ``velocity_m_s: [lo, hi]``, possibly under ``/**: ros__parameters:``)."""
+    config/envelope.yaml when it exists: any ``[lo, hi]`` leaf names an axis (``reference:
+    {amplitude_m: [lo, hi]}``, ``position_m``, ``velocity_m_s``), and the lead's scalar layout
+    (``reference.max_position_m / max_speed_m_s / min_amplitude_m / min_frequency_rad_s``,
+    ``faults.magnitude_scale`` x the Eq. 39 peak, ``noise.max_uniform_pa / position_std_m /
+    min_quantization_bits`` with the full scales), possibly under ``/**: ros__parameters:``."""
     env = dict(STANDIN_ENVELOPE)
     env["position_m"] = [-plant.half_stroke_m, plant.half_stroke_m]
     v = plant.pump_displacement_m3_per_rad * plant.pump_speed_limit_rad_s / plant.area_rod_m2
@@ -250,6 +253,32 @@ def load_envelope(config_dir: Path, plant: PlantParams) -> dict:
                 elif isinstance(val, Mapping):
                     walk(name + ".", val)
         walk("", doc)
+        # the lead's layout (issue 10): scalar limits under reference/faults/noise
+        ref = doc.get("reference") if isinstance(doc.get("reference"), Mapping) else {}
+        if _is_num(ref.get("max_position_m")):
+            env["position_m"] = [-float(ref["max_position_m"]), float(ref["max_position_m"])]
+        if _is_num(ref.get("max_speed_m_s")):
+            env["velocity_m_s"] = [-float(ref["max_speed_m_s"]), float(ref["max_speed_m_s"])]
+        if _is_num(ref.get("min_amplitude_m")):
+            env["reference.amplitude_m"] = [float(ref["min_amplitude_m"]), env["reference.amplitude_m"][1]]
+        if _is_num(ref.get("min_frequency_rad_s")):
+            env["reference.frequency_rad_s"] = [float(ref["min_frequency_rad_s"]), env["reference.frequency_rad_s"][1]]
+        flt = doc.get("faults") if isinstance(doc.get("faults"), Mapping) else {}
+        ms = flt.get("magnitude_scale")
+        if isinstance(ms, (list, tuple)) and len(ms) == 2 and all(_is_num(x) for x in ms):
+            peak = float(ms[1]) * PAPER_EQ39_PEAK_PA   # x the Eq. (39) profile: its peak bounds |fault|
+            env["fault.magnitude.Pa"] = [-peak, peak]
+        nz = doc.get("noise") if isinstance(doc.get("noise"), Mapping) else {}
+        if _is_num(nz.get("max_uniform_pa")):
+            env["noise.amplitude.Pa"] = [0.0, float(nz["max_uniform_pa"])]
+        if _is_num(nz.get("position_std_m")):
+            env["noise.amplitude.m"] = [0.0, float(nz["position_std_m"])]
+        if _is_num(nz.get("min_quantization_bits")):
+            bits = float(nz["min_quantization_bits"])
+            if _is_num(nz.get("pressure_full_scale_pa")):
+                env["noise.quantization.Pa"] = [0.0, float(nz["pressure_full_scale_pa"]) / 2 ** bits]
+            if _is_num(nz.get("position_full_scale_m")):
+                env["noise.quantization.m"] = [0.0, float(nz["position_full_scale_m"]) / 2 ** bits]
     return env
 
 
