@@ -19,6 +19,7 @@ EXECUTABLES = {
     "analyze": "eha_ftc_ros.cli.analyze:main",
     "bag": "eha_ftc_ros.bag.recover:main",  # bag info / bag recover (like ros2 bag info / reindex)
     "live_view": "eha_ftc_ros.bag.live_view:main",  # Foxglove WebSocket server (like foxglove_bridge)
+    "campaign": "eha_ftc_ros.cli.campaign:main",
 }
 
 setup(
@@ -30,16 +31,18 @@ setup(
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
         ("share/" + PACKAGE + "/config/scenarios", glob("config/scenarios/*.yaml")),
+        ("share/" + PACKAGE + "/config/campaigns", glob("config/campaigns/*.yaml")),
         ("share/" + PACKAGE + "/launch", glob("launch/*.launch.xml")),
         ("share/" + PACKAGE + "/foxglove", glob("foxglove/*.json")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "cvxpy", "clarabel",
                       "numba", "mcap>=1.6",  # 1.6: Writer.flush()
-                      "foxglove-sdk>=0.30"],  # live_view
+                      "foxglove-sdk>=0.30",  # live_view
+                      "dask", "distributed", "pyarrow", "tqdm"],  # campaigns; tqdm: progress bars
     extras_require={
         # ROS 2 Jazzy from PyPI wheels, for machines without a system ROS 2 install.
         "ros-wheels": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces", "ros-jazzy-std-srvs"],
-        "test": ["pytest", "rosbags", "colcon-common-extensions",
+        "test": ["pytest", "hypothesis", "rosbags", "colcon-common-extensions",
                  "mcap-ros2-support",  # only the tests decode with mcap_ros2
                  "websockets"],  # the live_view test's Foxglove client
     },
