@@ -4,8 +4,9 @@
 name: monte_carlo
 description: >-
   1200 runs of 8 s: LHS over fault kind (incl. fault-free), magnitude 50 Pa - 8 kPa (log), onset,
-  rod- and head-side pressure noise up to 150 Pa (the gate's threshold is 50 Pa) with quantisation up to 20 Pa, reference amplitude/frequency/offset,
-  and plant mismatch (pump displacement +-2 %, leakage x0.5-2, bulk modulus +-20 %, damping +-30 %).
+  rod- and head-side pressure noise up to the envelope's +-2 kPa with quantisation up to the envelope's
+  16-bit step (381 Pa), reference amplitude/frequency/offset inside the envelope, and plant mismatch
+  drawn from the declared uncertainty (config/uncertainty.yaml).
 seed: 7
 base:
   duration_s: 8.0
@@ -18,13 +19,9 @@ axes:
   fault.kind: {values: [none, bias, ramp, stuck, gain, noise, dropout, delay]}
   fault.magnitude: {range: [50.0, 8000.0], scale: log}
   fault.onset_s: {range: [1.0, 5.0]}
-  noise.pressures.amplitude: {range: [0.0, 150.0]}
-  noise.pressures.quantization: {range: [0.0, 20.0]}
+  noise.pressures.amplitude: {range: [0.0, 2000.0]}
+  noise.pressures.quantization: {range: [0.0, 381.0]}
   reference.amplitude_m: {range: [0.005, 0.021]}
   reference.frequency_rad_s: {range: [0.5, 1.9]}
   reference.offset_m: {range: [-0.004, 0.004]}
-uncertainty:
-  pump_displacement_m3_per_rad: {scale: [0.98, 1.02]}
-  leakage_coefficient_m3_per_s_pa: {scale: [0.5, 2.0]}
-  bulk_modulus_pa: {scale: [0.8, 1.2]}
-  viscous_damping_n_s_per_m: {scale: [0.7, 1.3]}
+uncertainty: config
