@@ -27,7 +27,6 @@ solve with cvxpy + Clarabel, then verify in numpy on a grid >= 10x denser than t
 """
 from __future__ import annotations
 
-import hashlib
 import itertools
 import math
 import time
@@ -516,7 +515,3 @@ def check_gains(sec: dict, design: Design, where: str = "gains") -> dict:
     out["K"] = K
     return out
 
-
-def gains_digest(K: np.ndarray) -> str:
-    """Short hash of a gain matrix (for logs)."""
-    return hashlib.sha256(np.ascontiguousarray(K, dtype=float).tobytes()).hexdigest()[:12]
