@@ -1,8 +1,15 @@
 """controller: faulted readings + /eha/estimate/alpha (fault estimate, alpha) -> core.controller.Controller
 -> /eha/pump/command and /eha/reference, both stamped with the sample time they belong to.
+
+Lockstep: sample k is acted on when its reading and its estimate are there (core.joiner).
 Realtime: acts on each newest reading at once, with the newest estimate (normally of the previous
-sample: the estimator is then off the critical path); stale readings are dropped."""
+sample: the estimator is then off the critical path); stale readings are dropped.  When the
+newest estimate is more than estimate_timeout_samples older than the reading, the controller
+falls back to the raw readings (alpha = 0) and reports WARN "estimator silent"; it recovers
+when estimates resume.  ftc_enabled and estimate_timeout_samples are dynamic."""
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -10,71 +17,88 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ..core.controller import Controller, ControllerParams
-from . import common as c
+from ..core.joiner import SampleJoiner
+from ..core.watchdog import Watchdog
+from ..interfaces import topics as TP
+from . import params as c
+from . import runtime
+from . import wire as W
+from .guard import BadInput, Guard, status
 
 
 class ControllerNode(Node):
     def __init__(self, **kw):
         super().__init__("controller", **kw)
         self.p = c.declare_common(self)
-        self.ftc = c.declare(self, "ftc_enabled", True, "subtract alpha x fault estimate from the faulty sensors",
-                             ptype=c.T.PARAMETER_BOOL, read_only=True)
+        self.ftc = c.declare(self, "ftc_enabled", True, "subtract alpha x fault estimate from the faulty sensors "
+                             "(dynamic)", ptype=c.T.PARAMETER_BOOL)
+        self.silent = Watchdog(c.declare(self, "estimate_timeout_samples", 20, "realtime: an estimate older than "
+                                         "this many samples = estimator silent, alpha = 0 (dynamic)",
+                                         ptype=c.T.PARAMETER_INTEGER, int_range=(1, 100000)))
         s = self.setup = c.declare_plant_params(self, c.load(self.p), true_plant=False)
-        self.st = c.Stamper(s.plant_cfg.sample_period_s)
+        self.st = W.Stamper(s.plant_cfg.sample_period_s)
         self.n = c.n_samples(s)
         self.faulty = tuple(s.design.est.faulty_sensors)
         self.ctrl = Controller(s.plant_cfg.plant, ControllerParams(**{**s.ctrl_params.__dict__, "ftc_enabled": self.ftc}),
                                s.scenario.reference, self.st.T, self.faulty)
+        c.on_dynamic(self, {"ftc_enabled": self.set_ftc, "estimate_timeout_samples": self.silent.set_limit})
         self.lockstep = self.p["mode"] == "lockstep"
-        self.guard = c.Guard(self, lambda: self.publish_diag(self.k, self.last_u))
+        self.guard = Guard(self, lambda: self.publish_diag(self.k, self.last_u))
         self.done = self.logged = False
         self.k = 0
-        self.y, self.est = {}, {}
         self.last_u = 0.0
         self.no_est = ([0.0] * len(self.faulty), [0.0] * len(self.faulty))
+        self.join = SampleJoiner({"y": 0, "est": 0 if self.lockstep else None}, lockstep=self.lockstep,
+                                 redo_newest=True, default=self.no_est,  # realtime: a re-sent sample is redone
+                                 **W.realtime_clock(self))
         if self.lockstep:
             self.L_xr, self.L_u = np.zeros(self.n), np.zeros(self.n)
-        P, q = self.create_publisher, c.data_qos(self.p["mode"])
-        self.pub_cmd = c.PumpOut(P(JointState, "/eha/pump/command", q), self.st)
-        self.od = c.OnDemand([P(JointState, "/eha/reference", q)])
-        self.pub_diag = P(DiagnosticArray, "/diagnostics", c.DIAG_QOS)
-        self.subs = [c.vec3_subscription(self, self.guard, self.st, c.SENSORS_ALL, self.on_y, q),
-                     c.joint_subscription(self, self.guard, self.st, "/eha/estimate/alpha", self.faulty,
+        P, q = self.create_publisher, W.data_qos(self.p["mode"])
+        self.pub_cmd = W.PumpOut(P(JointState, TP.PUMP_COMMAND, q), self.st)
+        self.od = W.OnDemand([P(JointState, TP.REFERENCE, q)])
+        self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
+        self.subs = [W.vec3_subscription(self, self.guard, self.st, TP.SENSORS_ALL, self.on_y, q),
+                     W.joint_subscription(self, self.guard, self.st, TP.ESTIMATE_ALPHA, self.faulty,
                                           ("effort", "position"), self.on_alpha, q)]
         self.m_ref = JointState(name=["piston"])
-        self.m_ref.header.frame_id = c.FRAME_ID
+        self.m_ref.header.frame_id = TP.FRAME_ID
+
+    def set_ftc(self, on: bool):
+        self.ftc = self.ctrl.ftc_enabled = bool(on)
 
     def on_y(self, k, y):
-        self.put(self.y, k, y)
+        W.check_reading(y)
+        for k, v in self.join.put("y", k, y):
+            self.step(k, v["y"], v["est"])
 
     def on_alpha(self, k, est):
         fhat, alpha = est
         if any(not 0.0 <= a <= 1.0 for a in alpha):
-            raise c.BadInput(f"alpha {alpha} outside [0, 1]")
-        self.put(self.est, k, (fhat, alpha))
-
-    def put(self, buf, k, value):
-        if k < self.k - (0 if self.lockstep else 1):  # realtime: a re-sent newest sample is redone
-            return
-        buf[k] = value
-        if len(buf) > 64:  # one input stopped: forget its partner's oldest samples
-            del buf[min(buf)]
-        if self.lockstep:
-            while self.k in self.y and self.k in self.est:
-                self.step(self.k, self.y.pop(self.k), self.est.pop(self.k))
-        elif buf is self.est:  # realtime: keep only the newest estimate
-            self.est = {k: value}
-        else:  # realtime: act on the newest reading with the newest estimate (normally of sample k - 1)
-            self.y = {}
-            self.step(k, value, self.est[max(self.est)] if self.est else self.no_est)
+            raise BadInput(f"alpha {alpha} outside [0, 1]")
+        if any(not abs(f) <= W.FAULT_FULL_SCALE for f in fhat):
+            raise BadInput(f"fault estimate {fhat} outside the sensor full scale +-{W.FAULT_FULL_SCALE:g}")
+        for k, v in self.join.put("est", k, (fhat, alpha)):
+            self.step(k, v["y"], v["est"])
 
     def step(self, k, y, est):
         fhat, alpha = est
+        if not self.lockstep:  # liveness of the estimate stream
+            if self.silent.check_age(self.join.held_age("est", k)):
+                if self.silent.tripped:
+                    self.get_logger().warning(f"estimator silent: newest estimate {self.silent.since} samples old, "
+                                              "raw readings, alpha = 0")
+                else:
+                    self.get_logger().info("estimator resumed: compensation back on")
+                self.publish_diag(k, self.last_u)
+            if self.silent.tripped:
+                fhat, alpha = self.no_est
         u = self.last_u = self.ctrl.step(k * self.st.T, y, fhat, alpha)
+        if not math.isfinite(u):
+            u = self.last_u = 0.0
         st = self.st
         self.pub_cmd.publish(k, u)
         last = self.ctrl.last
-        if k < c.ON_DEMAND_REFRESH or k % c.ON_DEMAND_REFRESH == 0:
+        if self.od.due(k):
             self.od.refresh()
         if self.od.on[0]:
             m = self.m_ref
@@ -94,19 +118,23 @@ class ControllerNode(Node):
         last = self.ctrl.last
         d = DiagnosticArray()
         self.st.set(d.header, k)
-        lvl, msg, vals = self.guard.status(
-            DiagnosticStatus.OK, f"{self.ctrl.params.mode} control, FTC {'on' if self.ftc else 'off'}",
-            {"mode": self.ctrl.params.mode, "ftc_enabled": self.ftc, "pump_command_rad_s": u,
-             **{key: last.get(key, float("nan")) for key in ("x_ref_m", "force_ref_n", "force_meas_n")}})
-        d.status = [c.status("eha/controller", lvl, msg, vals)]
+        msg = f"{self.ctrl.params.mode} control, FTC {'on' if self.ftc else 'off'}"
+        lvl = DiagnosticStatus.OK
+        if self.silent.tripped:
+            lvl, msg = DiagnosticStatus.WARN, f"estimator silent ({self.silent.since} samples): raw readings, alpha = 0; " + msg
+        lvl, msg, vals = self.guard.status(lvl, msg, {
+            "sample": k, "mode": self.ctrl.params.mode, "ftc_enabled": self.ftc, "pump_command_rad_s": u,
+            "estimator": "silent" if self.silent.tripped else "ok",
+            **{key: last.get(key, float("nan")) for key in ("x_ref_m", "force_ref_n", "force_meas_n")}})
+        d.status = [status("eha/controller", lvl, msg, vals)]
         self.pub_diag.publish(d)
 
     def finish(self):
-        c.save_lockstep_log(self, x_ref=self.L_xr, u=self.L_u)
+        runtime.save_lockstep_log(self, x_ref=self.L_xr, u=self.L_u)
 
 
 def main(args=None):
-    return c.run_node(ControllerNode, args)
+    return runtime.run_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,13 @@
 """estimator: faulted readings -> core.estimator.UIO.correct + ResidualGate; command -> UIO.predict.
 
-Publishes /eha/estimate/alpha first (the controller waits for it in lockstep), then the on-demand
-estimates and, every diagnostics_period_samples, /diagnostics.  Realtime: predicts with
-/eha/pump/applied (the command the plant really applied; the last one when it is missing).
+Sample k is acted on when its reading y_k and the command of the sample before, u_{k-1}, are
+there (core.joiner.SampleJoiner): predict with u_{k-1}, correct with y_k (``observe``, the only
+place that calls core.estimator), publish /eha/estimate/alpha first (the controller waits for it
+in lockstep), then the on-demand estimates and, every diagnostics_period_samples, /diagnostics.
+Lockstep takes the commands from /eha/pump/command; realtime from /eha/pump/applied, the
+command the plant really applied (0 while its watchdog tripped), so the model sees the real
+input for every sample.  Realtime also watches its inputs: WARN "inputs silent" after
+input_timeout_samples samples without a new reading.
 """
 from __future__ import annotations
 
@@ -13,7 +18,17 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from ..core.estimator import UIO, ResidualGate
 from ..core.faults import SENSOR_NAMES
-from . import common as c
+from ..core.joiner import SampleJoiner
+from ..interfaces import topics as TP
+from . import params as c
+from . import runtime
+from . import wire as W
+from .guard import Guard, status
+
+#: |residual| beyond this (sensor units) = the estimator diverged and restarts
+DIVERGED = 1e8
+#: realtime: at most this many skipped samples are caught up (newest reading, applied commands)
+MAX_CATCH_UP = 20
 
 
 class EstimatorNode(Node):
@@ -28,103 +43,80 @@ class EstimatorNode(Node):
         self.measured, self.faulty = tuple(est.measured_outputs), tuple(est.faulty_sensors)
         self.idx = [SENSOR_NAMES.index(x) for x in self.measured]
         self.gate_idx = [self.measured.index(x) for x in self.faulty]
-        self.st = c.Stamper(s.plant_cfg.sample_period_s)
+        self.st = W.Stamper(s.plant_cfg.sample_period_s)
         self.n = c.n_samples(s)
         self.uio = UIO(s.design, s.gains["K"])
         self.gate = ResidualGate(s.gate_params, self.st.T)
         self.lockstep = self.p["mode"] == "lockstep"
-        self.guard = c.Guard(self, lambda: self.publish_diag(self.k))
+        self.guard = Guard(self, lambda: self.publish_diag(self.k))
         self.done = self.logged = False
         self.k = 0                 # next sample to correct
-        self.corrected = -1        # last corrected sample awaiting predict (-1: none)
-        self.last_u = 0.0
-        self.meas, self.cmds = {}, {}
+        self.resets = self.caught_up = 0
+        self.join = SampleJoiner({"y": 0, "u": 1}, lockstep=self.lockstep, depth=256, **W.realtime_clock(self))
+        self.corrected = False     # the observer holds a corrected sample awaiting predict
         p, q = len(self.measured), len(self.faulty)
         self.last = (np.zeros(4), np.zeros(q), np.zeros(p), np.zeros(q))
         if self.lockstep:
             self.L = {"xhat": np.zeros((self.n, 4)), "fhat": np.zeros((self.n, q)),
                       "residual": np.zeros((self.n, p)), "alpha": np.zeros((self.n, q))}
 
-        P, Q = self.create_publisher, c.data_qos(self.p["mode"])
-        q = len(self.faulty)
-        self.pub_alpha = c.JointOut(P(JointState, "/eha/estimate/alpha", Q), self.st, self.faulty, position=q, effort=q)
-        self.od = c.OnDemand([P(JointState, "/eha/estimate/joint_state", Q),
-                              P(FluidPressure, "/eha/estimate/head_pressure", Q),
-                              P(FluidPressure, "/eha/estimate/rod_pressure", Q),
-                              P(JointState, "/eha/estimate/residual", Q)]
-                             + [P(FluidPressure, f"/eha/estimate/fault/{x}", Q) for x in self.faulty])
-        self.pub_diag = P(DiagnosticArray, "/diagnostics", c.DIAG_QOS)
-        self.subs = [c.vec3_subscription(self, self.guard, self.st, c.SENSORS_ALL, self.on_meas, Q)]
-        if self.lockstep:
-            self.subs.append(c.pump_subscription(self, self.guard, self.st, "/eha/pump/command", self.on_command, Q))
-        else:  # the command the plant really applied (one reader less on the command topic)
-            self.subs.append(c.pump_subscription(self, self.guard, self.st, "/eha/pump/applied", self.on_applied, Q))
+        P, Q = self.create_publisher, W.data_qos(self.p["mode"])
+        self.pub_alpha = W.JointOut(P(JointState, TP.ESTIMATE_ALPHA, Q), self.st, self.faulty, position=q, effort=q)
+        self.od = W.OnDemand([P(JointState, TP.ESTIMATE_JOINT, Q),
+                              P(FluidPressure, TP.ESTIMATE_PRESSURE["head_pressure"], Q),
+                              P(FluidPressure, TP.ESTIMATE_PRESSURE["rod_pressure"], Q),
+                              P(JointState, TP.ESTIMATE_RESIDUAL, Q)]
+                             + [P(FluidPressure, TP.ESTIMATE_FAULT[x], Q) for x in self.faulty])
+        self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
+        cmd_topic = TP.PUMP_COMMAND if self.lockstep else TP.PUMP_APPLIED
+        self.subs = [W.vec3_subscription(self, self.guard, self.st, TP.SENSORS_ALL, self.on_meas, Q),
+                     W.pump_subscription(self, self.guard, self.st, cmd_topic, self.on_command, Q)]
         self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(),
                      JointState(name=list(self.measured))] + [FluidPressure() for _ in self.faulty]
         for m in self.m_od:
-            m.header.frame_id = c.FRAME_ID
+            m.header.frame_id = TP.FRAME_ID
 
     def on_meas(self, k, y3):
-        if k < self.k - (0 if self.lockstep else 1):
-            return
-        y = [y3[i] for i in self.idx]
-        if self.lockstep:
-            self.meas[k] = y
-            self.advance()
-            return
-        if k == self.k - 1:  # realtime: the plant re-sent its newest sample (loop not closed yet)
-            self.pub_alpha.publish(k, position=self.last_alpha[1], effort=self.last_alpha[2])
-            return
-        if self.corrected >= 0:  # realtime: /eha/pump/applied of the corrected sample did not come
-            self.uio.predict(self.last_u)
-        for _ in range(min(k - self.k, 20)):  # missed samples: keep the observer in step (newest y, last u)
-            self.uio.correct(y)
-            self.uio.predict(self.last_u)
-        self.correct(k, y)
-        self.k = k + 1
+        W.check_reading(y3)
+        self.act(self.join.put("y", k, [y3[i] for i in self.idx]))
 
     def on_command(self, k, u):
-        if k >= self.k - 1:
-            self.cmds[k] = u
-            self.advance()
+        self.act(self.join.put("u", k, u))
+        if self.lockstep and k == self.n - 1 and self.k >= self.n:  # the last command: the run is over
+            self.done = self.p["exit_at_end"]
 
-    def on_applied(self, k, u):
-        self.last_u = u
-        if k == self.corrected:
-            self.uio.predict(u)
-            self.corrected = -1
+    def act(self, ready):
+        for k, v in ready:
+            if not self.lockstep and self.k < k <= self.k + MAX_CATCH_UP:
+                # skipped samples (realtime): keep the observer in step with the commands really applied
+                for j in range(self.k, k):
+                    u = self.join.get("u", j - 1, v["u"]) if j > 0 else None
+                    self.observe(j, v["y"], u)
+                    self.caught_up += 1
+            self.publish(k, *self.observe(k, v["y"], v["u"]))
+            self.k = k + 1
+            if self.lockstep and self.k >= self.n:
+                self.finish()
 
-    def advance(self):
-        """Lockstep: correct k once its reading is there, predict once its command is, k += 1."""
-        while True:
-            if self.corrected < 0:
-                y = self.meas.pop(self.k, None)
-                if y is None:
-                    return
-                self.correct(self.k, y)
-            elif self.corrected in self.cmds:
-                self.uio.predict(self.cmds.pop(self.corrected))
-                self.corrected = -1
-                self.k += 1
-                if self.k >= self.n:
-                    self.finish()
-                    self.done = self.p["exit_at_end"]
-                    return
-            else:
-                return
-
-    def correct(self, k, y):
+    def observe(self, k, y, u_prev):
+        """The node's only calls into core.estimator: predict with u_{k-1} (None at k = 0),
+        correct with y_k, gate the residual; a diverged observer restarts from y_k.
+        Returns (xhat (4,), fhat (q,), residual (p,), alpha (q,))."""
+        if u_prev is not None and self.corrected:  # (a late joiner starts with a correct)
+            self.uio.predict(u_prev)
         xhat, fhat, r = self.uio.correct(y)
-        if not float(np.abs(r).max()) < c.DIVERGED:  # also catches nan
+        self.corrected = True
+        if not float(np.abs(r).max()) < DIVERGED:  # also catches nan
             self.uio.reset()  # diverged (e.g. a transient far outside the certified region): restart from y
+            self.resets += 1
             self.guard.bad("estimator", f"observer diverged at sample {k} (residual {r.tolist()}), reset")
             xhat, fhat, r = self.uio.correct(y)
-        alpha = self.gate.step(r[self.gate_idx])
-        self.corrected = k
+        return xhat, fhat, r, self.gate.step(r[self.gate_idx])
+
+    def publish(self, k, xhat, fhat, r, alpha):
         st = self.st
-        self.last_alpha = (k, alpha.tolist(), fhat.tolist())
-        self.pub_alpha.publish(k, position=self.last_alpha[1], effort=self.last_alpha[2])
-        if k < c.ON_DEMAND_REFRESH or k % c.ON_DEMAND_REFRESH == 0:
+        self.pub_alpha.publish(k, position=alpha.tolist(), effort=fhat.tolist())
+        if self.od.due(k):
             self.od.refresh()
         on, pubs, ms = self.od.on, self.od.pubs, self.m_od
         for i, pub in enumerate(pubs):
@@ -151,7 +143,8 @@ class EstimatorNode(Node):
         sens = [s for s, d in zip(self.faulty, det) if d]
         d = DiagnosticArray()
         self.st.set(d.header, k)
-        vals = {"fault_detected": bool(sens), "sensor": ",".join(sens)}
+        vals = {"sample": k, "fault_detected": bool(sens), "sensor": ",".join(sens), "observer_resets": self.resets,
+                "caught_up_samples": self.caught_up}
         for j, s in enumerate(self.faulty):
             vals[f"fault_estimate_{s}"], vals[f"alpha_{s}"] = float(fhat[j]), float(alpha[j])
         for j, s in enumerate(self.measured):
@@ -160,16 +153,16 @@ class EstimatorNode(Node):
             f"{s} {float(fhat[j]):.1f}, alpha {float(alpha[j]):.2f}" for j, s in enumerate(self.faulty) if det[j])) \
             if sens else "no fault detected"
         lvl, msg, vals = self.guard.status(DiagnosticStatus.WARN if sens else DiagnosticStatus.OK, msg, vals)
-        d.status = [c.status("eha/estimator", lvl, msg, vals)]
+        d.status = [status("eha/estimator", lvl, msg, vals)]
         self.pub_diag.publish(d)
 
     def finish(self):
         if self.lockstep:
-            c.save_lockstep_log(self, **self.L)
+            runtime.save_lockstep_log(self, **self.L)
 
 
 def main(args=None):
-    return c.run_node(EstimatorNode, args)
+    return runtime.run_node(EstimatorNode, args)
 
 
 if __name__ == "__main__":

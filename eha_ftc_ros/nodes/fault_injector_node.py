@@ -17,9 +17,14 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 
 from ..core import faults as F
+from ..core.joiner import SampleJoiner
 from ..core.params import ConfigError
-from . import common as c
+from ..interfaces import topics as TP
 from . import fault_params as FP
+from . import params as c
+from . import runtime
+from . import wire as W
+from .guard import Guard, status
 
 SENSORS = FP.SENSORS
 
@@ -39,49 +44,45 @@ class FaultInjectorNode(Node):
                 c.declare(self, f"faults.{s}.{f}", None, f"fault field {f} on {s} (see core.faults; points = "
                           "flat [t0, v0, t1, v1, ...]; unset = default)", dynamic=True)
         s = self.setup = c.load(self.p)
-        self.st = c.Stamper(s.plant_cfg.sample_period_s)
+        self.st = W.Stamper(s.plant_cfg.sample_period_s)
         self.n = c.n_samples(s)
         self.lockstep = self.p["mode"] == "lockstep"
-        self.guard = c.Guard(self, lambda: self.publish_diag(self.next_k))
+        self.guard = Guard(self, lambda: self.publish_diag(self.next_k))
         self.scenario_list = [F.make_fault(x) for x in s.scenario.faults] if self.lockstep else []
         self.param_faults = {x: None for x in SENSORS}
         self.pending, self.pending_scenario = {}, None
         self.faults = F.FaultSet(self.scenario_list)
         self.next_k = 0
         self.done = self.logged = False
-        self.buf = {}
+        self.join = SampleJoiner(["raw"], lockstep=self.lockstep, redo_newest=True,  # realtime: redo a re-sent sample
+                                 **W.realtime_clock(self))
         self.last_inj = (0.0, 0.0, 0.0)
         if self.lockstep:
             self.L_h, self.L_y = np.zeros((self.n, 3)), np.zeros((self.n, 3))
         self.add_on_set_parameters_callback(self.on_set)
 
-        P, q = self.create_publisher, c.data_qos(self.p["mode"])
-        self.pub_all = c.Vec3Out(P(Vector3Stamped, c.SENSORS_ALL, q), self.st)
-        self.od = c.OnDemand([P(JointState, "/eha/sensors/position", q),
-                              P(FluidPressure, "/eha/sensors/head_pressure", q),
-                              P(FluidPressure, "/eha/sensors/rod_pressure", q),
-                              P(JointState, "/eha/fault/injected/position", q),
-                              P(FluidPressure, "/eha/fault/injected/head_pressure", q),
-                              P(FluidPressure, "/eha/fault/injected/rod_pressure", q)])
-        self.pub_diag = P(DiagnosticArray, "/diagnostics", c.DIAG_QOS)
-        self.sub = c.vec3_subscription(self, self.guard, self.st, c.RAW_ALL, self.on_raw, q)
+        P, q = self.create_publisher, W.data_qos(self.p["mode"])
+        self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.SENSORS_ALL, q), self.st)
+        self.od = W.OnDemand([P(JointState, TP.FAULTED["position"], q),
+                              P(FluidPressure, TP.FAULTED["head_pressure"], q),
+                              P(FluidPressure, TP.FAULTED["rod_pressure"], q),
+                              P(JointState, TP.INJECTED["position"], q),
+                              P(FluidPressure, TP.INJECTED["head_pressure"], q),
+                              P(FluidPressure, TP.INJECTED["rod_pressure"], q)])
+        self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
+        self.sub = W.vec3_subscription(self, self.guard, self.st, TP.RAW_ALL, self.on_raw, q)
         self.srv_clear = self.create_service(Trigger, "~/clear", self.on_clear)
         self.srv_start = self.create_service(Trigger, "~/start_scenario", self.on_start_scenario)
         self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(),
                      JointState(name=["piston"]), FluidPressure(), FluidPressure()]
         for m in self.m_od:
-            m.header.frame_id = c.FRAME_ID
+            m.header.frame_id = TP.FRAME_ID
 
     # ------------------------------------------------------------------ samples
     def on_raw(self, k, h):
-        if k < self.next_k - (0 if self.lockstep else 1):  # realtime: a re-sent newest sample is redone
-            return
-        if not self.lockstep:
-            self.process(k, h)
-            return
-        self.buf[k] = h
-        while self.next_k in self.buf:
-            self.process(self.next_k, self.buf.pop(self.next_k))
+        W.check_reading(h)
+        for k, v in self.join.put("raw", k, h):
+            self.process(k, v["raw"])
 
     def process(self, k, h):
         if self.pending or self.pending_scenario is not None:
@@ -90,7 +91,7 @@ class FaultInjectorNode(Node):
         st = self.st
         self.pub_all.publish(k, y)
         inj = self.last_inj = (y[0] - h[0], y[1] - h[1], y[2] - h[2])
-        if k < c.ON_DEMAND_REFRESH or k % c.ON_DEMAND_REFRESH == 0:
+        if self.od.due(k):
             self.od.refresh()
         on, pubs, ms = self.od.on, self.od.pubs, self.m_od
         for i in (0, 1, 2, 3, 4, 5):
@@ -121,7 +122,7 @@ class FaultInjectorNode(Node):
             f"fault active on {', '.join(active)}" if active else "no active fault",
             {"injection_enabled": self.enabled, "faults": len(self.faults), "active_sensors": ",".join(active),
              **{f"injected_{s}": v for s, v in zip(SENSORS, self.last_inj)}})
-        d.status = [c.status("eha/fault_injector", lvl, msg, vals)]
+        d.status = [status("eha/fault_injector", lvl, msg, vals)]
         self.pub_diag.publish(d)
 
     # ------------------------------------------------------------------ fault changes
@@ -173,11 +174,11 @@ class FaultInjectorNode(Node):
         return resp
 
     def finish(self):
-        c.save_lockstep_log(self, healthy=self.L_h, y=self.L_y)
+        runtime.save_lockstep_log(self, healthy=self.L_h, y=self.L_y)
 
 
 def main(args=None):
-    return c.run_node(FaultInjectorNode, args)
+    return runtime.run_node(FaultInjectorNode, args)
 
 
 if __name__ == "__main__":

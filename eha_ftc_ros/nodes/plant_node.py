@@ -17,9 +17,16 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
+from ..core.joiner import SampleJoiner
 from ..core.plant import Plant
 from ..core.sensors import SensorSuite
-from . import common as c
+from ..core.simulate import initial_state
+from ..core.watchdog import Watchdog
+from ..interfaces import topics as TP
+from . import params as c
+from . import runtime
+from . import wire as W
+from .guard import BadInput, Guard, status
 
 MAX_STATS = 600_000  # realtime timing samples kept for log_path (10 min at 1 kHz)
 
@@ -30,24 +37,25 @@ class PlantNode(Node):
         self.p = c.declare_common(self)
         self.rate_hz = c.declare(self, "rate_hz", 1000.0, "realtime: plant step rate (Hz)",
                                  ptype=c.T.PARAMETER_DOUBLE, float_range=(1.0, 20000.0), read_only=True)
-        self.watchdog_samples = c.declare(self, "watchdog_samples", 5,
-                                          "realtime: samples without a fresh command before the pump is stopped",
-                                          ptype=c.T.PARAMETER_INTEGER, int_range=(1, 100000))
+        self.watchdog = Watchdog(c.declare(self, "watchdog_samples", 5,
+                                           "realtime: samples without a fresh command before the pump is stopped "
+                                           "(dynamic)", ptype=c.T.PARAMETER_INTEGER, int_range=(1, 100000)))
         self.wait_topics = c.declare(self, "wait_for_subscribers", [""],
                                      "lockstep: extra 'topic:count' subscriber counts to wait for before sample 0",
                                      ptype=c.T.PARAMETER_STRING_ARRAY, read_only=True)
         s = self.setup = c.declare_plant_params(self, c.load(self.p), true_plant=True)
-        self.st = c.Stamper(s.plant_cfg.sample_period_s)
-        self.plant = Plant(s.true_plant, self.st.T, x0=c.initial_state(s))
+        self.st = W.Stamper(s.plant_cfg.sample_period_s)
+        self.plant = Plant(s.true_plant, self.st.T, x0=initial_state(s))
         self.sensors = SensorSuite.from_dict(s.scenario.sensor_noise)
         self.n = c.n_samples(s)
         self.lockstep = self.p["mode"] == "lockstep"
-        self.guard = c.Guard(self, self.publish_diag)
-        self.done = self.started = self.logged = self.watchdog_tripped = False
+        self.guard = Guard(self, self.publish_diag)
+        self.done = self.started = self.logged = False
         self.k = 0
         self.u = 0.0                  # newest valid command
         self.k_u = -1                 # its sample
-        self.since_cmd = 0
+        self.cmds = SampleJoiner(["u"], lockstep=self.lockstep, max_ahead=10 ** 12)  # ahead: checked against self.k
+        c.on_dynamic(self, {"watchdog_samples": self.watchdog.set_limit})
         self.closed = self.lockstep   # realtime: the plant holds sample 0 until the first command arrives
         self.L_x = np.zeros((self.n, 4)) if self.lockstep else None
         self.L_u = np.zeros(self.n) if self.lockstep else None
@@ -55,23 +63,23 @@ class PlantNode(Node):
         self.t_pub = self.t_cmd = 0
         self.clock_on = True
 
-        P, q = self.create_publisher, c.data_qos(self.p["mode"])
-        self.pub_all = c.Vec3Out(P(Vector3Stamped, c.RAW_ALL, q), self.st)
-        self.pub_clock = P(Clock, "/clock", c.CLOCK_QOS)
-        self.od = c.OnDemand([P(JointState, "/eha/sensors/raw/position", q),
-                              P(FluidPressure, "/eha/sensors/raw/head_pressure", q),
-                              P(FluidPressure, "/eha/sensors/raw/rod_pressure", q),
-                              P(JointState, "/eha/truth/joint_state", q),
-                              P(FluidPressure, "/eha/truth/head_pressure", q),
-                              P(FluidPressure, "/eha/truth/rod_pressure", q),
-                              c.PumpOut(P(JointState, "/eha/pump/applied", q), self.st)])
-        self.pub_diag = P(DiagnosticArray, "/diagnostics", c.DIAG_QOS)
-        self.sub_cmd = c.pump_subscription(self, self.guard, self.st, "/eha/pump/command", self.on_command, q)
+        P, q = self.create_publisher, W.data_qos(self.p["mode"])
+        self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.RAW_ALL, q), self.st)
+        self.pub_clock = P(Clock, TP.CLOCK, W.CLOCK_QOS)
+        self.od = W.OnDemand([P(JointState, TP.RAW["position"], q),
+                              P(FluidPressure, TP.RAW["head_pressure"], q),
+                              P(FluidPressure, TP.RAW["rod_pressure"], q),
+                              P(JointState, TP.TRUTH_JOINT, q),
+                              P(FluidPressure, TP.TRUTH_PRESSURE["head_pressure"], q),
+                              P(FluidPressure, TP.TRUTH_PRESSURE["rod_pressure"], q),
+                              W.PumpOut(P(JointState, TP.PUMP_APPLIED, q), self.st)])
+        self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
+        self.sub_cmd = W.pump_subscription(self, self.guard, self.st, TP.PUMP_COMMAND, self.on_command, q)
         self.m_clock = Clock()
         self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(), JointState(name=["piston"]),
                      FluidPressure(), FluidPressure(), JointState(name=["pump"])]
         for m in self.m_od:
-            m.header.frame_id = c.FRAME_ID
+            m.header.frame_id = TP.FRAME_ID
         if self.lockstep:
             self.start_timer = self.create_timer(0.02, self.try_start)
         else:
@@ -96,17 +104,22 @@ class PlantNode(Node):
         self.publish_sample()
 
     def on_command(self, k, u):
-        if not self.started or k < self.k_u:
+        if k > self.k:  # the plant's now: no command can be for a sample not yet published
+            raise BadInput(f"command stamped for sample {k}, ahead of the plant's sample {self.k}")
+        if not self.started:
             return
+        for k, v in self.cmds.put("u", k, u):
+            self.apply(k, v["u"])
+
+    def apply(self, k, u):
         if not self.lockstep:
             self.closed = True
-            if k > self.k_u:
-                self.since_cmd = 0
-                if k == self.k and self.t_cmd == 0:
-                    self.t_cmd = time.perf_counter_ns()
+            self.watchdog.feed()
+            if k == self.k and self.t_cmd == 0:
+                self.t_cmd = time.perf_counter_ns()
             self.u, self.k_u = u, k
             return
-        if k != self.k or self.done:
+        if self.done:
             return
         self.L_u[k] = self.u = u
         if k < self.n - 1:
@@ -122,16 +135,13 @@ class PlantNode(Node):
         if not self.closed:  # re-send sample 0 (late joiners) until the loop is closed
             self.publish_sample()
             return
-        self.since_cmd += 1
-        stale = self.since_cmd > self.watchdog_samples
-        if stale != self.watchdog_tripped:
-            self.watchdog_tripped = stale
-            if stale:
-                self.get_logger().error(f"watchdog: no pump command for {self.since_cmd} samples, pump stopped")
+        if self.watchdog.tick():
+            if self.watchdog.tripped:
+                self.get_logger().error(f"watchdog: no pump command for {self.watchdog.since} samples, pump stopped")
             else:
                 self.get_logger().info("watchdog: pump commands resumed")
             self.publish_diag()
-        k = self.k
+        k, stale = self.k, self.watchdog.tripped
         u = 0.0 if stale else self.u
         fresh = self.k_u == k and not stale
         if len(self.S["k"]) < MAX_STATS:
@@ -161,7 +171,7 @@ class PlantNode(Node):
             self.pub_clock.publish(self.m_clock)
         if self.lockstep:
             self.L_x[k] = x
-        if k < c.ON_DEMAND_REFRESH or k % c.ON_DEMAND_REFRESH == 0:
+        if self.od.due(k):
             self.od.refresh()
             self.clock_on = self.pub_clock.get_subscription_count() > 0
         on, pubs, ms = self.od.on, self.od.pubs, self.m_od
@@ -183,7 +193,7 @@ class PlantNode(Node):
     def publish_diag(self):
         d = DiagnosticArray()
         self.st.set(d.header, self.k)
-        if self.watchdog_tripped:
+        if self.watchdog.tripped:
             lvl, msg = DiagnosticStatus.ERROR, "watchdog: no fresh pump command, pump stopped"
         elif not self.closed:
             lvl, msg = DiagnosticStatus.OK, "waiting for the first pump command (holding sample 0)"
@@ -191,9 +201,9 @@ class PlantNode(Node):
             lvl, msg = DiagnosticStatus.OK, "running"
         lvl, msg, vals = self.guard.status(lvl, msg, {
             "mode": self.p["mode"], "sample": self.k, "t_s": self.k * self.st.T,
-            "pump_command_rad_s": 0.0 if self.watchdog_tripped else self.u,
-            "watchdog": "tripped" if self.watchdog_tripped else "ok", "samples_since_command": self.since_cmd})
-        d.status = [c.status("eha/plant", lvl, msg, vals)]
+            "pump_command_rad_s": 0.0 if self.watchdog.tripped else self.u,
+            "watchdog": "tripped" if self.watchdog.tripped else "ok", "samples_since_command": self.watchdog.since})
+        d.status = [status("eha/plant", lvl, msg, vals)]
         self.pub_diag.publish(d)
 
     def finish(self):
@@ -201,16 +211,16 @@ class PlantNode(Node):
             return
         self.logged = True
         if not self.lockstep:  # realtime timing of each tick, for benchmarks/graph_speed.py
-            c.save_npz(self.p["log_path"], **{k: np.array(v) for k, v in self.S.items()})
+            runtime.save_npz(self.p["log_path"], **{k: np.array(v) for k, v in self.S.items()})
             return
         wall = time.monotonic() - self.t_start if self.started else float("nan")
         self.get_logger().info(f"{self.k + 1} samples in {wall:.3f} s: {(self.k + 1) / wall:.0f} steps/s")
-        c.save_npz(self.p["log_path"], t=np.arange(self.n) * self.st.T, x=self.L_x, u_applied=self.L_u,
+        runtime.save_npz(self.p["log_path"], t=np.arange(self.n) * self.st.T, x=self.L_x, u_applied=self.L_u,
                    samples=np.array(self.k + 1), wall_s=np.array(wall))
 
 
 def main(args=None):
-    return c.run_node(PlantNode, args)
+    return runtime.run_node(PlantNode, args)
 
 
 if __name__ == "__main__":

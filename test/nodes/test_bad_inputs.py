@@ -113,9 +113,9 @@ def test_realtime_nan_reading_keeps_loop_running(tmp_path):
         g.spin_until(lambda: time.monotonic() > t_end, 5.0)
         counts = {n: nd.guard.count for n, nd in g.nodes.items()}
         print(f"\nrealtime: rejected inputs per node {counts}; plant advanced {plant.k - k0} samples, "
-              f"watchdog {'tripped' if plant.watchdog_tripped else 'ok'}, last command {ctrl.last_u:.1f} rad/s")
+              f"watchdog {'tripped' if plant.watchdog.tripped else 'ok'}, last command {ctrl.last_u:.1f} rad/s")
         assert all(v > 0 for v in counts.values()), counts
-        assert plant.k - k0 > 200 and not plant.watchdog_tripped
+        assert plant.k - k0 > 200 and not plant.watchdog.tripped
         assert np.all(np.isfinite(plant.plant.x)) and math.isfinite(plant.u) and ctrl.k > k0
         assert np.all(np.isfinite(g.nodes["estimator"].uio.xbar))
         warn = {st.name for m in diags for st in m.status if st.level >= DiagnosticStatus.WARN

@@ -1,0 +1,141 @@
+"""Joining per-sample inputs by their stamp (sample index k), the one mechanism every node uses.
+
+A node acts on sample k when every input that belongs to k is there.  An input ``name`` with
+offset d belongs to sample k when it is stamped k - d (the estimator corrects y_k after it
+predicted with the command u_{k-1}: offsets y: 0, u: 1); for k < d it is None.  An input with
+offset None is not joined: its newest value is held (realtime controller: the newest estimate).
+
+* lockstep: samples are acted on in order, each exactly once, from k = 0; nothing is skipped.
+* realtime: newest wins -- a complete sample newer than the last one acted on is acted on at
+  once, older ones are dropped; with ``redo_newest`` a repeated newest sample is acted on
+  again (the realtime plant re-sends sample 0 until the loop is closed).
+
+Stamps are checked against the receiver's notion of now: the newest sample accepted so far
+(lockstep: at least the sample it waits for), in realtime advanced by the wall time elapsed
+since it was accepted (``period_s`` and ``clock``), so a stream that resumes after a pause is
+taken again.  A stamp more than ``max_ahead`` samples ahead of now is refused with StampAhead
+and changes nothing, so a run of far-future stamps never stops the loop.
+Buffers are bounded (``depth`` samples per input; the oldest is forgotten).
+"""
+from __future__ import annotations
+
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Tuple, Union
+
+
+class StampAhead(ValueError):
+    """A stamp too far ahead of the newest accepted sample (a bad input: the message is dropped)."""
+
+
+class SampleJoiner:
+    """Join inputs by sample index.
+
+    Parameters
+    ----------
+    inputs : mapping name -> offset (int >= 0, or None = newest value held), or a sequence of
+        names (all offset 0).
+    lockstep : True: in order, every sample; False: newest wins.
+    max_ahead : largest accepted k - now (samples); now = the newest accepted sample
+        (lockstep: max(that, the sample waited for)).
+    depth : samples kept per input.
+    redo_newest : realtime: a complete sample equal to the last one acted on is acted on again.
+    default : value of a held (offset None) input before its first message.
+    period_s, clock : realtime: sample period (s) and a monotonic clock (s) that advance now()
+        between accepted samples (None: now() is the newest accepted sample).
+    """
+
+    def __init__(self, inputs: Union[Mapping[str, Optional[int]], Iterable[str]], *, lockstep: bool,
+                 max_ahead: int = 1000, depth: int = 64, redo_newest: bool = False, default: Any = None,
+                 period_s: Optional[float] = None, clock=None):
+        self.offsets: Dict[str, Optional[int]] = dict(inputs) if isinstance(inputs, Mapping) else {n: 0 for n in inputs}
+        if not self.offsets:
+            raise ValueError("SampleJoiner needs at least one input")
+        for n, d in self.offsets.items():
+            if d is not None and (not isinstance(d, int) or d < 0):
+                raise ValueError(f"offset of input {n!r} must be an int >= 0 or None, got {d!r}")
+        if max_ahead < 1 or depth < 1:
+            raise ValueError(f"max_ahead and depth must be >= 1, got {max_ahead}, {depth}")
+        self.lockstep, self.max_ahead, self.depth, self.redo = lockstep, int(max_ahead), int(depth), redo_newest
+        self.joined = [n for n, d in self.offsets.items() if d is not None]
+        if not self.joined:
+            raise ValueError("SampleJoiner needs at least one joined input (offset not None)")
+        self.buf: Dict[str, Dict[int, Any]] = {n: {} for n in self.joined}
+        self.held: Dict[str, Any] = {n: default for n, d in self.offsets.items() if d is None}
+        self.held_k: Dict[str, int] = {n: -1 for n in self.held}
+        self.next_k = 0          # lockstep: the sample waited for; realtime: last acted + 1
+        self.newest = -1         # newest sample (k + offset) accepted on any joined input
+        self.rejected_ahead = 0
+        self.period_s, self.clock = period_s, clock
+        self._t_newest = 0.0
+
+    def now(self) -> int:
+        """The receiver's notion of now: newest accepted sample (lockstep: at least the one waited for)."""
+        if self.lockstep:
+            return max(self.newest, self.next_k)
+        if self.period_s and self.clock is not None and self.newest >= 0:
+            return self.newest + int((self.clock() - self._t_newest) / self.period_s)
+        return self.newest
+
+    def put(self, name: str, stamp_k: int, value: Any) -> List[Tuple[int, Dict[str, Any]]]:
+        """Accept input ``name`` stamped ``stamp_k``; return the samples to act on now, in
+        order, as (k, {input: value}).  Raises StampAhead (nothing changed) for a stamp more
+        than max_ahead samples ahead of now(), KeyError for an unknown input."""
+        d = self.offsets[name]
+        if d is None:
+            if stamp_k > self.now() + self.max_ahead and self.newest >= 0:
+                self.rejected_ahead += 1
+                raise StampAhead(f"stamp of sample {stamp_k} is more than {self.max_ahead} samples ahead "
+                                 f"of the newest sample {self.now()}")
+            if stamp_k >= self.held_k[name]:
+                self.held[name], self.held_k[name] = value, stamp_k
+            return []
+        k = stamp_k + d
+        ref = self.now()
+        if (self.lockstep or self.newest >= 0) and k > ref + self.max_ahead:
+            self.rejected_ahead += 1
+            raise StampAhead(f"stamp of sample {stamp_k} is more than {self.max_ahead} samples ahead "
+                             f"of the newest sample {ref}")
+        oldest = self.next_k - (1 if (self.redo and not self.lockstep) else 0)
+        if k < oldest:
+            return []  # stale
+        b = self.buf[name]
+        b[k] = value
+        if len(b) > self.depth:
+            del b[min(b)]
+        if k > self.newest:
+            self.newest = k
+            if self.clock is not None:
+                self._t_newest = self.clock()
+        return self._ready() if self.lockstep else self._newest(k)
+
+    def _complete(self, k: int) -> bool:
+        return all(k < self.offsets[n] or k in self.buf[n] for n in self.joined)
+
+    def _take(self, k: int) -> Dict[str, Any]:
+        out = {n: (None if k < self.offsets[n] else self.buf[n].pop(k)) for n in self.joined}
+        out.update(self.held)
+        return out
+
+    def _ready(self):
+        out = []
+        while self._complete(self.next_k):
+            out.append((self.next_k, self._take(self.next_k)))
+            self.next_k += 1
+        return out
+
+    def _newest(self, k: int):
+        if not self._complete(k):
+            return []
+        vals = {n: (None if k < self.offsets[n] else self.buf[n][k]) for n in self.joined}
+        vals.update(self.held)
+        self.next_k = k + 1  # older samples are stale now; they stay buffered (bounded) for get()
+        return [(k, vals)]
+
+    def get(self, name: str, stamp_k: int, default: Any = None) -> Any:
+        """A buffered value of ``name`` stamped ``stamp_k`` (realtime catch-up over skipped samples)."""
+        d = self.offsets[name]
+        return self.buf[name].get(stamp_k + d, default) if d is not None else self.held[name]
+
+    def held_age(self, name: str, k: int) -> int:
+        """Samples between ``k`` and the stamp of the held input ``name`` (large before the first one)."""
+        hk = self.held_k[name]
+        return k - hk if hk >= 0 else k + 1

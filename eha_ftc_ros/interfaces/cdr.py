@@ -1,0 +1,186 @@
+"""Hand-packed CDR (little endian) of the hot messages, as pure codec functions (no rclpy).
+
+Publishing and taking serialized bytes skips rclpy's Python <-> C message conversion (~20 us per
+message and side).  The bytes are ordinary messages on the wire: any subscriber decodes them.
+Every layout is built from one ``FRAME_ID`` (interfaces.topics) by the same alignment rules the
+ROS 2 CDR serializer uses (primitives aligned to their size, relative to the body after the
+4-byte encapsulation header).
+
+``decode`` returns None for bytes in another layout (other frame_id, endianness, more joints):
+the caller then takes the general path (``rclpy.serialization.deserialize_message``).  Padding
+bytes are never compared: rclpy leaves them uninitialised, and ``serialize_message`` appends a
+few uninitialised bytes after the last field, so bytes beyond the layout's size are ignored
+(both types end with a fixed-size field or a length-checked sequence).
+"""
+from __future__ import annotations
+
+import struct
+
+from .topics import FRAME_ID
+
+CDR_LE = b"\x00\x01\x00\x00"
+_NS = 1_000_000_000
+
+
+class _Layout:
+    """Builds a struct format plus the byte ranges that are constant (not stamp, not values, not pad)."""
+
+    def __init__(self):
+        self.fmt, self.off = ["<4s"], 0      # off: relative to the body (after the 4-byte header)
+        self.const, self.args = [], [CDR_LE]  # const: [start, end) in absolute bytes; args: constant pack args
+        self.slots = []                       # (arg index, count) of the variable parts
+
+    def align(self, a):
+        pad = (-self.off) % a
+        if pad:
+            self.fmt.append(f"{pad}x")
+            self.off += pad
+
+    def put(self, code, size, value=None, const=True):
+        self.align(size)
+        start = 4 + self.off
+        self.fmt.append(code)
+        self.off += size
+        if const:
+            self.const.append((start, 4 + self.off))
+            self.args.append(value)
+        else:
+            self.slots.append((len(self.args), 1))
+            self.args.append(None)
+
+    def string(self, s: str):
+        b = s.encode() + b"\0"
+        self.put("I", 4, len(b))
+        start = 4 + self.off
+        self.fmt.append(f"{len(b)}s")
+        self.off += len(b)
+        self.const.append((start, 4 + self.off))
+        self.args.append(b)
+
+    def doubles(self, n):
+        self.align(8)
+        self.fmt.append(f"{n}d")
+        self.off += 8 * n
+        self.slots.append((len(self.args), n))
+        self.args.extend([0.0] * n)
+
+    def header(self):
+        self.put("i", 4, const=False)
+        self.put("I", 4, const=False)
+        self.string(FRAME_ID)
+
+    def finish(self):
+        self.S = struct.Struct("".join(self.fmt))
+        merged = []  # join adjacent constant ranges: fewer slice compares per message
+        for a, b in self.const:
+            if merged and merged[-1][1] == a:
+                merged[-1] = (merged[-1][0], b)
+            else:
+                merged.append((a, b))
+        self.const = merged
+        ref = bytearray(self.S.size)
+        self.S.pack_into(ref, 0, *[0 if v is None else v for v in self.args])
+        self.ref = bytes(ref)
+        return self
+
+
+class Vec3Codec:
+    """geometry_msgs/Vector3Stamped: ``encode(stamp_ns, x, y, z) -> bytes``,
+    ``decode(bytes) -> (stamp_ns, x, y, z)`` or None (another layout)."""
+
+    def __init__(self):
+        L = _Layout()
+        L.header()
+        L.doubles(3)
+        self.L = L.finish()
+        self.S, self.size = L.S, L.S.size
+        self.const = [(a, b, L.ref[a:b]) for a, b in L.const]
+        self.buf = bytearray(self.size)
+        self.frame = L.args[3:5]  # [len, bytes] (after CDR_LE, sec, nsec)
+
+    def encode(self, stamp_ns: int, x: float, y: float, z: float) -> bytes:
+        sec, nsec = divmod(stamp_ns, _NS)
+        self.S.pack_into(self.buf, 0, CDR_LE, sec, nsec, *self.frame, x, y, z)
+        return bytes(self.buf)
+
+    def decode(self, b: bytes):
+        if len(b) < self.size:
+            return None
+        for a, z, ref in self.const:
+            if b[a:z] != ref:
+                return None
+        _, sec, nsec, _, _, x, y, z = self.S.unpack_from(b)
+        return sec * _NS + nsec, x, y, z
+
+
+class JointCodec:
+    """sensor_msgs/JointState with fixed ``names`` and fixed lengths of position/velocity/effort
+    (each 0 or len(names)): ``encode(stamp_ns, position, velocity, effort) -> bytes`` (sequences
+    of the declared lengths), ``decode(bytes) -> (stamp_ns, position, velocity, effort)`` as
+    tuples, or None (another layout)."""
+
+    def __init__(self, names, position=0, velocity=0, effort=0):
+        self.names, self.lengths = tuple(names), (position, velocity, effort)
+        L = _Layout()
+        L.header()
+        L.put("I", 4, len(self.names))
+        for n in self.names:
+            L.string(n)
+        self._fields = []
+        for ln in self.lengths:
+            L.put("I", 4, ln)
+            if ln:
+                L.doubles(ln)
+                self._fields.append(L.slots[-1])
+            else:
+                self._fields.append(None)
+        self.L = L.finish()
+        self.S, self.size = L.S, L.S.size
+        self.const = [(a, b, L.ref[a:b]) for a, b in L.const]
+        self.args = list(L.args)
+        self.buf = bytearray(self.size)
+        # unpacked tuple index = pack arg index (struct skips the 'x' pads in both)
+        self.spans = [(s[0], s[0] + s[1]) if s is not None else None for s in self._fields]
+
+    def encode(self, stamp_ns: int, position=(), velocity=(), effort=()) -> bytes:
+        a = self.args
+        a[1], a[2] = divmod(stamp_ns, _NS)
+        for span, v in zip(self.spans, (position, velocity, effort)):
+            if span is not None:
+                a[span[0]:span[1]] = v
+        self.S.pack_into(self.buf, 0, *a)
+        return bytes(self.buf)
+
+    def decode(self, b: bytes):
+        if len(b) < self.size:
+            return None
+        for a, z, ref in self.const:
+            if b[a:z] != ref:
+                return None
+        v = self.S.unpack_from(b)
+        return (v[1] * _NS + v[2],) + tuple(v[s[0]:s[1]] if s is not None else () for s in self.spans)
+
+
+VEC3 = Vec3Codec()
+PUMP = JointCodec(("pump",), velocity=1)
+
+
+def encode_vec3(stamp_ns: int, x: float, y: float, z: float) -> bytes:
+    """Vector3Stamped bytes stamped ``stamp_ns`` (integer ns since 0) with frame FRAME_ID."""
+    return VEC3.encode(stamp_ns, x, y, z)
+
+
+def decode_vec3(b: bytes):
+    """(stamp_ns, x, y, z) of Vector3Stamped bytes in our layout, or None."""
+    return VEC3.decode(b)
+
+
+def encode_pump(stamp_ns: int, u: float) -> bytes:
+    """JointState ``[pump]`` bytes with velocity [u] rad/s, position = effort = []."""
+    return PUMP.encode(stamp_ns, (), (u,), ())
+
+
+def decode_pump(b: bytes):
+    """(stamp_ns, u) of a pump JointState in our layout, or None."""
+    r = PUMP.decode(b)
+    return None if r is None else (r[0], r[2][0])

@@ -1,0 +1,144 @@
+"""Running EHA nodes: the executor, start-up errors as one line, the spin loop, the end of a
+lockstep run (logs written, publishers drained), clean shutdown.  ``run_node`` is the main() of
+each single-node executable; ``run_nodes`` hosts several nodes in one process (the graph)."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+class StartupError(RuntimeError):
+    """A node cannot start (params file, parameters, gains): reported as one line, exit 1."""
+
+
+def make_executor(context=None):
+    """EventsExecutor (fast) if available, else SingleThreadedExecutor; spin with spin_once loops."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    except Exception:  # noqa: BLE001
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
+
+
+def check_params_files(args) -> None:
+    """Every ``--params-file FILE`` of the ROS arguments exists, is readable and parses as YAML
+    with a mapping at the top (rcl would give a 16-line RCLError instead)."""
+    import yaml
+    argv = list(sys.argv[1:] if args is None else args)
+    for i, a in enumerate(argv):
+        if a == "--params-file":
+            if i + 1 >= len(argv):
+                raise StartupError("--params-file needs a file name")
+            path = Path(argv[i + 1])
+            try:
+                doc = yaml.safe_load(path.read_text())
+            except OSError as exc:
+                raise StartupError(f"params file {path}: {exc.strerror or exc}") from None
+            except yaml.YAMLError as exc:
+                mark = getattr(exc, "problem_mark", None)
+                where = f" line {mark.line + 1}" if mark is not None else ""
+                raise StartupError(f"params file {path}:{where} not valid YAML "
+                                   f"({getattr(exc, 'problem', None) or type(exc).__name__})") from None
+            if not isinstance(doc, dict):
+                raise StartupError(f"params file {path}: expected 'node_name: {{ros__parameters: ...}}' sections")
+
+
+def init(args=None, context=None):
+    """rclpy.init with the params files checked first and rcl errors as one line."""
+    import rclpy
+    os.environ.setdefault("ROS_LOG_DIR", os.path.join(os.environ.get("HOME") or "/tmp", ".ros", "log"))
+    check_params_files(args)
+    try:
+        rclpy.init(args=args, context=context)
+    except Exception as exc:  # noqa: BLE001 - RCLError: rcl's multi-line message
+        first = " ".join(str(exc).split())
+        raise StartupError(f"ROS initialisation failed: {first[:300]}") from None
+
+
+def save_lockstep_log(node, **arrays) -> None:
+    """A lockstep node's finish(): write its samples to ``log_path`` once (finish may run twice:
+    at the last sample and at shutdown)."""
+    if node.lockstep and not node.logged and node.p["log_path"]:
+        node.logged = True
+        save_npz(node.p["log_path"], **arrays)
+
+
+def save_npz(path: str, **arrays) -> None:
+    if not path:
+        return
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    tmp = str(path) + ".tmp.npz"
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def spin(ex, nodes, ok) -> None:
+    """spin_once until every node is done (lockstep end) or ``ok()`` is False, then let the
+    publishers deliver what they hold (a lockstep reader may still wait for the last sample)."""
+    from rclpy.duration import Duration
+    import gc
+    gc.freeze()  # the objects built so far are never collected: cheaper collections in the loop
+    while ok() and not all(getattr(n, "done", False) for n in nodes):
+        ex.spin_once(timeout_sec=0.1)
+    for n in nodes:
+        for pub in n.publishers:
+            try:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+            except Exception:  # noqa: BLE001
+                pass
+
+
+def shutdown(ex, nodes) -> None:
+    import rclpy
+    for n in nodes:
+        try:
+            n.finish()
+        except Exception:  # noqa: BLE001
+            pass
+    if ex is not None:  # release the nodes from the executor before destroying them
+        try:
+            ex.shutdown(timeout_sec=1.0)
+        except Exception:  # noqa: BLE001
+            pass
+    for n in nodes:
+        n.destroy_node()
+    if rclpy.ok():
+        rclpy.try_shutdown()
+
+
+def run_nodes(factories, args=None, prog="graph") -> int:
+    """Build nodes with ``factories`` (callables -> Node) after init, spin them on one executor
+    until done or Ctrl-C.  Start-up errors: one line on stderr, exit 1."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    try:
+        init(args)
+    except StartupError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 1
+    nodes, ex, code = [], None, 0
+    try:
+        for f in factories:
+            nodes.append(f())
+        ex = make_executor()
+        for n in nodes:
+            ex.add_node(n)
+        spin(ex, nodes, rclpy.ok)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # noqa: BLE001 - configuration errors: one line, exit 1
+        if not nodes or rclpy.ok():  # else a callback raced the shutdown (SIGINT/SIGTERM): a normal end
+            print(f"{prog}: {' '.join(str(exc).split())}", file=sys.stderr)
+            code = 1
+    finally:
+        shutdown(ex, nodes)
+    return code
+
+
+def run_node(cls, args=None) -> int:
+    """main() of a single-node executable."""
+    return run_nodes([cls], args, prog=cls.__name__)

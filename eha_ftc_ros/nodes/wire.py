@@ -1,0 +1,197 @@
+"""Messages in and out of the EHA nodes: QoS per mode, sample stamps, the hot topics as
+serialized CDR (interfaces.cdr) with validating subscriptions, and on-demand publishers.
+
+Stamps carry the sample index: header.stamp = t_k = k T exactly (integer nanoseconds), and
+every node recomputes t_k = k * T from k, so the graph uses the very floats of the offline loop.
+"""
+from __future__ import annotations
+
+import math
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..interfaces import cdr
+from ..interfaces.topics import FRAME_ID  # noqa: F401  (re-exported)
+from .guard import BadInput, joint_values
+
+DEPTH = 1000
+#: on-demand publishers re-check their subscriber count every this many samples
+ON_DEMAND_REFRESH = 100
+
+#: lockstep data topics: reliable, keep last 1000 (a reader may lag 1 s of samples), transient local (a
+#: late-matched subscriber of the pipeline still receives the sample it waits for, so start order does not matter)
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: realtime data topics: only the newest sample matters (no backlog of stale samples)
+RT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def data_qos(mode: str) -> QoSProfile:
+    return QOS if mode == "lockstep" else RT_QOS
+
+
+class Stamper:
+    """k <-> header.stamp with t_k = k T in integer nanoseconds."""
+
+    def __init__(self, period_s: float):
+        self.T = float(period_s)
+        self.T_ns = int(round(self.T * 1e9))
+        self.half = self.T_ns // 2
+
+    def set(self, header, k: int) -> None:
+        self.set_time(header.stamp, k)
+
+    def set_time(self, time_msg, k: int) -> None:
+        time_msg.sec, time_msg.nanosec = divmod(k * self.T_ns, 1_000_000_000)
+
+    def k_of(self, stamp) -> int:
+        return self.k_of_ns(stamp.sec * 1_000_000_000 + stamp.nanosec)
+
+    def k_of_ns(self, ns: int) -> int:
+        return (ns + self.half) // self.T_ns
+
+
+def realtime_clock(node) -> dict:
+    """SampleJoiner keywords that make a realtime node's notion of now advance with its wall clock."""
+    import time
+    if node.p["mode"] == "lockstep":
+        return {}
+    return {"period_s": node.setup.plant_cfg.sample_period_s, "clock": time.monotonic}
+
+
+def _check_stamp(ns):
+    if ns < 0:
+        raise BadInput(f"negative sample stamp {ns / 1e9:.9f} s")
+
+
+class Vec3Out:
+    """Publishes samples (k, x, y, z) on a Vector3Stamped topic as serialized bytes."""
+
+    def __init__(self, pub, st: Stamper):
+        self.pub, self.T_ns = pub, st.T_ns
+
+    def publish(self, k: int, v) -> None:
+        self.pub.publish(cdr.VEC3.encode(k * self.T_ns, v[0], v[1], v[2]))
+
+
+def vec3_subscription(node, guard, st: Stamper, topic: str, cb, qos):
+    """Raw subscription to a Vector3Stamped topic; ``cb(k, (x, y, z))`` with validated, finite values."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import deserialize_message
+    decode = cdr.VEC3.decode
+
+    def on_bytes(b):
+        r = decode(b)
+        if r is None:  # another layout (frame_id, endianness): the general path
+            m = deserialize_message(b, Vector3Stamped)
+            r = (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m.vector.x, m.vector.y, m.vector.z)
+        ns, x, y, z = r
+        _check_stamp(ns)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            raise BadInput(f"non-finite reading ({x!r}, {y!r}, {z!r})")
+        cb(st.k_of_ns(ns), (x, y, z))
+    return node.create_subscription(Vector3Stamped, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+
+
+class PumpOut:
+    """Publishes pump commands (k, u) on a JointState topic as serialized bytes."""
+
+    def __init__(self, pub, st: Stamper):
+        self.pub, self.T_ns = pub, st.T_ns
+        self.topic_name = pub.topic_name
+
+    def publish(self, k: int, u: float) -> None:
+        self.pub.publish(cdr.encode_pump(k * self.T_ns, u))
+
+
+def pump_subscription(node, guard, st: Stamper, topic: str, cb, qos):
+    """Raw subscription to a pump JointState topic; ``cb(k, u)`` with name == ["pump"] and one finite velocity."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    decode = cdr.decode_pump
+
+    def on_bytes(b):
+        r = decode(b)
+        if r is None:  # another layout (frame_id, more joints, ...): the general path with full validation
+            m = deserialize_message(b, JointState)
+            r = (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
+                 joint_values(m, ("pump",), "velocity")[0])
+        ns, u = r
+        _check_stamp(ns)
+        if not math.isfinite(u):
+            raise BadInput(f"non-finite pump velocity {u!r}")
+        cb(st.k_of_ns(ns), u)
+    return node.create_subscription(JointState, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+
+
+class JointOut:
+    """Publishes a JointState with fixed names and field lengths as serialized bytes."""
+
+    def __init__(self, pub, st: Stamper, names, position=0, velocity=0, effort=0):
+        self.pub, self.T_ns = pub, st.T_ns
+        self.codec = cdr.JointCodec(names, position, velocity, effort)
+        self.topic_name = pub.topic_name
+
+    def publish(self, k: int, position=(), velocity=(), effort=()) -> None:
+        self.pub.publish(self.codec.encode(k * self.T_ns, position, velocity, effort))
+
+
+def joint_subscription(node, guard, st: Stamper, topic: str, names, fields, cb, qos):
+    """Raw subscription to a JointState topic with exactly ``names``; ``cb(k, [values of each field])``,
+    every field of len(names) finite values (the fast path decodes the bytes the JointOut layout gives)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    n = len(names)
+    codec = cdr.JointCodec(names, *(n if f in fields else 0 for f in ("position", "velocity", "effort")))
+    order = [1 + ("position", "velocity", "effort").index(f) for f in fields]
+
+    def on_bytes(b):
+        r = codec.decode(b)
+        if r is not None:
+            ns = r[0]
+            vals = [list(r[i]) for i in order]
+            for x in vals:
+                for y in x:
+                    if not math.isfinite(y):
+                        raise BadInput(f"non-finite values {vals}")
+        else:  # another layout: the general path with full validation
+            m = deserialize_message(b, JointState)
+            ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            vals = [joint_values(m, names, f) for f in fields]
+        _check_stamp(ns)
+        cb(st.k_of_ns(ns), vals)
+    return node.create_subscription(JointState, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+
+
+class OnDemand:
+    """Publishers that only publish while they have subscribers (count refreshed every ON_DEMAND_REFRESH samples)."""
+
+    def __init__(self, pubs):
+        self.pubs = list(pubs)
+        self.on = [False] * len(self.pubs)
+
+    def refresh(self):
+        self.on = [getattr(p, "pub", p).get_subscription_count() > 0 for p in self.pubs]
+        return self.on
+
+    def due(self, k: int) -> bool:
+        """Refresh at sample k? (every sample of the first ON_DEMAND_REFRESH, then every ON_DEMAND_REFRESH)."""
+        return k < ON_DEMAND_REFRESH or k % ON_DEMAND_REFRESH == 0
+
+
+#: full scale of the readings (position m, head Pa, rod Pa): a reading outside is a bad input at the
+#: consumer (a real transducer cannot report it).  TODO(merge): take the range table HARDEN adds to
+#: core.sensors instead of this local copy.
+READING_RANGE = ((-0.1, 0.1), (-1e5, 2.5e7), (-1e5, 2.5e7))
+#: |f-hat| beyond this (Pa) is outside any pressure sensor's full scale
+FAULT_FULL_SCALE = 2.5e7
+
+
+def check_reading(v) -> None:
+    """Raise BadInput when a reading (x m, P_h Pa, P_r Pa) is outside READING_RANGE."""
+    for val, (lo, hi), name in zip(v, READING_RANGE, ("position", "head_pressure", "rod_pressure")):
+        if not lo <= val <= hi:
+            raise BadInput(f"{name} reading {val!r} outside the sensor range [{lo:g}, {hi:g}]")

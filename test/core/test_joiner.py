@@ -1,0 +1,100 @@
+"""core.joiner.SampleJoiner: lockstep order and completeness, realtime newest-wins, offsets,
+held inputs, bounded buffers and the stamp-ahead door."""
+import pytest
+
+from eha_ftc_ros.core.joiner import SampleJoiner, StampAhead
+
+
+def test_lockstep_acts_in_order_when_every_input_is_there():
+    j = SampleJoiner(["y", "est"], lockstep=True)
+    assert j.put("y", 1, "y1") == []            # sample 1 before sample 0: buffered
+    assert j.put("est", 1, "e1") == []          # 1 is complete, but 0 is waited for
+    assert j.put("y", 0, "y0") == []
+    assert j.put("est", 0, "e0") == [(0, {"y": "y0", "est": "e0"}), (1, {"y": "y1", "est": "e1"})]
+    assert j.next_k == 2
+    assert j.put("y", 1, "again") == []         # stale: sample 1 was acted on
+    assert j.put("est", 0, "late") == []
+
+
+def test_offset_input_belongs_to_the_next_sample():
+    """Estimator: y_k joins with u_{k-1}; sample 0 has no command (None)."""
+    j = SampleJoiner({"y": 0, "u": 1}, lockstep=True)
+    assert j.put("y", 0, 10.0) == [(0, {"y": 10.0, "u": None})]
+    assert j.put("y", 1, 11.0) == []
+    assert j.put("u", 0, -3.0) == [(1, {"y": 11.0, "u": -3.0})]
+
+
+def test_realtime_newest_wins_and_old_samples_are_dropped():
+    j = SampleJoiner({"y": 0, "u": 1}, lockstep=False)
+    assert j.put("y", 0, "y0") == [(0, {"y": "y0", "u": None})]
+    assert j.put("u", 0, "u0") == []                                # sample 1 waits for y1
+    assert j.put("y", 2, "y2") == []
+    assert j.put("u", 1, "u1") == [(2, {"y": "y2", "u": "u1"})]   # y1 never came: sample 1 skipped
+    assert j.put("y", 1, "y1") == []                                # stale now
+    assert j.get("u", 0) == "u0"                                     # still there for a catch-up
+
+
+def test_realtime_redo_of_a_resent_newest_sample():
+    j = SampleJoiner(["raw"], lockstep=False, redo_newest=True)
+    assert j.put("raw", 0, "a") == [(0, {"raw": "a"})]
+    assert j.put("raw", 0, "a") == [(0, {"raw": "a"})]     # the plant re-sends sample 0 until the loop closes
+    assert j.put("raw", 3, "b") == [(3, {"raw": "b"})]
+    assert j.put("raw", 2, "c") == []
+
+
+def test_held_input_is_the_newest_value_not_joined():
+    j = SampleJoiner({"y": 0, "est": None}, lockstep=False, default="none")
+    assert j.put("y", 0, 1) == [(0, {"y": 1, "est": "none"})]
+    assert j.put("est", 0, "e0") == []
+    assert j.put("est", 5, "e5") == []
+    assert j.put("est", 3, "e3") == []          # older than the held one: ignored
+    assert j.put("y", 6, 2) == [(6, {"y": 2, "est": "e5"})]
+    assert j.held_age("est", 6) == 1
+
+
+def test_far_future_stamps_are_refused_and_never_move_newest():
+    j = SampleJoiner(["y"], lockstep=False, max_ahead=100)
+    assert j.put("y", 10, "ok") == [(10, {"y": "ok"})]
+    for _ in range(200):  # a run of them
+        with pytest.raises(StampAhead):
+            j.put("y", 2_000_000_000_000, "bogus")
+    assert j.newest == 10 and j.rejected_ahead == 200
+    assert j.put("y", 11, "next") == [(11, {"y": "next"})]   # the loop goes on
+
+
+def test_lockstep_far_future_refused_relative_to_the_sample_waited_for():
+    j = SampleJoiner(["y"], lockstep=True, max_ahead=1000)
+    with pytest.raises(StampAhead):
+        j.put("y", 1001, "bogus")
+    assert j.put("y", 1000, "buffered") == []
+    assert j.put("y", 0, "y0") == [(0, {"y": "y0"})]
+
+
+def test_buffers_are_bounded():
+    j = SampleJoiner(["y", "est"], lockstep=True, depth=8)
+    for k in range(1, 50):
+        j.put("y", k, k)  # est never comes, 0 never comes
+    assert len(j.buf["y"]) == 8 and min(j.buf["y"]) == 42
+
+
+def test_bad_construction():
+    with pytest.raises(ValueError, match="offset"):
+        SampleJoiner({"y": -1}, lockstep=True)
+    with pytest.raises(ValueError, match="joined"):
+        SampleJoiner({"y": None}, lockstep=True)
+    with pytest.raises(ValueError):
+        SampleJoiner([], lockstep=True)
+
+
+def test_realtime_now_advances_with_the_wall_clock():
+    """A stream that resumes after a pause (stamps far ahead of the last one) is taken again
+    once the receiver's own clock says that much time has passed."""
+    t = [0.0]
+    j = SampleJoiner(["y"], lockstep=False, max_ahead=50, period_s=1e-3, clock=lambda: t[0])
+    assert j.put("y", 100, "a") == [(100, {"y": "a"})]
+    with pytest.raises(StampAhead):
+        j.put("y", 5100, "b")        # 5 s ahead, but no time has passed: refused
+    t[0] = 5.0
+    assert j.put("y", 5100, "b") == [(5100, {"y": "b"})]
+    with pytest.raises(StampAhead):
+        j.put("y", 10 ** 12, "bogus")

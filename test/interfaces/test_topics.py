@@ -1,0 +1,18 @@
+"""interfaces.topics: relative names resolve into a namespace; /diagnostics and /clock stay absolute."""
+from eha_ftc_ros.interfaces import topics as TP
+
+
+def test_resolve_relative_and_absolute():
+    assert TP.resolve(TP.SENSORS_ALL) == "/eha/sensors/all"
+    assert TP.resolve(TP.SENSORS_ALL, "/left_aileron") == "/left_aileron/eha/sensors/all"
+    assert TP.resolve(TP.DIAGNOSTICS, "/left_aileron") == "/diagnostics"
+    assert TP.resolve(TP.CLOCK, "left_aileron/") == "/clock"
+
+
+def test_graph_topics_unique_and_typed():
+    T = TP.graph_topics(("rod_pressure",))
+    names = [t.name for t in T]
+    assert len(names) == len(set(names))
+    assert all(not t.name.startswith("/") for t in T if t.role in ("hot", "on_demand"))
+    assert {t.name for t in T if t.role == "hot"} == {TP.RAW_ALL, TP.SENSORS_ALL, TP.PUMP_COMMAND, TP.ESTIMATE_ALPHA}
+    assert all(t.type.count("/") == 2 for t in T)
