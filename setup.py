@@ -13,6 +13,7 @@ EXECUTABLES = {
     "fault_injector": "eha_ftc_ros.nodes.fault_injector_node:main",
     "estimator": "eha_ftc_ros.nodes.estimator_node:main",
     "controller": "eha_ftc_ros.nodes.controller_node:main",
+    "graph": "eha_ftc_ros.nodes.graph:main",
     "run_scenario": "eha_ftc_ros.cli.run_scenario:main",
     "record": "eha_ftc_ros.bag.record_node:main",
     "replay": "eha_ftc_ros.cli.replay:main",

@@ -1,6 +1,11 @@
 """run_scenario: run a scenario through the ROS 2 node graph (plant, fault_injector, estimator,
-controller as four processes, lockstep), without and with FTC; print the Table 1/2 analogue,
-write results.json (same schema and values as ``simulate``) and the figures.
+controller, lockstep), without and with FTC; print the Table 1/2 analogue, write results.json
+(same schema and values as ``simulate``) and the figures.
+
+``--deployment composed`` (default): the four nodes in one ``graph`` process (one executor);
+``--deployment processes``: four processes.  The recorder is its own process in both.  Progress
+(samples, steps/s, ETA) is shown while a run goes; a run whose loop makes no progress for
+``--stall-timeout`` seconds is stopped with an error that names the node(s) that stopped.
 
 Each node writes its samples to an .npz at the end of the run (parameter log_path); the logs
 are merged into core.simulate.RunLog objects, so results_for gives exactly simulate's numbers.
@@ -28,26 +33,25 @@ from pathlib import Path
 
 import numpy as np
 
+from ..interfaces import topics as TP
+
 NODES = ("plant", "fault_injector", "estimator", "controller")
 RECORDER = "recorder"
-READY_TOPIC = "/eha_ftc_ros/recorder_ready"
+GRAPH = "graph"
+DEPLOYMENTS = ("composed", "processes")
+READY_TOPIC = TP.resolve(TP.RECORDER_READY)
 
 
 def expected_topics(setup) -> list:
     """Every topic the lockstep graph publishes, as the recorder's expect_topics
     (``topic:count`` = matched publishers; /diagnostics: the four nodes + the recorder)."""
-    est = setup.design.est
-    sensors = ("position", "head_pressure", "rod_pressure")
-    topics = ["/clock", "/diagnostics:5"]
-    topics += [f"/eha/sensors/raw/{s}" for s in sensors]
-    topics += ["/eha/truth/joint_state", "/eha/truth/head_pressure", "/eha/truth/rod_pressure"]
-    topics += [f"/eha/sensors/{s}" for s in sensors]
-    topics += [f"/eha/fault/injected/{s}" for s in sensors]
-    topics += ["/eha/estimate/alpha", "/eha/estimate/joint_state", "/eha/estimate/head_pressure",
-               "/eha/estimate/rod_pressure", "/eha/estimate/residual"]
-    topics += [f"/eha/estimate/fault/{s}" for s in est.faulty_sensors]
-    topics += ["/eha/pump/command", "/eha/reference"]
-    return topics
+    out = []
+    for t in TP.graph_topics(setup.design.est.faulty_sensors):
+        if t.name == TP.PUMP_APPLIED:  # realtime only
+            continue
+        name = TP.resolve(t.name)
+        out.append(f"{name}:5" if t.role == "diagnostics" else name)
+    return out
 
 
 def bag_attachments(scenario: Path, config_dir) -> list:
@@ -93,24 +97,58 @@ def node_command(name: str, params: dict, console_scripts: bool = False) -> list
     return exe + _ros_args(params)
 
 
+def graph_params_file(params_of: dict, path: Path) -> Path:
+    """One params file with a section per node (what ``graph --params-file`` reads); a node's
+    ``params_file`` (the estimator's gains) is merged into its section."""
+    import yaml
+    doc = {}
+    for name, params in params_of.items():
+        params = dict(params)
+        sec = {}
+        if params.get("params_file"):
+            gains = yaml.safe_load(Path(params["params_file"]).read_text()) or {}
+            for key in (name, "/" + name, "/**"):
+                sec.update((gains.get(key) or {}).get("ros__parameters", {}))
+        params.pop("params_file", None)
+        sec.update(params)
+        doc[name] = {"ros__parameters": sec}
+    doc[GRAPH] = {"ros__parameters": {"nodes": list(params_of)}}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def graph_command(params_file: Path, console_scripts: bool = False) -> list:
+    exe = [GRAPH] if console_scripts else [sys.executable, "-m", "eha_ftc_ros.nodes.graph"]
+    return exe + ["--ros-args", "--params-file", str(params_file)]
+
+
 class Graph:
-    """The four node processes (and the recorder), each in its own process group
-    (terminate, then kill)."""
+    """The node processes (and the recorder), each in its own process group (terminate, then
+    kill).  ``deployment`` "processes": one process per node; "composed": one ``graph``
+    process hosting every node of ``params_of``."""
 
     def __init__(self, params_of: dict, domain_id: int, log_dir: Path, console_scripts=False,
-                 recorder_params=None):
+                 recorder_params=None, deployment: str = "processes"):
+        if deployment not in DEPLOYMENTS:
+            raise ValueError(f"deployment must be one of {DEPLOYMENTS}, got {deployment!r}")
         self.procs = {}
         self.recorder = None
+        self.deployment = deployment
         env = node_env(domain_id)
         log_dir.mkdir(parents=True, exist_ok=True)
         if recorder_params is not None:
             out = open(log_dir / f"{RECORDER}.log", "w")
             self.recorder = (subprocess.Popen(recorder_command(recorder_params, console_scripts), env=env,
                                               stdout=out, stderr=subprocess.STDOUT, start_new_session=True), out)
-        for name in NODES:
+        if deployment == "composed":
+            cmd = {GRAPH: graph_command(graph_params_file(params_of, log_dir / "graph_params.yaml"),
+                                        console_scripts)}
+        else:
+            cmd = {name: node_command(name, params_of[name], console_scripts) for name in NODES if name in params_of}
+        for name, argv in cmd.items():
             out = open(log_dir / f"{name}.log", "w")
-            self.procs[name] = (subprocess.Popen(node_command(name, params_of[name], console_scripts), env=env,
-                                                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True), out)
+            self.procs[name] = (subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                                 start_new_session=True), out)
 
     def stop_recorder(self, timeout_s: float = 30.0):
         """SIGINT the recorder (it drains and closes the bag); its exit code, None if killed."""
@@ -131,6 +169,13 @@ class Graph:
                 return None
         out.close()
         return p.returncode
+
+    def poll(self) -> dict:
+        """Exit code (None = running) of every node process, plus the recorder's if it failed."""
+        codes = {n: p.poll() for n, (p, _) in self.procs.items()}
+        if self.recorder is not None and self.recorder[0].poll() not in (None, 0):
+            codes[RECORDER] = self.recorder[0].poll()
+        return codes
 
     def wait(self, timeout_s: float) -> dict:
         t_end = time.monotonic() + timeout_s
@@ -189,11 +234,15 @@ def merge_logs(setup, log_dir: Path, ftc: bool):
 
 
 def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, config_dir=None,
-              console_scripts=False, timeout_s=None, bag_dir=None):
-    """One lockstep run through the four processes; returns (RunLog, wall seconds).
+              console_scripts=False, timeout_s=None, bag_dir=None, deployment="composed",
+              stall_timeout_s=30.0, progress=None, start_timeout_s=180.0):
+    """One lockstep run through the graph; returns (RunLog, wall seconds).
 
     ``bag_dir``: record the run into this bag directory (replaced if it exists) with the
-    recorder as a fifth process; the plant starts only when the recorder is ready."""
+    recorder as its own process; the plant starts only when the recorder is ready.
+    ``progress``: a Progress to update; the run fails when the loop makes no progress for
+    ``stall_timeout_s`` (``start_timeout_s`` before the first sample); ``timeout_s``: an
+    optional hard limit on the whole run."""
     common = {"scenario": str(scenario), "mode": "lockstep"}
     if config_dir:
         common["config_dir"] = str(config_dir)
@@ -219,20 +268,44 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
                                f"scenario={setup.scenario.name}", "mode=lockstep"],
                "use_sim_time": False}
         params["plant"]["wait_for_subscribers"] = [f"{READY_TOPIC}:1"]
-    timeout_s = timeout_s or 60.0 + 2.0 * setup.scenario.duration_s
+    from .progress import Monitor
     t0 = time.monotonic()
-    g = Graph(params, domain_id, work, console_scripts, recorder_params=rec)
+    mon = Monitor(domain_id, setup.plant_cfg.sample_period_s)
+    g = Graph(params, domain_id, work, console_scripts, recorder_params=rec, deployment=deployment)
+    stalled = None
     try:
-        codes = g.wait(timeout_s)
-        if rec is not None and all(c == 0 for c in codes.values()):
+        while True:
+            codes = g.poll()
+            running = [n for n, c in codes.items() if c is None]
+            if not running or any(c not in (None, 0) for c in codes.values()):
+                break
+            mon.spin(0.2)
+            k = mon.sample()
+            if progress is not None and k >= 0:
+                progress.update(k)
+            limit = stall_timeout_s if k >= 0 else start_timeout_s
+            if mon.stalled_for() > limit:
+                where = mon.laggard() if k >= 0 else "the graph never reported sample 0"
+                stalled = (f"no sample progress for {mon.stalled_for():.0f} s (stall timeout {limit:g} s): "
+                           f"stopped at {where}; still running: {', '.join(running)}")
+                break
+            if timeout_s and time.monotonic() - t0 > timeout_s:
+                stalled = f"run took longer than --timeout {timeout_s:g} s (at sample {k})"
+                break
+        if stalled is None and rec is not None and all(c == 0 for c in codes.values()):
             codes[RECORDER] = g.stop_recorder()
     finally:
         g.stop()
+        mon.close()
+        if progress is not None:
+            progress.close()
     wall = time.monotonic() - t0
     bad = {n: c for n, c in codes.items() if c != 0}
-    if bad:
-        tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in bad)
-        raise RuntimeError(f"node(s) failed or timed out: {bad}\n{tails}")
+    if stalled or bad:
+        names = [n for n in bad if (work / f"{n}.log").exists()] or list(g.procs)
+        tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in names)
+        head = stalled or f"node(s) failed: {bad}"
+        raise RuntimeError(f"{head}\n{tails}")
     return merge_logs(setup, work, ftc), wall
 
 
@@ -248,7 +321,11 @@ def main(argv=None) -> int:
     ap.add_argument("--console-scripts", action="store_true",
                     help="start the nodes as console scripts (plant, ...) instead of python -m")
     ap.add_argument("--no-figures", action="store_true")
-    ap.add_argument("--timeout", type=float, default=None, help="seconds per run before giving up")
+    ap.add_argument("--deployment", choices=DEPLOYMENTS, default="composed",
+                    help="composed: the four nodes in one graph process (default); processes: one each")
+    ap.add_argument("--stall-timeout", type=float, default=30.0,
+                    help="seconds without sample progress before a run is stopped as stalled (default 30)")
+    ap.add_argument("--timeout", type=float, default=None, help="optional hard limit in seconds per run")
     ap.add_argument("--no-record", action="store_true",
                     help="do not record the runs (default: DIR/bags/no_ftc and DIR/bags/ftc)")
     args = ap.parse_args(argv)
@@ -270,10 +347,14 @@ def main(argv=None) -> int:
         for ftc in (False, True):
             tag = "ftc" if ftc else "no_ftc"
             bag = None if args.no_record else out / "bags" / tag
+            from .progress import Progress
+            from ..nodes.params import n_samples
+            prog = Progress(tag, n_samples(setup))
             log, wall = run_graph(Path(args.scenario).resolve(), setup, ftc, domain, out / "logs" / tag,
-                                  args.config_dir, args.console_scripts, args.timeout, bag_dir=bag)
+                                  args.config_dir, args.console_scripts, args.timeout, bag_dir=bag,
+                                  deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=prog)
             n = len(log.t)
-            print(f"{tag}: {n} samples in {wall:.1f} s through the node graph (domain {domain})"
+            print(f"{tag}: {n} samples in {wall:.1f} s through the node graph ({args.deployment}, domain {domain})"
                   + (f", recorded to {bag}" if bag else ""))
             log.to_npz(out / f"{tag}.npz")
             logs[tag] = log

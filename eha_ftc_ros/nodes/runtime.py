@@ -110,16 +110,17 @@ def shutdown(ex, nodes) -> None:
         rclpy.try_shutdown()
 
 
-def run_nodes(factories, args=None, prog="graph") -> int:
+def run_nodes(factories, args=None, prog="graph", initialised=False) -> int:
     """Build nodes with ``factories`` (callables -> Node) after init, spin them on one executor
     until done or Ctrl-C.  Start-up errors: one line on stderr, exit 1."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    try:
-        init(args)
-    except StartupError as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
-        return 1
+    if not initialised:
+        try:
+            init(args)
+        except StartupError as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return 1
     nodes, ex, code = [], None, 0
     try:
         for f in factories:

@@ -133,23 +133,37 @@ def test_topic_contract_multiprocess(tmp_path):
         probe.close()
 
 
-def test_run_scenario_matches_simulate(tmp_path):
+def bag_counts(bag_dir: Path) -> dict:
+    import yaml
+    info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+
+
+@pytest.mark.parametrize("deployment", ["composed", "processes"])
+def test_run_scenario_matches_simulate(tmp_path, deployment):
+    """Both deployments: results.json identical to simulate's, every topic recorded once per sample."""
     sc = temp_scenario(tmp_path, duration_s=1.0)
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(tmp_path / "g"),
-                        "--domain-id", str(next_domain()), "--no-figures"], env=env, capture_output=True,
-                       text=True, timeout=120)
+                        "--domain-id", str(next_domain()), "--no-figures", "--deployment", deployment],
+                       env=env, capture_output=True, text=True, timeout=300)
     wall = time.monotonic() - t0
     assert r.returncode == 0, r.stdout + r.stderr
+    assert "samples" in r.stdout and "steps/s" in r.stdout   # progress lines (not a TTY)
     r2 = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.simulate", str(sc), "--out", str(tmp_path / "s"),
                          "--no-figures"], env=env, capture_output=True, text=True, timeout=120)
     assert r2.returncode == 0, r2.stderr
     a = json.loads((tmp_path / "g" / "results.json").read_text())
     b = json.loads((tmp_path / "s" / "results.json").read_text())
     assert a == b
-    print(f"\nrun_scenario == simulate (results.json identical), {wall:.1f} s")
+    counts = bag_counts(tmp_path / "g" / "bags" / "ftc")
+    per_sample = {t: n for t, n in counts.items() if t not in ("/diagnostics", "/eha/pump/applied")}  # (realtime only)
+    assert per_sample and all(n == 1001 for n in per_sample.values()), per_sample
+    assert "/eha/pump/command" in counts and "/eha/sensors/all" in counts
+    print(f"\n{deployment}: run_scenario == simulate (results.json identical), {len(counts)} topics recorded, "
+          f"{wall:.1f} s")
 
 
 def restart_node(g, tmp_path, domain, name, params):

@@ -1,0 +1,143 @@
+"""graph: host any subset of plant, fault_injector, estimator, controller and record in ONE
+process on ONE EventsExecutor -- the rclpy counterpart of an rclcpp component container.
+
+Each node keeps the name, parameters, services and topics it has as its own executable, so
+``ros2 node list``, ``ros2 param set /fault_injector ...`` and the services behave the same.
+
+    graph                                                # the four nodes, lockstep
+    graph --ros-args -p nodes:=[plant,fault_injector]    # "the hardware" only
+    graph --ros-args -p mode:=realtime -p controller.ftc_enabled:=false
+    graph --ros-args --params-file all.yaml              # per-node sections: plant:, estimator:, ...
+    graph --ros-args -r __ns:=/left_aileron              # a second actuator beside the first
+    graph --ros-args -p actuators:=[left_aileron,right_aileron]   # two actuators, one process
+
+Parameters of the graph itself (global ``-p`` or a ``graph:`` section): ``nodes`` (string
+array, default the four; add ``record`` for an in-process recorder) and ``actuators`` (string
+array of namespaces; default none = the process namespace).  Every other ``-p name:=value``
+goes to every node, as with separate executables; ``-p NODE.name:=value`` (NODE one of the
+hosted node names) goes to that node only.  A physical parameter ``plant.<field>`` keeps its
+global meaning (it is declared on plant, estimator and controller alike).
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+NODE_CLASSES = {
+    "plant": ("eha_ftc_ros.nodes.plant_node", "PlantNode"),
+    "fault_injector": ("eha_ftc_ros.nodes.fault_injector_node", "FaultInjectorNode"),
+    "estimator": ("eha_ftc_ros.nodes.estimator_node", "EstimatorNode"),
+    "controller": ("eha_ftc_ros.nodes.controller_node", "ControllerNode"),
+    "record": None,
+}
+DEFAULT_NODES = ("plant", "fault_injector", "estimator", "controller")
+#: start order: consumers first, the plant (which starts the loop) last
+ORDER = ("record", "estimator", "controller", "fault_injector", "plant")
+
+
+def node_overrides(argv) -> dict:
+    """{node: {param: value}} from ``-p NODE.param:=value`` in the ROS arguments (values parsed as
+    YAML, as rcl does).  The arguments themselves are left to rcl (as globals they are harmless:
+    a node ignores parameters it does not declare)."""
+    import yaml
+    out: dict = {}
+    argv = list(argv)
+    for i, a in enumerate(argv[:-1]):
+        if a not in ("-p", "--param"):
+            continue
+        name, sep, val = argv[i + 1].partition(":=")
+        node, dot, param = name.partition(".")
+        node = "record" if node == "recorder" else node
+        if not (sep and dot and param and node in NODE_CLASSES) or (node == "plant" and _is_physical(param)):
+            continue
+        out.setdefault(node, {})[param] = yaml.safe_load(val) if val else ""
+    return out
+
+
+def _is_physical(param: str) -> bool:
+    import dataclasses
+
+    from ..core.params import PlantParams
+    return param in {f.name for f in dataclasses.fields(PlantParams)}
+
+
+class RecordNode:
+    """The recorder hosted in the graph: a node ``recorder`` with bag.record_node.Recorder on it."""
+
+    def __new__(cls, namespace=None, parameter_overrides=None, context=None):
+        from rclpy.node import Node
+
+        from ..bag.record_node import Recorder
+        node = Node("recorder", namespace=namespace, parameter_overrides=parameter_overrides, context=context)
+        rec = Recorder(node, message_info=False)  # EventsExecutor: no message info
+        node.done = True  # never holds the graph open: the graph ends when the loop's nodes are done
+        node.finish = rec.close
+        node.recorder = rec
+        return node
+
+
+def node_class(name: str):
+    if name == "record":
+        return RecordNode
+    mod, cls = NODE_CLASSES[name]
+    return getattr(importlib.import_module(mod), cls)
+
+
+def read_graph_params(context=None) -> tuple:
+    """(nodes, actuators) from the graph's own parameters (global -p or a graph: section)."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    n = Node("graph", context=context)
+    try:
+        nodes = n.declare_parameter("nodes", list(DEFAULT_NODES)).value
+        actuators = n.declare_parameter("actuators", Parameter.Type.STRING_ARRAY).value or []
+    finally:
+        n.destroy_node()
+    nodes = [x for x in nodes if x]
+    bad = [x for x in nodes if x not in NODE_CLASSES]
+    if bad or not nodes:
+        raise ValueError(f"parameter nodes: unknown node(s) {bad or nodes}; choose from {list(NODE_CLASSES)}")
+    if len(set(nodes)) != len(nodes):
+        raise ValueError(f"parameter nodes lists a node twice: {nodes}")
+    for a in actuators:
+        if not a or not all(ch.isalnum() or ch in "_/" for ch in a):
+            raise ValueError(f"parameter actuators: {a!r} is not a valid namespace")
+    return nodes, list(actuators)
+
+
+def factories(nodes, actuators, overrides, context=None) -> list:
+    """Callables that build each hosted node (per actuator namespace), in start order."""
+    from rclpy.parameter import Parameter
+    out = []
+    for ns in (actuators or [None]):
+        for name in ORDER:
+            if name not in nodes:
+                continue
+            over = [Parameter(k, value=v) for k, v in overrides.get(name, {}).items()]
+            kw = {"parameter_overrides": over, "context": context}
+            if ns is not None:
+                kw["namespace"] = "/" + ns.strip("/")
+            out.append(lambda cls=node_class(name), kw=kw: cls(**kw))
+    return out
+
+
+def main(args=None) -> int:
+    from . import runtime
+    argv = sys.argv[1:] if args is None else list(args)
+    try:
+        runtime.init(argv)
+    except runtime.StartupError as exc:
+        print(f"graph: {exc}", file=sys.stderr)
+        return 1
+    try:
+        nodes, actuators = read_graph_params()
+    except Exception as exc:  # noqa: BLE001
+        print(f"graph: {' '.join(str(exc).split())}", file=sys.stderr)
+        import rclpy
+        rclpy.try_shutdown()
+        return 1
+    return runtime.run_nodes(factories(nodes, actuators, node_overrides(argv)), None, prog="graph", initialised=True)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

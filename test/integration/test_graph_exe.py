@@ -1,0 +1,87 @@
+"""The composed `graph` executable: any subset of nodes per process, per-node -p overrides,
+the nodes keep their names; a mixed deployment ("hardware" + "flight computer" as two graph
+processes) runs the lockstep loop to the end with exactly the offline numbers."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from eha_ftc_ros.cli.run_scenario import node_env
+from eha_ftc_ros.core import simulate as S
+from eha_ftc_ros.nodes.runtime import make_executor
+from graph_util import next_domain, temp_scenario
+
+GRAPH = [sys.executable, "-m", "eha_ftc_ros.nodes.graph", "--ros-args"]
+
+
+def start(args, env, log):
+    return subprocess.Popen(GRAPH + args, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def stop(p):
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGTERM)
+        try:
+            p.wait(5)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def test_mixed_deployment_two_graph_processes(tmp_path):
+    domain = next_domain()
+    sc = temp_scenario(tmp_path, duration_s=1.0)
+    env = node_env(domain)
+    hw = start(["-p", "nodes:=[plant,fault_injector]", "-p", f"scenario:={sc}",
+                "-p", "plant.wait_for_subscribers:=['/test/go:1']", "-p", f"plant.log_path:={tmp_path / 'plant.npz'}"],
+               env, tmp_path / "hw.log")
+    fc = start(["-p", "nodes:=[estimator,controller]", "-p", f"scenario:={sc}", "-p", "controller.ftc_enabled:=false",
+                "-p", f"controller.log_path:={tmp_path / 'ctrl.npz'}"], env, tmp_path / "fc.log")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = Node("graph_probe", context=ctx)
+    ex = make_executor(ctx)
+    ex.add_node(node)
+    try:
+        want = {"plant", "fault_injector", "estimator", "controller"}
+        t_end = time.monotonic() + 90
+        names = set()
+        while not want <= names and time.monotonic() < t_end and hw.poll() is None and fc.poll() is None:
+            ex.spin_once(timeout_sec=0.1)
+            names = {n for n, ns in node.get_node_names_and_namespaces() if ns == "/"}
+        assert want <= names, (names, (tmp_path / "hw.log").read_text()[-800:], (tmp_path / "fc.log").read_text()[-800:])
+        assert "graph" not in names  # the container reads its parameters and leaves: node list as with executables
+        node.create_subscription(JointState, "/test/go", lambda m: None, 10)
+        t_end = time.monotonic() + 120
+        while (hw.poll() is None or fc.poll() is None) and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.1)
+        assert (hw.poll(), fc.poll()) == (0, 0), ((tmp_path / "hw.log").read_text()[-1500:],
+                                                  (tmp_path / "fc.log").read_text()[-1500:])
+    finally:
+        stop(hw)
+        stop(fc)
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    ref = S.run(S.load_setup(S.Scenario.from_yaml(sc)), False)   # controller.ftc_enabled:=false took effect
+    np.testing.assert_array_equal(np.load(tmp_path / "ctrl.npz")["u"], ref.u)
+    np.testing.assert_array_equal(np.load(tmp_path / "plant.npz")["x"], ref.x)
+
+
+def test_graph_bad_node_list_and_params_file_are_one_line(tmp_path):
+    env = node_env(next_domain())
+    r = subprocess.run(GRAPH + ["-p", "nodes:=[plant,wobbler]"], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "wobbler" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("plant:\n  ros__parameters: {mode: [unclosed\n")
+    for f in (bad, tmp_path / "missing.yaml"):
+        r = subprocess.run(GRAPH + ["--params-file", str(f)], env=env, capture_output=True, text=True, timeout=60)
+        assert r.returncode == 1 and str(f) in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
