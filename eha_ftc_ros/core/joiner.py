@@ -65,6 +65,7 @@ class SampleJoiner:
         self.newest = -1         # newest sample (k + offset) accepted on any joined input
         self.rejected_ahead = 0
         self.period_s, self.clock = period_s, clock
+        self.single = len(self.offsets) == 1 and self.offsets[self.joined[0]] == 0
         self._t_newest = 0.0
 
     def now(self) -> int:
@@ -79,6 +80,15 @@ class SampleJoiner:
         """Accept input ``name`` stamped ``stamp_k``; return the samples to act on now, in
         order, as (k, {input: value}).  Raises StampAhead (nothing changed) for a stamp more
         than max_ahead samples ahead of now(), KeyError for an unknown input."""
+        if self.single and stamp_k == self.next_k and self.lockstep:  # the common case, fast
+            if stamp_k > self.newest:
+                self.newest = stamp_k
+            self.next_k = stamp_k + 1
+            self.buf[name].pop(stamp_k, None)
+            out = [(stamp_k, {name: value})]
+            if self.buf[name]:
+                out += self._ready()
+            return out
         d = self.offsets[name]
         if d is None:
             if stamp_k > self.now() + self.max_ahead and self.newest >= 0:

@@ -27,7 +27,8 @@ class _Layout:
 
     def __init__(self):
         self.fmt, self.off = ["<4s"], 0      # off: relative to the body (after the 4-byte header)
-        self.const, self.args = [], [CDR_LE]  # const: [start, end) in absolute bytes; args: constant pack args
+        # const: [start, end) in absolute bytes (the encapsulation kind CDR_LE, not its options); args: pack args
+        self.const, self.args = [(0, 2)], [CDR_LE]
         self.slots = []                       # (arg index, count) of the variable parts
 
     def align(self, a):

@@ -19,6 +19,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from ..core.estimator import UIO, ResidualGate
 from ..core.faults import SENSOR_NAMES
 from ..core.joiner import SampleJoiner
+from ..core.watchdog import Watchdog
 from ..interfaces import topics as TP
 from . import params as c
 from . import runtime
@@ -29,12 +30,17 @@ from .guard import Guard, status
 DIVERGED = 1e8
 #: realtime: at most this many skipped samples are caught up (newest reading, applied commands)
 MAX_CATCH_UP = 20
+MAX_STATS = 600_000  # realtime samples kept for log_path (10 min at 1 kHz)
 
 
 class EstimatorNode(Node):
     def __init__(self, **kw):
         super().__init__("estimator", **kw)
         self.p = c.declare_common(self)
+        self.silent = Watchdog(c.declare(self, "input_timeout_samples", 50, "realtime: no new reading for this many "
+                                         "sample periods = inputs silent, WARN (dynamic)",
+                                         ptype=c.T.PARAMETER_INTEGER, int_range=(1, 100000)))
+        c.on_dynamic(self, {"input_timeout_samples": self.silent.set_limit})
         gains = c.declare_gains(self)  # from --params-file config/uio_gains.yaml, else config_dir's file
         s = self.setup = c.declare_plant_params(self, c.load(self.p, gains), true_plant=False, estimator=True)
         self.get_logger().info("gains: " + ("--params-file (hash %s...)" % gains["certificate"]["config_hash"][:12]
@@ -75,9 +81,26 @@ class EstimatorNode(Node):
                      JointState(name=list(self.measured))] + [FluidPressure() for _ in self.faulty]
         for m in self.m_od:
             m.header.frame_id = TP.FRAME_ID
+        self.S = {"k": [], "alpha": [], "fhat": [], "caught_up": []}  # realtime log (log_path)
+        if not self.lockstep:
+            import time
+            self.clock, self.t_input = time.monotonic, time.monotonic()
+            self.watch_timer = self.create_timer(0.05, self.watch_inputs)
+
+    def watch_inputs(self):
+        """Realtime liveness of the readings (wall time since the newest one, in sample periods)."""
+        age = int((self.clock() - self.t_input) / self.st.T)
+        if self.silent.check_age(age):
+            if self.silent.tripped:
+                self.get_logger().warning(f"inputs silent: no new reading for {age} samples")
+            else:
+                self.get_logger().info("inputs resumed")
+            self.publish_diag(self.k)
 
     def on_meas(self, k, y3):
         W.check_reading(y3)
+        if not self.lockstep:
+            self.t_input = self.clock()
         self.act(self.join.put("y", k, [y3[i] for i in self.idx]))
 
     def on_command(self, k, u):
@@ -93,8 +116,13 @@ class EstimatorNode(Node):
                     u = self.join.get("u", j - 1, v["u"]) if j > 0 else None
                     self.observe(j, v["y"], u)
                     self.caught_up += 1
-            self.publish(k, *self.observe(k, v["y"], v["u"]))
+            out = self.observe(k, v["y"], v["u"])
+            self.publish(k, *out)
             self.k = k + 1
+            if not self.lockstep and len(self.S["k"]) < MAX_STATS:
+                S = self.S
+                S["k"].append(k), S["alpha"].append(out[3].tolist()), S["fhat"].append(out[1].tolist())
+                S["caught_up"].append(self.caught_up)
             if self.lockstep and self.k >= self.n:
                 self.finish()
 
@@ -152,13 +180,21 @@ class EstimatorNode(Node):
         msg = (f"fault detected on {', '.join(sens)}: " + ", ".join(
             f"{s} {float(fhat[j]):.1f}, alpha {float(alpha[j]):.2f}" for j, s in enumerate(self.faulty) if det[j])) \
             if sens else "no fault detected"
-        lvl, msg, vals = self.guard.status(DiagnosticStatus.WARN if sens else DiagnosticStatus.OK, msg, vals)
+        lvl = DiagnosticStatus.WARN if sens else DiagnosticStatus.OK
+        if self.silent.tripped:
+            lvl, msg = DiagnosticStatus.WARN, f"inputs silent ({self.silent.since} samples); " + msg
+        vals["inputs"] = "silent" if self.silent.tripped else "ok"
+        lvl, msg, vals = self.guard.status(lvl, msg, vals)
         d.status = [status("eha/estimator", lvl, msg, vals)]
         self.pub_diag.publish(d)
 
     def finish(self):
         if self.lockstep:
             runtime.save_lockstep_log(self, **self.L)
+        elif not self.logged and self.p["log_path"]:  # realtime: per-sample alpha, f-hat, catch-ups
+            self.logged = True
+            runtime.save_npz(self.p["log_path"], **{k: np.array(v) for k, v in self.S.items()},
+                             resets=np.array(self.resets))
 
 
 def main(args=None):

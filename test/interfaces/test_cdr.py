@@ -70,3 +70,5 @@ def test_other_layouts_go_to_the_general_path():
     js.header.frame_id = FRAME_ID
     assert cdr.decode_pump(serialize_message(js)) is None          # extra field
     assert cdr.decode_pump(b"") is None and cdr.decode_vec3(b"\x00" * 44) is None
+    big_endian = b"\x00\x00" + cdr.encode_vec3(0, 1.0, 2.0, 3.0)[2:]
+    assert cdr.decode_vec3(big_endian) is None

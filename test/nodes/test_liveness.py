@@ -1,0 +1,83 @@
+"""Node-side hardening (issue 9 items 5, 6): far-future stamps and absurd values never stop the
+realtime loop and never move "newest"; a silent estimator makes the controller fall back to the
+raw readings (alpha = 0) with WARN "estimator silent", and it recovers when estimates resume."""
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+
+from eha_ftc_ros.nodes import common as c
+from graph_util import Graph, temp_scenario
+from test_bad_inputs import joint, vec
+
+FAR = 2_000_000_000_000  # sample index of a stamp ~ year 2033 at 1 ms (sec = 2e9)
+
+
+def rt_graph(tmp_path, **more):
+    sc = temp_scenario(tmp_path, duration_s=600.0, faults=[])
+    rt = {"mode": "realtime"}
+    return Graph(sc, extra_params={"plant": {**rt, "rate_hz": 250.0, "watchdog_samples": 50},
+                                   "estimator": rt, "controller": {**rt, **more}, "fault_injector": rt})
+
+
+def spin_for(g, seconds):
+    t_end = time.monotonic() + seconds
+    g.spin_until(lambda: time.monotonic() > t_end, seconds + 10)
+
+
+def test_far_future_stamps_and_absurd_values_never_stop_the_loop(tmp_path):
+    g = rt_graph(tmp_path)
+    try:
+        node = Node("stray_publisher", context=g.ctx)
+        g.ex.add_node(node)
+        P = lambda t, m: node.create_publisher(type(m), t, c.RT_QOS)  # noqa: E731
+        bad = [(c.SENSORS_ALL, vec(FAR, 0.0, 1e5, 1e5)), (c.RAW_ALL, vec(FAR, 0.0, 1e5, 1e5)),
+               ("/eha/pump/command", joint(FAR, ["pump"], velocity=[10.0])),
+               (c.RAW_ALL, vec(1, 0.0, 1e308, 1e5)),                                   # beyond full scale
+               ("/eha/estimate/alpha", joint(1, ["rod_pressure"], position=[1.0], effort=[1e308]))]
+        pubs = [(P(t, m), m) for t, m in bad]
+        plant, ctrl, est = g.nodes["plant"], g.nodes["controller"], g.nodes["estimator"]
+        g.spin_until(lambda: plant.closed and plant.k > 100 and all(p.get_subscription_count() for p, _ in pubs), 30.0)
+        for burst in (pubs[:3], pubs[3:]):  # a run of far-future stamps, then of absurd values (KEEP_LAST 1 readers:
+            for i in range(100):            # one stray message on a topic can replace another before it is taken)
+                for p, m in burst:
+                    p.publish(m)
+                g.ex.spin_once(timeout_sec=0.002)
+        k0 = plant.k
+        spin_for(g, 2.0)
+        counts = {n: nd.guard.count for n, nd in g.nodes.items()}
+        print(f"\nafter 100 x {len(bad)} stray messages: rejected {counts}, plant advanced {plant.k - k0} samples, "
+              f"newest seen by controller {ctrl.join.newest}, estimator {est.join.newest}")
+        assert plant.k - k0 > 200 and not plant.watchdog.tripped
+        assert ctrl.join.newest < plant.k + 5 and est.join.newest < plant.k + 5    # never moved "newest"
+        assert all(n > 10 for n in counts.values()), counts   # (KEEP_LAST 1: not every stray one is delivered)
+        assert ctrl.join.rejected_ahead > 0 and est.join.rejected_ahead > 0 and g.nodes["fault_injector"].join.rejected_ahead > 0
+        assert np.all(np.abs(plant.plant.x[:1]) < 0.05) and abs(ctrl.last_u) < 1e4
+    finally:
+        g.close()
+
+
+def test_silent_estimator_falls_back_and_recovers(tmp_path):
+    g = rt_graph(tmp_path, estimate_timeout_samples=10)
+    try:
+        node = Node("diag_listener", context=g.ctx)
+        g.ex.add_node(node)
+        diags = []
+        node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, c.DIAG_QOS)
+        plant, ctrl, est = g.nodes["plant"], g.nodes["controller"], g.nodes["estimator"]
+        g.spin_until(lambda: plant.closed and plant.k > 100, 30.0)
+        assert not ctrl.silent.tripped
+        g.ex.remove_node(est)                       # the estimator stops (as after kill -9)
+        spin_for(g, 1.0)
+        assert ctrl.silent.tripped, "controller did not notice the silent estimator"
+        warn = [st.message for m in diags for st in m.status
+                if st.name == "eha/controller" and st.level == DiagnosticStatus.WARN]
+        assert any("estimator silent" in w for w in warn), warn
+        assert not plant.watchdog.tripped and plant.k > 200   # the loop runs on raw readings
+        g.ex.add_node(est)                          # estimates resume
+        spin_for(g, 1.5)
+        print(f"\nestimator silent trips {ctrl.silent.trips}, recovered: {not ctrl.silent.tripped}")
+        assert not ctrl.silent.tripped and ctrl.silent.trips == 1
+    finally:
+        g.close()
