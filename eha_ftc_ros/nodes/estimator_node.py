@@ -75,8 +75,9 @@ class EstimatorNode(Node):
                              + [P(FluidPressure, TP.ESTIMATE_FAULT[x], Q) for x in self.faulty])
         self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         cmd_topic = TP.PUMP_COMMAND if self.lockstep else TP.PUMP_APPLIED
-        self.subs = [W.vec3_subscription(self, self.guard, self.st, TP.SENSORS_ALL, self.on_meas, Q),
-                     W.pump_subscription(self, self.guard, self.st, cmd_topic, self.on_command, Q)]
+        S = W.stream_qos(self.p["mode"])  # realtime: every sample, none skipped
+        self.subs = [W.vec3_subscription(self, self.guard, self.st, TP.SENSORS_ALL, self.on_meas, S),
+                     W.pump_subscription(self, self.guard, self.st, cmd_topic, self.on_command, S)]
         self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(),
                      JointState(name=list(self.measured))] + [FluidPressure() for _ in self.faulty]
         for m in self.m_od:

@@ -62,7 +62,7 @@ class FaultInjectorNode(Node):
         self.add_on_set_parameters_callback(self.on_set)
 
         P, q = self.create_publisher, W.data_qos(self.p["mode"])
-        self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.SENSORS_ALL, q), self.st)
+        self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.SENSORS_ALL, W.stream_qos(self.p["mode"])), self.st)
         self.od = W.OnDemand([P(JointState, TP.FAULTED["position"], q),
                               P(FluidPressure, TP.FAULTED["head_pressure"], q),
                               P(FluidPressure, TP.FAULTED["rod_pressure"], q),
@@ -70,7 +70,8 @@ class FaultInjectorNode(Node):
                               P(FluidPressure, TP.INJECTED["head_pressure"], q),
                               P(FluidPressure, TP.INJECTED["rod_pressure"], q)])
         self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
-        self.sub = W.vec3_subscription(self, self.guard, self.st, TP.RAW_ALL, self.on_raw, q)
+        self.sub = W.vec3_subscription(self, self.guard, self.st, TP.RAW_ALL, self.on_raw,
+                                       W.stream_qos(self.p["mode"]))  # every sample: the estimator needs them all
         self.srv_clear = self.create_service(Trigger, "~/clear", self.on_clear)
         self.srv_start = self.create_service(Trigger, "~/start_scenario", self.on_start_scenario)
         self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(),

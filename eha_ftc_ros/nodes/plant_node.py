@@ -64,7 +64,7 @@ class PlantNode(Node):
         self.clock_on = True
 
         P, q = self.create_publisher, W.data_qos(self.p["mode"])
-        self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.RAW_ALL, q), self.st)
+        self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.RAW_ALL, W.stream_qos(self.p["mode"])), self.st)
         self.pub_clock = P(Clock, TP.CLOCK, W.CLOCK_QOS)
         self.od = W.OnDemand([P(JointState, TP.RAW["position"], q),
                               P(FluidPressure, TP.RAW["head_pressure"], q),
@@ -72,7 +72,7 @@ class PlantNode(Node):
                               P(JointState, TP.TRUTH_JOINT, q),
                               P(FluidPressure, TP.TRUTH_PRESSURE["head_pressure"], q),
                               P(FluidPressure, TP.TRUTH_PRESSURE["rod_pressure"], q),
-                              W.PumpOut(P(JointState, TP.PUMP_APPLIED, q), self.st)])
+                              W.PumpOut(P(JointState, TP.PUMP_APPLIED, W.stream_qos(self.p["mode"])), self.st)])
         self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         self.sub_cmd = W.pump_subscription(self, self.guard, self.st, TP.PUMP_COMMAND, self.on_command, q)
         self.m_clock = Clock()

@@ -29,8 +29,22 @@ DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 
 
+#: realtime streams the estimator must see complete (/eha/sensors/raw/all -> fault_injector -> /eha/sensors/all,
+#: /eha/pump/applied): the writer keeps
+#: 100 samples, so a slow reader with a deep queue (the estimator) misses none, while a KEEP_LAST 1 reader
+#: (controller) still takes only the newest.  Without it a loaded estimator skipped samples and was fed
+#: the wrong reading or command for them: false alarms (issue 9 item 7).
+RT_STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
+
+
 def data_qos(mode: str) -> QoSProfile:
     return QOS if mode == "lockstep" else RT_QOS
+
+
+def stream_qos(mode: str) -> QoSProfile:
+    """QoS of a stream that must reach the estimator complete (lockstep: the data QoS)."""
+    return QOS if mode == "lockstep" else RT_STREAM_QOS
 
 
 class Stamper:
