@@ -1,0 +1,70 @@
+"""Two actuators side by side in one process (graph's ``actuators`` = namespaces): a fault
+injected on the left one appears on the left one only; each equals its offline run exactly."""
+import time
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from sensor_msgs.msg import FluidPressure, JointState
+
+from eha_ftc_ros.nodes import graph
+from eha_ftc_ros.nodes.runtime import make_executor
+from graph_util import Collector, next_domain, temp_scenario
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.srv import SetParametersAtomically
+from test_graph_inprocess import BIAS, call, offline, pval
+
+SIDES = ("left_aileron", "right_aileron")
+
+
+def test_fault_on_one_actuator_does_not_appear_on_the_other(tmp_path):
+    sc = temp_scenario(tmp_path, duration_s=1.0, faults=[])
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    over = {n: {"scenario": str(sc)} for n in graph.DEFAULT_NODES}
+    over["plant"]["wait_for_subscribers"] = ["/test/go:1"]
+    nodes = [f() for f in graph.factories(graph.DEFAULT_NODES, list(SIDES), over, context=ctx)]
+    ex = make_executor(ctx)
+    topics = []
+    for s in SIDES:
+        topics += [(f"/{s}/eha/truth/joint_state", JointState, lambda m: m.position[0]),
+                   (f"/{s}/eha/fault/injected/rod_pressure", FluidPressure, lambda m: m.fluid_pressure)]
+    col = Collector(ctx, topics)
+    client = Node("test_client", context=ctx)
+    for n in nodes + [col.node, client]:
+        ex.add_node(n)
+
+    class G:  # what test_graph_inprocess.call needs
+        pass
+    g = G()
+    g.ex = ex
+    try:
+        assert sorted(n.get_namespace() for n in nodes) == sorted([f"/{s}" for s in SIDES] * 4)
+        req = SetParametersAtomically.Request(parameters=[ParameterMsg(name=k.replace("__", "."), value=pval(v))
+                                                          for k, v in BIAS.items()])
+        r = call(g, client, SetParametersAtomically, "/left_aileron/fault_injector/set_parameters_atomically", req)
+        assert r.result.successful, r.result.reason
+        client.create_subscription(JointState, "/test/go", lambda m: None, 10)
+        t_end = time.monotonic() + 120
+        while not all(getattr(n, "done", False) for n in nodes) or any(len(v) < 1001 for v in col.data.values()):
+            assert time.monotonic() < t_end, {t: len(v) for t, v in col.data.items()}
+            ex.spin_once(timeout_sec=0.1)
+    finally:
+        for n in nodes + [col.node, client]:
+            ex.remove_node(n)
+            n.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+    t = np.arange(1001) * 1e-3
+    inj_l = col.array("/left_aileron/eha/fault/injected/rod_pressure")[1]
+    inj_r = col.array("/right_aileron/eha/fault/injected/rod_pressure")[1]
+    np.testing.assert_array_equal(inj_l, np.where(t >= 0.5, 6000.0, 0.0))
+    np.testing.assert_array_equal(inj_r, 0.0)
+    clean = offline(sc, True)
+    faulty = offline(temp_scenario(tmp_path, duration_s=1.0, name="left", faults=[
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 0.5, "magnitude": 6000.0}]), True)
+    np.testing.assert_array_equal(col.array("/right_aileron/eha/truth/joint_state")[1], clean.x[:, 0])
+    np.testing.assert_array_equal(col.array("/left_aileron/eha/truth/joint_state")[1], faulty.x[:, 0])
+    print(f"\nleft: fault 6000 Pa from 0.5 s, max |x_left - x_right| = "
+          f"{np.max(np.abs(faulty.x[:, 0] - clean.x[:, 0])) * 1e3:.4f} mm; right: no fault, exact")
