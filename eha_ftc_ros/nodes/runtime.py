@@ -110,6 +110,15 @@ def shutdown(ex, nodes) -> None:
         rclpy.try_shutdown()
 
 
+def since_process_start() -> float:
+    """Seconds since this process started (Linux /proc; nan elsewhere)."""
+    try:
+        start = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19]) / os.sysconf("SC_CLK_TCK")
+        return float(Path("/proc/uptime").read_text().split()[0]) - start
+    except (OSError, ValueError, IndexError):
+        return float("nan")
+
+
 def run_nodes(factories, args=None, prog="graph", initialised=False) -> int:
     """Build nodes with ``factories`` (callables -> Node) after init, spin them on one executor
     until done or Ctrl-C.  Start-up errors: one line on stderr, exit 1."""
@@ -128,6 +137,9 @@ def run_nodes(factories, args=None, prog="graph", initialised=False) -> int:
         ex = make_executor()
         for n in nodes:
             ex.add_node(n)
+        t = since_process_start()
+        for n in nodes:
+            n.get_logger().info(f"ready ({t:.2f} s after process start)")
         spin(ex, nodes, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
