@@ -85,23 +85,25 @@ class _Layout:
         return self
 
 
-class Vec3Codec:
-    """geometry_msgs/Vector3Stamped: ``encode(stamp_ns, x, y, z) -> bytes``,
-    ``decode(bytes) -> (stamp_ns, x, y, z)`` or None (another layout)."""
+class StampedDoublesCodec:
+    """A header followed by ``n`` float64 (geometry_msgs/Vector3Stamped: x, y, z; sensor_msgs/
+    FluidPressure: fluid_pressure, variance): ``encode(stamp_ns, *values) -> bytes``,
+    ``decode(bytes) -> (stamp_ns, *values)`` or None (another layout)."""
 
-    def __init__(self):
+    def __init__(self, n: int = 3):
+        self.n = n
         L = _Layout()
         L.header()
-        L.doubles(3)
+        L.doubles(n)
         self.L = L.finish()
         self.S, self.size = L.S, L.S.size
         self.const = [(a, b, L.ref[a:b]) for a, b in L.const]
         self.buf = bytearray(self.size)
         self.frame = L.args[3:5]  # [len, bytes] (after CDR_LE, sec, nsec)
 
-    def encode(self, stamp_ns: int, x: float, y: float, z: float) -> bytes:
+    def encode(self, stamp_ns: int, *values: float) -> bytes:
         sec, nsec = divmod(stamp_ns, _NS)
-        self.S.pack_into(self.buf, 0, CDR_LE, sec, nsec, *self.frame, x, y, z)
+        self.S.pack_into(self.buf, 0, CDR_LE, sec, nsec, *self.frame, *values)
         return bytes(self.buf)
 
     def decode(self, b: bytes):
@@ -110,8 +112,11 @@ class Vec3Codec:
         for a, z, ref in self.const:
             if b[a:z] != ref:
                 return None
-        _, sec, nsec, _, _, x, y, z = self.S.unpack_from(b)
-        return sec * _NS + nsec, x, y, z
+        v = self.S.unpack_from(b)
+        return (v[1] * _NS + v[2],) + v[5:]
+
+
+Vec3Codec = StampedDoublesCodec
 
 
 class JointCodec:
@@ -162,8 +167,14 @@ class JointCodec:
         return (v[1] * _NS + v[2],) + tuple(v[s[0]:s[1]] if s is not None else () for s in self.spans)
 
 
-VEC3 = Vec3Codec()
+VEC3 = StampedDoublesCodec(3)
+FLUID = StampedDoublesCodec(2)
 PUMP = JointCodec(("pump",), velocity=1)
+
+
+def encode_fluid(stamp_ns: int, pressure_pa: float) -> bytes:
+    """sensor_msgs/FluidPressure bytes: fluid_pressure [Pa], variance 0."""
+    return FLUID.encode(stamp_ns, pressure_pa, 0.0)
 
 
 def encode_vec3(stamp_ns: int, x: float, y: float, z: float) -> bytes:

@@ -55,13 +55,11 @@ class ControllerNode(Node):
             self.L_xr, self.L_u = np.zeros(self.n), np.zeros(self.n)
         P, q = self.create_publisher, W.data_qos(self.p["mode"])
         self.pub_cmd = W.PumpOut(P(JointState, TP.PUMP_COMMAND, q), self.st)
-        self.od = W.OnDemand([P(JointState, TP.REFERENCE, q)])
+        self.od = W.OnDemand([W.JointOut(P(JointState, TP.REFERENCE, q), self.st, ("piston",), 1, 1)])
         self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         self.subs = [W.vec3_subscription(self, self.guard, self.st, TP.SENSORS_ALL, self.on_y, q),
                      W.joint_subscription(self, self.guard, self.st, TP.ESTIMATE_ALPHA, self.faulty,
                                           ("effort", "position"), self.on_alpha, q)]
-        self.m_ref = JointState(name=["piston"])
-        self.m_ref.header.frame_id = TP.FRAME_ID
 
     def set_ftc(self, on: bool):
         self.ftc = self.ctrl.ftc_enabled = bool(on)
@@ -95,16 +93,12 @@ class ControllerNode(Node):
         u = self.last_u = self.ctrl.step(k * self.st.T, y, fhat, alpha)
         if not math.isfinite(u):
             u = self.last_u = 0.0
-        st = self.st
         self.pub_cmd.publish(k, u)
         last = self.ctrl.last
         if self.od.due(k):
             self.od.refresh()
         if self.od.on[0]:
-            m = self.m_ref
-            st.set(m.header, k)
-            m.position, m.velocity = [last["x_ref_m"]], [last["v_ref_m_s"]]
-            self.od.pubs[0].publish(m)
+            self.od.pubs[0].publish(k, (last["x_ref_m"],), (last["v_ref_m_s"],))
         if self.lockstep and k < self.n:
             self.L_xr[k], self.L_u[k] = last["x_ref_m"], u
         self.k = k + 1

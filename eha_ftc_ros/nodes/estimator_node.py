@@ -68,20 +68,17 @@ class EstimatorNode(Node):
 
         P, Q = self.create_publisher, W.data_qos(self.p["mode"])
         self.pub_alpha = W.JointOut(P(JointState, TP.ESTIMATE_ALPHA, Q), self.st, self.faulty, position=q, effort=q)
-        self.od = W.OnDemand([P(JointState, TP.ESTIMATE_JOINT, Q),
-                              P(FluidPressure, TP.ESTIMATE_PRESSURE["head_pressure"], Q),
-                              P(FluidPressure, TP.ESTIMATE_PRESSURE["rod_pressure"], Q),
-                              P(JointState, TP.ESTIMATE_RESIDUAL, Q)]
-                             + [P(FluidPressure, TP.ESTIMATE_FAULT[x], Q) for x in self.faulty])
+        st = self.st
+        self.od = W.OnDemand([W.JointOut(P(JointState, TP.ESTIMATE_JOINT, Q), st, ("piston",), 1, 1),
+                              W.FluidOut(P(FluidPressure, TP.ESTIMATE_PRESSURE["head_pressure"], Q), st),
+                              W.FluidOut(P(FluidPressure, TP.ESTIMATE_PRESSURE["rod_pressure"], Q), st),
+                              W.JointOut(P(JointState, TP.ESTIMATE_RESIDUAL, Q), st, self.measured, effort=p)]
+                             + [W.FluidOut(P(FluidPressure, TP.ESTIMATE_FAULT[x], Q), st) for x in self.faulty])
         self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         cmd_topic = TP.PUMP_COMMAND if self.lockstep else TP.PUMP_APPLIED
         S = W.stream_qos(self.p["mode"])  # realtime: every sample, none skipped
         self.subs = [W.vec3_subscription(self, self.guard, self.st, TP.SENSORS_ALL, self.on_meas, S),
                      W.pump_subscription(self, self.guard, self.st, cmd_topic, self.on_command, S)]
-        self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(),
-                     JointState(name=list(self.measured))] + [FluidPressure() for _ in self.faulty]
-        for m in self.m_od:
-            m.header.frame_id = TP.FRAME_ID
         self.S = {"k": [], "alpha": [], "fhat": [], "caught_up": []}  # realtime log (log_path)
         if not self.lockstep:
             import time
@@ -143,22 +140,18 @@ class EstimatorNode(Node):
         return xhat, fhat, r, self.gate.step(r[self.gate_idx])
 
     def publish(self, k, xhat, fhat, r, alpha):
-        st = self.st
         self.pub_alpha.publish(k, position=alpha.tolist(), effort=fhat.tolist())
         if self.od.due(k):
             self.od.refresh()
-        on, pubs, ms = self.od.on, self.od.pubs, self.m_od
+        on, pubs = self.od.on, self.od.pubs
         for i, pub in enumerate(pubs):
             if on[i]:
-                mi = ms[i]
-                st.set(mi.header, k)
                 if i == 0:
-                    mi.position, mi.velocity = [float(xhat[0])], [float(xhat[1])]
+                    pub.publish(k, (xhat[0],), (xhat[1],))
                 elif i == 3:
-                    mi.effort = r.tolist()
+                    pub.publish(k, effort=r.tolist())
                 else:
-                    mi.fluid_pressure = float(xhat[1 + i]) if i < 3 else float(fhat[i - 4])
-                pub.publish(mi)
+                    pub.publish(k, xhat[1 + i] if i < 3 else fhat[i - 4])
         if self.lockstep and k < self.n:
             L = self.L
             L["xhat"][k], L["fhat"][k], L["residual"][k], L["alpha"][k] = xhat, fhat, r, alpha

@@ -63,21 +63,18 @@ class FaultInjectorNode(Node):
 
         P, q = self.create_publisher, W.data_qos(self.p["mode"])
         self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.SENSORS_ALL, W.stream_qos(self.p["mode"])), self.st)
-        self.od = W.OnDemand([P(JointState, TP.FAULTED["position"], q),
-                              P(FluidPressure, TP.FAULTED["head_pressure"], q),
-                              P(FluidPressure, TP.FAULTED["rod_pressure"], q),
-                              P(JointState, TP.INJECTED["position"], q),
-                              P(FluidPressure, TP.INJECTED["head_pressure"], q),
-                              P(FluidPressure, TP.INJECTED["rod_pressure"], q)])
+        st, pist = self.st, ("piston",)
+        self.od = W.OnDemand([W.JointOut(P(JointState, TP.FAULTED["position"], q), st, pist, position=1),
+                              W.FluidOut(P(FluidPressure, TP.FAULTED["head_pressure"], q), st),
+                              W.FluidOut(P(FluidPressure, TP.FAULTED["rod_pressure"], q), st),
+                              W.JointOut(P(JointState, TP.INJECTED["position"], q), st, pist, position=1),
+                              W.FluidOut(P(FluidPressure, TP.INJECTED["head_pressure"], q), st),
+                              W.FluidOut(P(FluidPressure, TP.INJECTED["rod_pressure"], q), st)])
         self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         self.sub = W.vec3_subscription(self, self.guard, self.st, TP.RAW_ALL, self.on_raw,
                                        W.stream_qos(self.p["mode"]))  # every sample: the estimator needs them all
         self.srv_clear = self.create_service(Trigger, "~/clear", self.on_clear)
         self.srv_start = self.create_service(Trigger, "~/start_scenario", self.on_start_scenario)
-        self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(),
-                     JointState(name=["piston"]), FluidPressure(), FluidPressure()]
-        for m in self.m_od:
-            m.header.frame_id = TP.FRAME_ID
 
     # ------------------------------------------------------------------ samples
     def on_raw(self, k, h):
@@ -89,22 +86,18 @@ class FaultInjectorNode(Node):
         if self.pending or self.pending_scenario is not None:
             self.apply_pending()
         y = self.faults.apply_array(k * self.st.T, h)
-        st = self.st
         self.pub_all.publish(k, y)
         inj = self.last_inj = (y[0] - h[0], y[1] - h[1], y[2] - h[2])
         if self.od.due(k):
             self.od.refresh()
-        on, pubs, ms = self.od.on, self.od.pubs, self.m_od
+        on, pubs = self.od.on, self.od.pubs
         for i in (0, 1, 2, 3, 4, 5):
             if on[i]:
-                mi = ms[i]
-                st.set(mi.header, k)
                 val = y[i] if i < 3 else inj[i - 3]
                 if i % 3 == 0:
-                    mi.position = [val]
+                    pubs[i].publish(k, position=(val,))
                 else:
-                    mi.fluid_pressure = val
-                pubs[i].publish(mi)
+                    pubs[i].publish(k, val)
         if self.lockstep and k < self.n:
             self.L_h[k], self.L_y[k] = h, y
         self.next_k = k + 1

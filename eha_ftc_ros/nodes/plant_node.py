@@ -66,20 +66,17 @@ class PlantNode(Node):
         P, q = self.create_publisher, W.data_qos(self.p["mode"])
         self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.RAW_ALL, W.stream_qos(self.p["mode"])), self.st)
         self.pub_clock = P(Clock, TP.CLOCK, W.CLOCK_QOS)
-        self.od = W.OnDemand([P(JointState, TP.RAW["position"], q),
-                              P(FluidPressure, TP.RAW["head_pressure"], q),
-                              P(FluidPressure, TP.RAW["rod_pressure"], q),
-                              P(JointState, TP.TRUTH_JOINT, q),
-                              P(FluidPressure, TP.TRUTH_PRESSURE["head_pressure"], q),
-                              P(FluidPressure, TP.TRUTH_PRESSURE["rod_pressure"], q),
+        st, pist = self.st, ("piston",)
+        self.od = W.OnDemand([W.JointOut(P(JointState, TP.RAW["position"], q), st, pist, position=1),
+                              W.FluidOut(P(FluidPressure, TP.RAW["head_pressure"], q), st),
+                              W.FluidOut(P(FluidPressure, TP.RAW["rod_pressure"], q), st),
+                              W.JointOut(P(JointState, TP.TRUTH_JOINT, q), st, pist, 1, 1, 1),
+                              W.FluidOut(P(FluidPressure, TP.TRUTH_PRESSURE["head_pressure"], q), st),
+                              W.FluidOut(P(FluidPressure, TP.TRUTH_PRESSURE["rod_pressure"], q), st),
                               W.PumpOut(P(JointState, TP.PUMP_APPLIED, W.stream_qos(self.p["mode"])), self.st)])
         self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         self.sub_cmd = W.pump_subscription(self, self.guard, self.st, TP.PUMP_COMMAND, self.on_command, q)
         self.m_clock = Clock()
-        self.m_od = [JointState(name=["piston"]), FluidPressure(), FluidPressure(), JointState(name=["piston"]),
-                     FluidPressure(), FluidPressure(), JointState(name=["pump"])]
-        for m in self.m_od:
-            m.header.frame_id = TP.FRAME_ID
         if self.lockstep:
             self.start_timer = self.create_timer(0.02, self.try_start)
         else:
@@ -174,19 +171,14 @@ class PlantNode(Node):
         if self.od.due(k):
             self.od.refresh()
             self.clock_on = self.pub_clock.get_subscription_count() > 0
-        on, pubs, ms = self.od.on, self.od.pubs, self.m_od
-        vals = (h[0], h[1], h[2], None, float(x[2]), float(x[3]))
-        for i in (0, 1, 2, 3, 4, 5):
+        on, pubs = self.od.on, self.od.pubs
+        if on[0]:
+            pubs[0].publish(k, position=(h[0],))
+        for i, v in ((1, h[1]), (2, h[2]), (4, x[2]), (5, x[3])):
             if on[i]:
-                mi = ms[i]
-                st.set(mi.header, k)
-                if i == 0:
-                    mi.position = [h[0]]
-                elif i == 3:
-                    mi.position, mi.velocity, mi.effort = [x[0]], [x[1]], [self.plant.load_force_n()]
-                else:
-                    mi.fluid_pressure = vals[i]
-                pubs[i].publish(mi)
+                pubs[i].publish(k, v)
+        if on[3]:
+            pubs[3].publish(k, (x[0],), (x[1],), (self.plant.load_force_n(),))
         if k % self.p["diagnostics_period_samples"] == 0:
             self.publish_diag()
 

@@ -153,5 +153,7 @@ def run_nodes(factories, args=None, prog="graph", initialised=False) -> int:
 
 
 def run_node(cls, args=None) -> int:
-    """main() of a single-node executable."""
-    return run_nodes([cls], args, prog=cls.__name__)
+    """main() of a single-node executable (errors are prefixed with its name: PlantNode -> plant)."""
+    import re
+    prog = re.sub(r"(?<!^)(?=[A-Z])", "_", cls.__name__.removesuffix("Node")).lower()
+    return run_nodes([cls], args, prog=prog)

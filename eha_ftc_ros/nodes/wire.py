@@ -141,6 +141,17 @@ def pump_subscription(node, guard, st: Stamper, topic: str, cb, qos):
     return node.create_subscription(JointState, topic, guard.wrap(topic, on_bytes), qos, raw=True)
 
 
+class FluidOut:
+    """Publishes pressures (k, p) on a FluidPressure topic as serialized bytes (variance 0)."""
+
+    def __init__(self, pub, st: Stamper):
+        self.pub, self.T_ns = pub, st.T_ns
+        self.topic_name = pub.topic_name
+
+    def publish(self, k: int, pressure_pa: float) -> None:
+        self.pub.publish(cdr.encode_fluid(k * self.T_ns, pressure_pa))
+
+
 class JointOut:
     """Publishes a JointState with fixed names and field lengths as serialized bytes."""
 

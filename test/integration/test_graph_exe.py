@@ -85,3 +85,18 @@ def test_graph_bad_node_list_and_params_file_are_one_line(tmp_path):
     for f in (bad, tmp_path / "missing.yaml"):
         r = subprocess.run(GRAPH + ["--params-file", str(f)], env=env, capture_output=True, text=True, timeout=60)
         assert r.returncode == 1 and str(f) in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_node_executable_params_file_errors_are_one_line(tmp_path):
+    """Issue 8 item 6 / issue 9 item 8: a missing, unreadable or invalid params file is one line."""
+    env = node_env(next_domain())
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("estimator:\n  ros__parameters:\n    gains: {K: [1, 2\n")
+    unreadable = tmp_path / "dir.yaml"
+    unreadable.mkdir()
+    for f in (tmp_path / "missing.yaml", bad, unreadable):
+        r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.nodes.estimator_node", "--ros-args", "--params-file",
+                            str(f)], env=env, capture_output=True, text=True, timeout=60)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 1 and len(lines) == 1 and str(f) in lines[0], r.stderr
+        print(f"\n{lines[0]}")

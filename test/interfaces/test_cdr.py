@@ -4,6 +4,7 @@ import math
 
 import pytest
 from geometry_msgs.msg import Vector3Stamped
+from sensor_msgs.msg import FluidPressure
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -31,6 +32,15 @@ def test_vec3_round_trip(ns, v):
     assert same(m.vector.x, v) and m.vector.y == -1.0 and m.vector.z == 2e7
     back = cdr.decode_vec3(serialize_message(m))
     assert back[0] == ns and same(back[1], v) and back[2:] == (-1.0, 2e7)
+
+
+@pytest.mark.parametrize("ns", STAMPS)
+@pytest.mark.parametrize("p", VALUES)
+def test_fluid_pressure_round_trip(ns, p):
+    m = deserialize_message(cdr.encode_fluid(ns, p), FluidPressure)
+    assert stamp_ns(m) == ns and m.header.frame_id == FRAME_ID and same(m.fluid_pressure, p) and m.variance == 0.0
+    back = cdr.FLUID.decode(serialize_message(m))
+    assert back[0] == ns and same(back[1], p) and back[2] == 0.0
 
 
 @pytest.mark.parametrize("ns", STAMPS)
