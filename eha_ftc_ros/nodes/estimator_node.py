@@ -37,7 +37,7 @@ class EstimatorNode(Node):
     def __init__(self, **kw):
         super().__init__("estimator", **kw)
         self.p = c.declare_common(self)
-        self.silent = Watchdog(c.declare(self, "input_timeout_samples", 50, "realtime: no new reading for this many "
+        self.silent = Watchdog(c.declare(self, "input_timeout_samples", 250, "realtime: no new reading for this many "
                                          "sample periods = inputs silent, WARN (dynamic)",
                                          ptype=c.T.PARAMETER_INTEGER, int_range=(1, 100000)))
         c.on_dynamic(self, {"input_timeout_samples": self.silent.set_limit})
