@@ -225,5 +225,7 @@ def test_realtime_watchdog(tmp_path):
     print(f"\nwatchdog: last command for sample {k_cmd}, pump zeroed from sample {k_zero} "
           f"({k_zero - k_cmd} samples, watchdog_samples = {W}); diagnostics: {errs[0]}; recovered: {recovered}")
     assert "watchdog" in errs[0]
-    assert W <= k_zero - k_cmd <= W + 10
+    # k_cmd is the newest command the probe saw; the plant may not have got that last one (the
+    # controller was terminated while it was in flight), so it may have counted from one sample earlier
+    assert W - 1 <= k_zero - k_cmd <= W + 10
     assert recovered, "plant did not report OK / pump again after the controller restarted"
