@@ -16,3 +16,13 @@ def test_graph_topics_unique_and_typed():
     assert all(not t.name.startswith("/") for t in T if t.role in ("hot", "on_demand"))
     assert {t.name for t in T if t.role == "hot"} == {TP.RAW_ALL, TP.SENSORS_ALL, TP.PUMP_COMMAND, TP.ESTIMATE_ALPHA}
     assert all(t.type.count("/") == 2 for t in T)
+
+
+def test_graph_per_node_overrides():
+    """graph's -p NODE.param:=value: to that node only; plant.<physical field> stays global."""
+    from eha_ftc_ros.nodes.graph import node_overrides
+    o = node_overrides(["--ros-args", "-p", "controller.ftc_enabled:=false", "-p", "plant.mass_kg:=41.0",
+                        "-p", "plant.rate_hz:=500", "-p", "mode:=realtime", "-p", "recorder.output:=b",
+                        "-p", "plant.wait_for_subscribers:=['/go:1']", "--params-file", "x.yaml"])
+    assert o == {"controller": {"ftc_enabled": False}, "plant": {"rate_hz": 500, "wait_for_subscribers": ["/go:1"]},
+                 "record": {"output": "b"}}
