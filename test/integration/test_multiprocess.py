@@ -48,6 +48,7 @@ class Probe:
         self.ex.add_node(self.node)
         self.stamps = {t: [] for t in topics}
         self.msgs = {t: [] for t in topics}
+        self.arrival = {t: [] for t in topics}  # monotonic time each message was taken
         self.subs = []
         for t, typ in topics.items():
             q = c.DIAG_QOS if t == "/diagnostics" else qos  # diagnostics are volatile
@@ -66,6 +67,7 @@ class Probe:
         st = m.clock if isinstance(m, Clock) else m.header.stamp
         self.stamps[t].append(st.sec * 1_000_000_000 + st.nanosec)
         self.msgs[t].append(m)
+        self.arrival.setdefault(t, []).append(time.monotonic())
 
     def spin(self, cond, timeout):
         t_end = time.monotonic() + timeout
@@ -205,6 +207,7 @@ def test_realtime_watchdog(tmp_path):
         assert probe.spin(lambda: error_seen() and len(probe.msgs["/eha/pump/applied"]) > n_before + 3 * W, 20.0)
         msgs = list(probe.msgs["/eha/pump/applied"])
         cmds = list(probe.msgs["/eha/pump/command"])
+        t_applied, t_cmds = list(probe.arrival["/eha/pump/applied"]), list(probe.arrival["/eha/pump/command"])
         errs = [msg for lvl, msg in plant_levels(probe) if lvl == DiagnosticStatus.ERROR]
         # recovery: a new controller process joins, the plant reports OK and pumps again
         n_rec, n_diag = len(probe.msgs["/eha/pump/applied"]), len(probe.msgs["/diagnostics"])
@@ -222,10 +225,16 @@ def test_realtime_watchdog(tmp_path):
     k_of = lambda m: (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec) // 1_000_000  # noqa: E731 (stamps are k T, T = 1 ms)
     k_zero = k_of(msgs[last_nz + 1])
     k_cmd = max(k_of(m) for m in cmds)
-    print(f"\nwatchdog: last command for sample {k_cmd}, pump zeroed from sample {k_zero} "
-          f"({k_zero - k_cmd} samples, watchdog_samples = {W}); diagnostics: {errs[0]}; recovered: {recovered}")
+    # the watchdog counts plant ticks since the last command ARRIVED (under load the controller lags, so
+    # its last command may be for a sample well before the plant's): the plant's sample at that moment is
+    # the newest applied stamp the probe had when it took the last command
+    t_last = t_cmds[-1]
+    k_arr = max([k_of(m) for m, t in zip(msgs, t_applied) if t <= t_last] or [k_cmd])
+    print(f"\nwatchdog: last command for sample {k_cmd} (plant at about {k_arr} when it came), pump zeroed "
+          f"from sample {k_zero} ({k_zero - k_arr} samples after, watchdog_samples = {W}); diagnostics: "
+          f"{errs[0]}; recovered: {recovered}")
     assert "watchdog" in errs[0]
-    # k_cmd is the newest command the probe saw; the plant may not have got that last one (the
-    # controller was terminated while it was in flight), so it may have counted from one sample earlier
-    assert W - 1 <= k_zero - k_cmd <= W + 10
+    # slack: the probe takes the two topics in its own order (a few samples either way), and the
+    # terminated controller's last command can reach the probe and not the plant
+    assert W - 3 <= k_zero - k_arr <= W + 10 and k_zero - k_cmd >= W - 1
     assert recovered, "plant did not report OK / pump again after the controller restarted"
