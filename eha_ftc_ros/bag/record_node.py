@@ -69,7 +69,7 @@ from eha_ftc_ros.bag.rosbag2_mcap import BagError, BagWriter
 
 DEFAULT_PREFIXES = ("/eha/",)
 DEFAULT_EXACT = ("/diagnostics", "/clock")
-DEPTH = 1000
+DEPTH = 30_000  # a lockstep run may outpace the recorder by many seconds: keep them all (nodes.wire.LOCKSTEP_DEPTH)
 CLOCK_DEPTH = 100
 
 

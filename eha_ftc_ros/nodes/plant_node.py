@@ -87,7 +87,7 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ lockstep
     def try_start(self):
-        raw = self.pub_all.pub.get_subscription_count() > 0 or all(p.get_subscription_count() for p in self.od.pubs[:3])
+        raw = self.pub_all.pub.get_subscription_count() > 0 or all(p.pub.get_subscription_count() for p in self.od.pubs[:3])
         if not raw or self.sub_cmd.get_publisher_count() < 1:
             return
         for item in self.wait_topics:

@@ -15,18 +15,21 @@ from ..interfaces.topics import FRAME_ID  # noqa: F401  (re-exported)
 from .guard import BadInput, joint_values
 
 DEPTH = 1000
+#: lockstep data topics: a writer keeps a whole run (30 s at 1 kHz), so a recorder that lags the composed
+#: graph by many seconds still loses nothing (KEEP_LAST drops unread samples beyond the depth)
+LOCKSTEP_DEPTH = 30_000
 #: on-demand publishers re-check their subscriber count every this many samples
 ON_DEMAND_REFRESH = 100
 
-#: lockstep data topics: reliable, keep last 1000 (a reader may lag 1 s of samples), transient local (a
+#: lockstep data topics: reliable, keep last LOCKSTEP_DEPTH (a reader may lag a whole run), transient local (a
 #: late-matched subscriber of the pipeline still receives the sample it waits for, so start order does not matter)
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: realtime data topics: only the newest sample matters (no backlog of stale samples)
 RT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
 DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 
 
 #: realtime streams the estimator must see complete (/eha/sensors/raw/all -> fault_injector -> /eha/sensors/all,
