@@ -72,7 +72,7 @@ from eha_ftc_ros.bag.writer import BagWriter
 
 DEFAULT_PREFIXES = ("/eha/",)
 DEFAULT_EXACT = ("/diagnostics", "/clock")
-DEPTH = 1000
+DEPTH = 30_000  # a lockstep run may outpace the recorder by many seconds: keep them all (nodes.wire.LOCKSTEP_DEPTH)
 CLOCK_DEPTH = 100
 #: at SIGINT/SIGTERM, time allowed to write what the DDS readers hold (then the bag closes)
 STOP_DRAIN_S = 0.5

@@ -48,6 +48,7 @@ class Probe:
         self.ex.add_node(self.node)
         self.stamps = {t: [] for t in topics}
         self.msgs = {t: [] for t in topics}
+        self.arrival = {t: [] for t in topics}  # monotonic time each message was taken
         self.subs = []
         for t, typ in topics.items():
             q = c.DIAG_QOS if t == "/diagnostics" else qos  # diagnostics are volatile
@@ -66,6 +67,7 @@ class Probe:
         st = m.clock if isinstance(m, Clock) else m.header.stamp
         self.stamps[t].append(st.sec * 1_000_000_000 + st.nanosec)
         self.msgs[t].append(m)
+        self.arrival.setdefault(t, []).append(time.monotonic())
 
     def spin(self, cond, timeout):
         t_end = time.monotonic() + timeout
@@ -133,23 +135,37 @@ def test_topic_contract_multiprocess(tmp_path):
         probe.close()
 
 
-def test_run_scenario_matches_simulate(tmp_path):
+def bag_counts(bag_dir: Path) -> dict:
+    import yaml
+    info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+
+
+@pytest.mark.parametrize("deployment", ["composed", "processes"])
+def test_run_scenario_matches_simulate(tmp_path, deployment):
+    """Both deployments: results.json identical to simulate's, every topic recorded once per sample."""
     sc = temp_scenario(tmp_path, duration_s=1.0)
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(tmp_path / "g"),
-                        "--domain-id", str(next_domain()), "--no-figures"], env=env, capture_output=True,
-                       text=True, timeout=120)
+                        "--domain-id", str(next_domain()), "--no-figures", "--deployment", deployment],
+                       env=env, capture_output=True, text=True, timeout=300)
     wall = time.monotonic() - t0
     assert r.returncode == 0, r.stdout + r.stderr
+    assert "samples" in r.stdout and "steps/s" in r.stdout   # progress lines (not a TTY)
     r2 = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.simulate", str(sc), "--out", str(tmp_path / "s"),
                          "--no-figures"], env=env, capture_output=True, text=True, timeout=120)
     assert r2.returncode == 0, r2.stderr
     a = json.loads((tmp_path / "g" / "results.json").read_text())
     b = json.loads((tmp_path / "s" / "results.json").read_text())
     assert a == b
-    print(f"\nrun_scenario == simulate (results.json identical), {wall:.1f} s")
+    counts = bag_counts(tmp_path / "g" / "bags" / "ftc")
+    per_sample = {t: n for t, n in counts.items() if t not in ("/diagnostics", "/eha/pump/applied")}  # (realtime only)
+    assert per_sample and all(n == 1001 for n in per_sample.values()), per_sample
+    assert "/eha/pump/command" in counts and "/eha/sensors/all" in counts
+    print(f"\n{deployment}: run_scenario == simulate (results.json identical), {len(counts)} topics recorded, "
+          f"{wall:.1f} s")
 
 
 def restart_node(g, tmp_path, domain, name, params):
@@ -191,6 +207,7 @@ def test_realtime_watchdog(tmp_path):
         assert probe.spin(lambda: error_seen() and len(probe.msgs["/eha/pump/applied"]) > n_before + 3 * W, 20.0)
         msgs = list(probe.msgs["/eha/pump/applied"])
         cmds = list(probe.msgs["/eha/pump/command"])
+        t_applied, t_cmds = list(probe.arrival["/eha/pump/applied"]), list(probe.arrival["/eha/pump/command"])
         errs = [msg for lvl, msg in plant_levels(probe) if lvl == DiagnosticStatus.ERROR]
         # recovery: a new controller process joins, the plant reports OK and pumps again
         n_rec, n_diag = len(probe.msgs["/eha/pump/applied"]), len(probe.msgs["/diagnostics"])
@@ -208,8 +225,16 @@ def test_realtime_watchdog(tmp_path):
     k_of = lambda m: (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec) // 1_000_000  # noqa: E731 (stamps are k T, T = 1 ms)
     k_zero = k_of(msgs[last_nz + 1])
     k_cmd = max(k_of(m) for m in cmds)
-    print(f"\nwatchdog: last command for sample {k_cmd}, pump zeroed from sample {k_zero} "
-          f"({k_zero - k_cmd} samples, watchdog_samples = {W}); diagnostics: {errs[0]}; recovered: {recovered}")
+    # the watchdog counts plant ticks since the last command ARRIVED (under load the controller lags, so
+    # its last command may be for a sample well before the plant's): the plant's sample at that moment is
+    # the newest applied stamp the probe had when it took the last command
+    t_last = t_cmds[-1]
+    k_arr = max([k_of(m) for m, t in zip(msgs, t_applied) if t <= t_last] or [k_cmd])
+    print(f"\nwatchdog: last command for sample {k_cmd} (plant at about {k_arr} when it came), pump zeroed "
+          f"from sample {k_zero} ({k_zero - k_arr} samples after, watchdog_samples = {W}); diagnostics: "
+          f"{errs[0]}; recovered: {recovered}")
     assert "watchdog" in errs[0]
-    assert W <= k_zero - k_cmd <= W + 10
+    # slack: the probe takes the two topics in its own order (a few samples either way), and the
+    # terminated controller's last command can reach the probe and not the plant
+    assert W - 3 <= k_zero - k_arr <= W + 10 and k_zero - k_cmd >= W - 1
     assert recovered, "plant did not report OK / pump again after the controller restarted"
