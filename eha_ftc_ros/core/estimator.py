@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .faults import SENSOR_NAMES, full_scale
 from .params import ConfigError
 from .plant import rk4_step
 from .synthesis import Design
@@ -31,8 +32,8 @@ from .synthesis import Design
 #: ceiling factor (x relief) of the projection
 POSITION_MARGIN_M = 0.0
 PRESSURE_CEILING_FACTOR = 1.5
-#: fault estimates are clipped to +- this (sensor units): the pressure transducers' full scale
-FAULT_LIMIT = {"position": 0.05, "head_pressure": 2.5e7, "rod_pressure": 2.5e7}
+#: fault estimates are clipped to +- the transducer's full scale (sensor units, core.faults.SENSOR_RANGES)
+FAULT_LIMIT = {s: full_scale(s) for s in SENSOR_NAMES}
 
 
 @numba.njit(cache=True)

@@ -167,6 +167,8 @@ class SensorSuite:
             c.reset()
 
     def measure(self, position_m: float, head_pressure_pa: float, rod_pressure_pa: float) -> tuple[float, float, float]:
-        """Healthy readings (truth + noise, quantised) as (m, Pa, Pa) floats, SENSOR_NAMES order."""
+        """Healthy readings (truth + noise, quantised, saturated to SENSOR_RANGES as a real transducer
+        saturates) as (m, Pa, Pa) floats, SENSOR_NAMES order."""
         c0, c1, c2 = self._ch
-        return (c0(position_m), c1(head_pressure_pa), c2(rod_pressure_pa))
+        return (clip_reading("position", c0(position_m)), clip_reading("head_pressure", c1(head_pressure_pa)),
+                clip_reading("rod_pressure", c2(rod_pressure_pa)))

@@ -1,4 +1,4 @@
-"""estimator: faulted readings -> core.estimator.UIO.correct + ResidualGate; command -> UIO.predict.
+"""estimator: faulted readings -> core.estimator.FaultEstimator.correct; command -> FaultEstimator.predict.
 
 Sample k is acted on when its reading y_k and the command of the sample before, u_{k-1}, are
 there (core.joiner.SampleJoiner): predict with u_{k-1}, correct with y_k (``observe``, the only
@@ -16,7 +16,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 
-from ..core.estimator import UIO, ResidualGate
 from ..core.faults import SENSOR_NAMES
 from ..core.joiner import SampleJoiner
 from ..core.watchdog import Watchdog
@@ -26,14 +25,12 @@ from . import runtime
 from . import wire as W
 from .guard import Guard, status
 
-#: |residual| beyond this (sensor units) = the estimator diverged and restarts
-DIVERGED = 1e8
 #: realtime: at most this many skipped samples are caught up (newest reading, applied commands)
 MAX_CATCH_UP = 20
 MAX_STATS = 600_000  # realtime samples kept for log_path (10 min at 1 kHz)
 
 
-class EstimatorNode(Node):
+class EstimatorNode(c.UnsetReadsNotSet, Node):
     def __init__(self, **kw):
         super().__init__("estimator", **kw)
         self.p = c.declare_common(self)
@@ -48,11 +45,9 @@ class EstimatorNode(Node):
         est = s.design.est
         self.measured, self.faulty = tuple(est.measured_outputs), tuple(est.faulty_sensors)
         self.idx = [SENSOR_NAMES.index(x) for x in self.measured]
-        self.gate_idx = [self.measured.index(x) for x in self.faulty]
         self.st = W.Stamper(s.plant_cfg.sample_period_s)
         self.n = c.n_samples(s)
-        self.uio = UIO(s.design, s.gains["K"])
-        self.gate = ResidualGate(s.gate_params, self.st.T)
+        self.fe = s.fault_estimator()   # observer, baseline, gate, divergence monitor (core)
         self.lockstep = self.p["mode"] == "lockstep"
         self.guard = Guard(self, lambda: self.publish_diag(self.k))
         self.done = self.logged = False
@@ -125,19 +120,17 @@ class EstimatorNode(Node):
                 self.finish()
 
     def observe(self, k, y, u_prev):
-        """The node's only calls into core.estimator: predict with u_{k-1} (None at k = 0),
-        correct with y_k, gate the residual; a diverged observer restarts from y_k.
+        """The node's only calls into core.estimator: predict with u_{k-1} (None at k = 0), correct
+        with y_k (the core's divergence monitor may restart the observer: reported here).
         Returns (xhat (4,), fhat (q,), residual (p,), alpha (q,))."""
         if u_prev is not None and self.corrected:  # (a late joiner starts with a correct)
-            self.uio.predict(u_prev)
-        xhat, fhat, r = self.uio.correct(y)
+            self.fe.predict(u_prev)
+        e = self.fe.correct(y)
         self.corrected = True
-        if not float(np.abs(r).max()) < DIVERGED:  # also catches nan
-            self.uio.reset()  # diverged (e.g. a transient far outside the certified region): restart from y
-            self.resets += 1
-            self.guard.bad("estimator", f"observer diverged at sample {k} (residual {r.tolist()}), reset")
-            xhat, fhat, r = self.uio.correct(y)
-        return xhat, fhat, r, self.gate.step(r[self.gate_idx])
+        if e.reset:
+            self.resets = self.fe.resets
+            self.guard.bad("estimator", self.fe.last_event)
+        return e.xhat, e.fhat, e.residual, e.alpha
 
     def publish(self, k, xhat, fhat, r, alpha):
         self.pub_alpha.publish(k, position=alpha.tolist(), effort=fhat.tolist())
@@ -161,7 +154,7 @@ class EstimatorNode(Node):
 
     def publish_diag(self, k):
         xhat, fhat, r, alpha = self.last
-        det = self.gate.detected
+        det = self.fe.gate.detected
         sens = [s for s, d in zip(self.faulty, det) if d]
         d = DiagnosticArray()
         self.st.set(d.header, k)

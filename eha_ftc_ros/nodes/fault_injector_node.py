@@ -11,7 +11,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, JointState
@@ -30,7 +29,7 @@ from .guard import Guard, status
 SENSORS = FP.SENSORS
 
 
-class FaultInjectorNode(Node):
+class FaultInjectorNode(c.UnsetReadsNotSet, Node):
     def __init__(self, **kw):
         kw.setdefault("allow_undeclared_parameters", True)  # so that faults.flow.kind reaches on_set's reason
         super().__init__("fault_injector", **kw)
@@ -141,13 +140,6 @@ class FaultInjectorNode(Node):
         self.pending = {}
         self.faults = F.FaultSet(self.scenario_list + [f for f in self.param_faults.values() if f is not None])
         self.get_logger().info(f"faults now: {[f.spec for f in self.faults.faults]}")
-
-    def get_parameter(self, name):
-        """As Node's, but a typed field without a value reads NOT_SET (ros2 param get / dump work; unset = default)."""
-        try:
-            return super().get_parameter(name)
-        except ParameterUninitializedException:
-            return Parameter(name, Parameter.Type.NOT_SET, None)
 
     def field_value(self, sensor, field):
         """Current value of faults.<sensor>.<field>, None while unset (= the core default)."""

@@ -92,6 +92,11 @@ GAIN_PARAMS = {
     "residual_gate.filter_time_constant_s": (Parameter.Type.DOUBLE, "attack time constant of the |r| filter"),
     "residual_gate.release_time_constant_s": (Parameter.Type.DOUBLE, "release time constant of the |r| filter"),
     "residual_gate.arm_after_s": (Parameter.Type.DOUBLE, "alpha stays 0 for this long after start"),
+    "residual_gate.baseline_window_s": (Parameter.Type.DOUBLE, "healthy baseline and noise level: this window before arming"),
+    "residual_gate.noise_multiplier": (Parameter.Type.DOUBLE, "thresholds += this x fault_noise_gain x measured noise std"),
+    "residual_gate.fault_noise_gain": (Parameter.Type.DOUBLE, "fault-estimate noise std per unit innovation std"),
+    "monitor.innovation_bound": (Parameter.Type.DOUBLE_ARRAY, "divergence: healthy-channel innovation beyond this ..."),
+    "monitor.samples": (Parameter.Type.INTEGER, "... for this many consecutive samples"),
 }
 
 
@@ -171,4 +176,16 @@ def declare_plant_params(node, setup: Setup, true_plant: bool, estimator: bool =
 def n_samples(setup: Setup) -> int:
     return int(round(setup.scenario.duration_s / setup.plant_cfg.sample_period_s)) + 1
 
+
+class UnsetReadsNotSet:
+    """Node mixin: a parameter declared with a type but no value reads NOT_SET instead of raising
+    ParameterUninitializedException, so ``ros2 param get`` / ``dump`` work on it (rclpy's
+    get_parameters service would otherwise answer nothing for the whole request)."""
+
+    def get_parameter(self, name):
+        from rclpy.exceptions import ParameterUninitializedException
+        try:
+            return super().get_parameter(name)
+        except ParameterUninitializedException:
+            return Parameter(name, Parameter.Type.NOT_SET, None)
 

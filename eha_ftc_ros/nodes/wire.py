@@ -10,6 +10,7 @@ import math
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ..core.faults import SENSOR_NAMES, SENSOR_RANGES, full_scale, in_range
 from ..interfaces import cdr
 from ..interfaces.topics import FRAME_ID  # noqa: F401  (re-exported)
 from .guard import BadInput, joint_values
@@ -210,16 +211,14 @@ class OnDemand:
         return k < ON_DEMAND_REFRESH or k % ON_DEMAND_REFRESH == 0
 
 
-#: full scale of the readings (position m, head Pa, rod Pa): a reading outside is a bad input at the
-#: consumer (a real transducer cannot report it).  TODO(merge): take the range table HARDEN adds to
-#: core.sensors instead of this local copy.
-READING_RANGE = ((-0.1, 0.1), (-1e5, 2.5e7), (-1e5, 2.5e7))
 #: |f-hat| beyond this (Pa) is outside any pressure sensor's full scale
-FAULT_FULL_SCALE = 2.5e7
+FAULT_FULL_SCALE = full_scale("rod_pressure")
 
 
 def check_reading(v) -> None:
-    """Raise BadInput when a reading (x m, P_h Pa, P_r Pa) is outside READING_RANGE."""
-    for val, (lo, hi), name in zip(v, READING_RANGE, ("position", "head_pressure", "rod_pressure")):
-        if not lo <= val <= hi:
+    """Raise BadInput when a reading (x m, P_h Pa, P_r Pa) is outside its sensor's measurement range
+    (core.faults.SENSOR_RANGES: a real transducer cannot report it)."""
+    for val, name in zip(v, SENSOR_NAMES):
+        if not in_range(name, val):
+            lo, hi = SENSOR_RANGES[name]
             raise BadInput(f"{name} reading {val!r} outside the sensor range [{lo:g}, {hi:g}]")

@@ -50,11 +50,12 @@ def n_samples():
 
 @pytest.fixture(scope="session")
 def other_gains(work):
-    """Gains with another design (fault bandwidth 5 Hz instead of 10; a 4-run calibration keeps it
-    quick): another configuration hash, other estimates."""
+    """Gains with another design (fault bandwidth 12 Hz instead of 10): another configuration hash,
+    other estimates.  The full 200-run calibration (~30 s on a quiet machine): a smaller one is
+    refused for its false-alarm rate, as it should be."""
     import subprocess
-    g = work / "g_bw5.yaml"
-    r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.synthesize_gains", "--bandwidth", "5", "--runs", "4",
-                        "--workers", "1", "--out", str(g)], cwd=str(REPO), capture_output=True, text=True, timeout=600)
+    g = work / "g_bw12.yaml"
+    r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.synthesize_gains", "--bandwidth", "12",
+                        "--out", str(g)], cwd=str(REPO), capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr
     return g

@@ -2,7 +2,7 @@
 packages are not wheels here, so it is not run): it parses, is installed under share/, and every
 executable, parameter file and default file it names exists in the install; every parameter it
 sets on a node is one that node's installed code declares (its name as a string literal in the
-executable's module or in the shared nodes/common.py)."""
+executable's module or in the shared node plumbing, nodes/*.py)."""
 import ast
 import re
 import shutil
@@ -54,7 +54,8 @@ def test_launch_file_names_only_what_the_install_has(install):
     assert all(a.get("description") for a in root.findall("arg"))
     exes = executables()
     site = next(install.glob("lib/python3*/site-packages"))
-    common = (site / "eha_ftc_ros" / "nodes" / "common.py").read_text()
+    # the shared node plumbing (params.py declares the common parameters since the node-layer split)
+    common = "".join(f.read_text() for f in sorted((site / "eha_ftc_ros" / "nodes").glob("*.py")))
     nodes = root.findall("node")
     assert {n.get("exec") for n in nodes} >= {"plant", "fault_injector", "estimator", "controller", "record"}
     for node in nodes:

@@ -4,7 +4,7 @@ recorded /eha/sensors/all and /eha/pump/command are fed, sample by sample, to a 
 recorded ones.
 
 - with the gains of the recording the node's estimates equal the recorded ones exactly;
-- with other gains (``synthesize_gains --bandwidth 5``: another config hash) the node accepts
+- with other gains (``synthesize_gains --bandwidth 12``: another config hash) the node accepts
   them (scenario copy with the gains' design settings), the differences are nonzero
   and reported (table, JSON, PNG), and equal the offline path's;
 - a bag without /eha/sensors/all: the combined message is built from /eha/sensors/*;
@@ -70,7 +70,7 @@ def test_node_other_gains_table_json_plot(run, work, other_gains, n_samples):
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "open_loop.json").read_text())
     assert rep["estimator"].startswith("estimator node")
-    assert rep["node"]["estimator_overrides"] == {"fault_bandwidth_hz": 5.0}
+    assert rep["node"]["estimator_overrides"] == {"fault_bandwidth_hz": 12.0}
     assert rep["node"]["samples_fed"] == n_samples
     d = rep["differences"]
     assert d["fault_estimate_rod_pressure_pa"]["max_abs"] > 0 and d["fault_estimate_rod_pressure_pa"]["rms"] > 0

@@ -117,7 +117,7 @@ def test_realtime_nan_reading_keeps_loop_running(tmp_path):
         assert all(v > 0 for v in counts.values()), counts
         assert plant.k - k0 > 50 and not plant.watchdog.tripped  # the loop goes on (how fast is load-dependent)
         assert np.all(np.isfinite(plant.plant.x)) and math.isfinite(plant.u) and ctrl.k > k0
-        assert np.all(np.isfinite(g.nodes["estimator"].uio.xbar))
+        assert np.all(np.isfinite(g.nodes["estimator"].fe.uio.xbar))
         warn = {st.name for m in diags for st in m.status if st.level >= DiagnosticStatus.WARN
                 and "rejected" in st.message}
         assert {"eha/plant", "eha/fault_injector", "eha/estimator", "eha/controller"} <= warn, warn

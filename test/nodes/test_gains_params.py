@@ -27,7 +27,7 @@ def test_estimator_uses_gains_from_params_file():
     try:
         node = EstimatorNode(context=ctx)
         want = yaml.safe_load((CONFIG / "uio_gains.yaml").read_text())["estimator"]["ros__parameters"]["gains"]
-        assert np.array_equal(node.uio.K.ravel(), np.array(want["K"]))
+        assert np.array_equal(node.fe.uio.K.ravel(), np.array(want["K"]))
         assert node.get_parameter("certificate.rho_N").value > 0
         node.destroy_node()
     finally:
