@@ -100,6 +100,8 @@ class Controller:
         self._idx = [("position", "head_pressure", "rod_pressure").index(s) for s in self.faulty_sensors]
         self._a_f = 1.0 - math.exp(-params.force_lowpass_cutoff_rad_s * self.T)
         self.ftc_enabled = params.ftc_enabled
+        m = model   # derived constants of the (frozen) model, once: they are properties computed per access
+        self._Ah, self._Ar, self._Vh0 = m.area_head_m2, m.area_rod_m2, m.volume_head_mid_m3
         self.reset()
 
     def reset(self) -> None:
@@ -119,28 +121,29 @@ class Controller:
 
     def step(self, t: float, y, fhat=None, alpha=None) -> float:
         """y = (position_m, head_pressure_pa, rod_pressure_pa) readings; fhat/alpha per faulty sensor."""
-        y = [float(v) for v in y]
-        if len(y) != 3 or not all(math.isfinite(v) for v in y):
+        if len(y) != 3:
             raise ValueError(f"controller needs 3 finite sensor readings, got {y!r}")
-        yc = list(y)
+        yc = [float(y[0]), float(y[1]), float(y[2])]
+        if not (math.isfinite(yc[0]) and math.isfinite(yc[1]) and math.isfinite(yc[2])):
+            raise ValueError(f"controller needs 3 finite sensor readings, got {y!r}")
         if self.ftc_enabled and fhat is not None:
             for j, i in enumerate(self._idx):
                 a = 1.0 if alpha is None else float(alpha[j])
-                yc[i] = y[i] - a * float(fhat[j])
+                yc[i] = yc[i] - a * float(fhat[j])
         m = self.m
-        Ah, Ar = m.area_head_m2, m.area_rod_m2
+        Ah, Ar = self._Ah, self._Ar
         F_ref, dF_ref, x_r, v_r = self.force_reference(t)
         F_meas = Ah * yc[1] - Ar * yc[2]
         e = F_ref - F_meas
         self.e_filt += self._a_f * (e - self.e_filt)
         p = self.params
         ph_ref = (F_ref + Ar * m.accumulator_pressure_pa) / Ah
-        vh = m.volume_head_mid_m3 + Ah * x_r
+        vh = self._Vh0 + Ah * x_r
         q_ff = Ah * v_r + m.leakage_coefficient_m3_per_s_pa * (ph_ref - m.accumulator_pressure_pa) \
             + vh / m.bulk_modulus_pa * dF_ref / Ah
         # the pressure loop's gain is k_p mu beta A_h / V_h: where the head chamber is smaller than at
         # mid-stroke, lower k_p so that the loop gain (and the 120+ Hz mode's damping) stays that of mid-stroke
-        kp = p.force_p_rad_s_per_n * min(1.0, max(vh, 0.0) / m.volume_head_mid_m3)
+        kp = p.force_p_rad_s_per_n * min(1.0, max(vh, 0.0) / self._Vh0)
         if p.mode == "pressure":
             w = q_ff / m.pump_displacement_m3_per_rad + kp * e + p.force_lowpass_gain_rad_s_per_n * self.e_filt
         else:
