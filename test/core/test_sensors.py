@@ -72,7 +72,10 @@ def test_quantization_rounds_to_nearest_multiple():
     assert s.measure(0.012344, 249_949.0, 0.0)[:2] == pytest.approx((0.01234, 249_900.0))
     assert s.measure(0.012346, 249_951.0, 0.0)[:2] == pytest.approx((0.01235, 250_000.0))
     assert s.measure(0.0, 250.0, 0.0)[1] == 300.0  # halves round up
-    assert s.measure(0.0, -249.0, 0.0)[1] == -200.0
+    assert s.measure(-0.0123449, 1e5, 0.0)[0] == pytest.approx(-0.01234)   # negative values round too
+    # healthy readings saturate at the transducer's range as faulted ones do: 0..250 bar, +-35 mm
+    assert s.measure(0.0, -249.0, 0.0)[1] == 0.0
+    assert s.measure(0.05, 3e7, 0.0)[:2] == (0.035, 2.5e7)
 
 
 def test_noise_then_quantization():
