@@ -26,7 +26,11 @@ def _check(mcap_file):
 
 @needs_foxglove
 def test_example_bag_decodes_with_foxglove_libraries():
-    assert "400016" in _check(BAG).replace(",", "")
+    import yaml
+    meta = yaml.safe_load((BAG.parent / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    total = meta["message_count"]
+    assert total == 576064        # the example bag: every topic of the 25-s paper run
+    assert str(total) in _check(BAG).replace(",", "")
 
 
 @needs_foxglove
