@@ -29,9 +29,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import yaml
 
-from .params import ConfigError, PlantConfig
+from .params import ConfigError, PlantConfig, load_yaml
 
 CALIBRATION_SEED = 20261216
 
@@ -42,12 +41,7 @@ class CalibrationError(RuntimeError):
 
 def _load(path: str | Path, key: str | None = None) -> dict:
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    doc = load_yaml(path)
     if not isinstance(doc, dict) or (key is not None and not isinstance(doc.get(key), dict)):
         raise ConfigError(f"{path}: expected a mapping" + (f" with '{key}'" if key else ""))
     return doc[key] if key else doc

@@ -46,9 +46,8 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
-import yaml
 
-from .params import ConfigError
+from .params import ConfigError, load_yaml
 
 SENSOR_NAMES = ("position", "head_pressure", "rod_pressure")
 SENSOR_UNITS = {"position": "m", "head_pressure": "Pa", "rod_pressure": "Pa"}
@@ -732,12 +731,7 @@ class FaultSet:
         Other top-level keys (scenario name, reference, ...) are ignored.  Errors name the file.
         """
         path = Path(path)
-        try:
-            doc = yaml.safe_load(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: file not found") from None
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        doc = load_yaml(path)
         if doc is None:
             doc = {}
         if not isinstance(doc, dict):

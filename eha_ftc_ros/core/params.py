@@ -130,6 +130,19 @@ def kernel_vector(p: PlantParams) -> np.ndarray:
     return np.array([float(getattr(p, n)) for n in KERNEL_FIELDS], dtype=np.float64)
 
 
+def load_yaml(path: str | Path, label: str | None = None):
+    """The parsed YAML document of ``path``; ConfigError "<label>: file not found" / "not valid YAML
+    (...)" otherwise (``label`` defaults to the path)."""
+    path = Path(path)
+    label = str(path) if label is None else label
+    try:
+        return yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{label}: file not found") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{label}: not valid YAML ({exc})") from None
+
+
 def read_ros_params(path: str | Path, node: str = "/**") -> dict:
     """Return the ``ros__parameters`` mapping for ``node`` of a ROS 2 parameter file.
 
@@ -137,12 +150,7 @@ def read_ros_params(path: str | Path, node: str = "/**") -> dict:
     any structural problem.
     """
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    doc = load_yaml(path)
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: expected a ROS 2 parameter file (mapping of node names)")
     for key in (node, node.lstrip("/"), "/**"):

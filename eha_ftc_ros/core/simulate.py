@@ -15,13 +15,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from . import metrics
 from .controller import Controller, ControllerParams, ReferenceParams, load_controller_config
 from .estimator import FaultEstimator, MonitorParams, ResidualGateParams
 from .faults import SENSOR_NAMES, FaultSet
-from .params import ConfigError, PlantConfig, PlantParams, load_plant_config, read_ros_params
+from .params import ConfigError, PlantConfig, PlantParams, load_plant_config, load_yaml, read_ros_params
 from .plant import Plant, equilibrium
 from .sensors import SensorSuite
 from .synthesis import Design, EstimatorConfig, build_design, check_gains, load_estimator_config, load_gains
@@ -58,13 +57,7 @@ class Scenario:
     @classmethod
     def from_yaml(cls, path: str | Path) -> "Scenario":
         path = Path(path)
-        try:
-            doc = yaml.safe_load(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"scenario {path}: file not found") from None
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"scenario {path}: not valid YAML ({exc})") from None
-        return cls.from_dict(doc, path)
+        return cls.from_dict(load_yaml(path, f"scenario {path}"), path)
 
     @classmethod
     def from_dict(cls, doc: Any, path: str | Path | None = None) -> "Scenario":
@@ -173,24 +166,23 @@ def scenario_overrides(p: PlantParams, over: dict) -> dict:
     return out
 
 
-def gate_params_from(gains: dict, where: str) -> ResidualGateParams:
-    g = gains.get("residual_gate")
+def _gains_block(gains: dict, key: str, cls, where: str):
+    """``cls(**gains[key])`` with one-line errors naming the gains source and the block."""
+    g = gains.get(key)
     if not isinstance(g, dict):
-        raise ConfigError(f"{where}: no residual_gate block (run synthesize_gains)")
+        raise ConfigError(f"{where}: no {key} block (regenerate the gains with synthesize_gains)")
     try:
-        return ResidualGateParams(**g)
+        return cls(**g)
     except TypeError as exc:
-        raise ConfigError(f"{where}: residual_gate: {exc}") from None
+        raise ConfigError(f"{where}: {key}: {exc}") from None
+
+
+def gate_params_from(gains: dict, where: str) -> ResidualGateParams:
+    return _gains_block(gains, "residual_gate", ResidualGateParams, where)
 
 
 def monitor_params_from(gains: dict, where: str) -> MonitorParams:
-    g = gains.get("monitor")
-    if not isinstance(g, dict):
-        raise ConfigError(f"{where}: no monitor block (regenerate the gains with synthesize_gains)")
-    try:
-        return MonitorParams(**g)
-    except TypeError as exc:
-        raise ConfigError(f"{where}: monitor: {exc}") from None
+    return _gains_block(gains, "monitor", MonitorParams, where)
 
 
 @dataclass
