@@ -10,6 +10,10 @@ RELIABLE, KEEP_LAST 1) in 1 kHz ticks for --seconds, the recorder records them i
 process; printed per rate: messages published and recorded, lost (published - recorded), the
 recorder's CPU (user + system, from /proc) per message and in % of one core. Writer: the
 BagWriter alone, us per message (fast append and mcap's add_message).
+Lockstep, per deployment (--deployments processes composed): run_scenario's run without and
+with recording -- processes: the recorder is its own process, fed by DDS; composed: it is
+hosted in the graph and taps the publishers (nodes/bus.py) -- the cost in throughput, in loop
+time per message, and the messages/s recorded while keeping up.
 steps/s is the plant's own measure (sample 0 to the last sample, start-up excluded).
 Figures on this shared 2-core machine are noisy: the load average is printed with them.
 """
@@ -121,44 +125,33 @@ def sustained(rate: float, n_topics: int, seconds: float, profile: str = "") -> 
     return res
 
 
-def composed(sc: Path, n: int, tmp: Path) -> None:
-    """The four nodes on one executor in one process (test/nodes/graph_util.Graph), without and
-    with a Recorder on the same executor: lockstep steps/s and the recorder's cost there."""
-    from rclpy.node import Node
-
+def lockstep_cost(sc: Path, setup, tmp: Path, deployment: str) -> dict:
+    """run_scenario's lockstep run in ``deployment`` without and with recording: steps/s, the
+    recorder's cost in throughput and per message, and what it sustained (messages/s)."""
     from eha_ftc_ros.bag.reader import BagReader
-    from eha_ftc_ros.bag.record_node import Recorder, _is_events
-    sys.path.insert(0, str(REPO / "test" / "nodes"))
-    from graph_util import Graph
-    rate = {}
-    for label in ("without recorder", "with recorder"):
-        recs = []
-
-        def recorder(ctx, out=tmp / "composed_bag"):
-            recs.append(Recorder(Node("recorder", context=ctx), output=str(out), log_time="header",
-                                 message_info=False))
-            return recs[-1]
-        g = Graph(sc, ftc=True, extra_nodes=[recorder] if label == "with recorder" else ())
-        try:
-            if recs and not _is_events(g.ex):
-                raise RuntimeError("the graph's executor passes message info: build the Recorder with it")
-            g.spin_until(lambda: g.nodes["plant"].started, 30)
-            t0 = time.perf_counter()
-            g.spin_until(g.done, 900)
-            dt = time.perf_counter() - t0
-            for rec in recs:
-                rec.drain()
-                rec.close()
-        finally:
-            g.close()
-        rate[label] = n / dt
+    from eha_ftc_ros.cli.run_scenario import run_graph
+    rate, msgs = {}, 0
+    for label, bag in (("without recorder", None), ("with recorder", tmp / f"bag_{deployment}")):
+        work = tmp / f"{deployment}_{label.replace(' ', '_')}"
+        log, wall = run_graph(sc, setup, True, random.randint(100, 230), work, bag_dir=bag, deployment=deployment)
+        loop = float(np.load(work / "plant.npz")["wall_s"])
+        rate[label] = len(log.t) / loop
         extra = ""
-        if recs:
-            counts = BagReader(tmp / "composed_bag").counts()
-            extra = f", {sum(counts.values())} messages recorded ({min(counts.values())}-{max(counts.values())} per topic of {n} samples)"
-        print(f"composed lockstep {label:17s}: {rate[label]:7.0f} steps/s{extra}; load {os.getloadavg()[0]:.1f}")
-    print(f"recorder cost, composed: {100.0 * (1.0 - rate['with recorder'] / rate['without recorder']):.1f} % "
-          "of lockstep throughput")
+        if bag is not None:
+            counts = BagReader(bag).counts()
+            msgs = sum(counts.values())
+            per = {t: c for t, c in counts.items() if t not in ("/diagnostics", "/eha/pump/applied")}
+            extra = (f", {msgs} messages recorded ({min(per.values())}-{max(per.values())} per per-sample topic "
+                     f"of {len(log.t)} samples)")
+        print(f"{deployment}, lockstep {label:17s}: {rate[label]:7.0f} steps/s ({len(log.t)} samples in {loop:.2f} s, "
+              f"{wall:.1f} s with start-up){extra}; load {os.getloadavg()[0]:.1f}")
+    n = len(log.t)
+    cost = 100.0 * (1.0 - rate["with recorder"] / rate["without recorder"])
+    per_msg_us = (n / rate["with recorder"] - n / rate["without recorder"]) / max(msgs, 1) * 1e6
+    sustained_rate = msgs / (n / rate["with recorder"])
+    print(f"recorder, {deployment}: cost {cost:.1f} % of lockstep throughput, {per_msg_us:.1f} us of loop time per "
+          f"message, {sustained_rate:,.0f} messages/s recorded while keeping up with the loop")
+    return {"rate": rate, "cost_percent": cost, "per_message_us": per_msg_us, "messages_per_s": sustained_rate}
 
 
 def _bench_scenario(tmp: Path, duration: float) -> Path:
@@ -170,8 +163,10 @@ def _bench_scenario(tmp: Path, duration: float) -> Path:
 
 
 def _composed_only(duration: float) -> int:
+    from eha_ftc_ros.core import simulate as S
     tmp = Path(tempfile.mkdtemp(prefix="bag_speed_"))
-    composed(_bench_scenario(tmp, duration), int(round(duration / 0.001)) + 1, tmp)
+    sc = _bench_scenario(tmp, duration)
+    lockstep_cost(sc, S.load_setup(S.Scenario.from_yaml(sc)), tmp, "composed")
     return 0
 
 
@@ -185,6 +180,9 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="sustained: seconds per rate")
     ap.add_argument("--sustained-only", action="store_true", help="only the writer and sustained figures")
     ap.add_argument("--composed-only", action="store_true", help="only the composed (one process) figures")
+    ap.add_argument("--deployments", nargs="+", default=["processes", "composed"], choices=["processes", "composed"],
+                    help="lockstep cost: run_scenario deployments (processes: recorder process over DDS; composed: "
+                         "recorder in the graph, by tap)")
     ap.add_argument("--profile", default="", metavar="FILE",
                     help="sustained: run the recorder under cProfile, stats to FILE (last rate)")
     args = ap.parse_args()
@@ -198,28 +196,16 @@ def main() -> int:
         return 0
     from eha_ftc_ros.bag.reader import BagReader
     from eha_ftc_ros.cli.analyze import analyze
-    from eha_ftc_ros.cli.run_scenario import run_graph
     from eha_ftc_ros.core import simulate as S
     tmp = Path(tempfile.mkdtemp(prefix="bag_speed_"))
-    doc = yaml.safe_load((REPO / "config" / "scenarios" / "paper.yaml").read_text())
-    doc["duration_s"], doc["windows_s"] = args.duration, [[0.0, args.duration]]
-    sc = tmp / "bench.yaml"
-    sc.write_text(yaml.safe_dump(doc))
+    sc = _bench_scenario(tmp, args.duration)
     setup = S.load_setup(S.Scenario.from_yaml(sc))
-    rate = {}
-    for label, bag in (("without recorder", None), ("with recorder", tmp / "bag")):
-        work = tmp / label.replace(" ", "_")
-        log, wall = run_graph(sc, setup, True, random.randint(100, 230), work, bag_dir=bag)
-        loop = float(np.load(work / "plant.npz")["wall_s"])
-        rate[label] = len(log.t) / loop
-        print(f"lockstep {label:17s}: {rate[label]:7.0f} steps/s ({len(log.t)} samples in {loop:.2f} s, "
-              f"{wall:.1f} s with start-up)")
-    cost = 100.0 * (1.0 - rate["with recorder"] / rate["without recorder"])
-    print(f"recorder cost, 4 processes + recorder process: {cost:.1f} % of lockstep throughput (goal <= 20 %)")
-    composed(sc, len(log.t), tmp)
-    mcap = next((tmp / "bag").glob("*.mcap"))
+    for dep in args.deployments:
+        lockstep_cost(sc, setup, tmp, dep)
+    bag_dir = tmp / f"bag_{args.deployments[-1]}"
+    mcap = next(bag_dir.glob("*.mcap"))
     size = mcap.stat().st_size
-    reader = BagReader(tmp / "bag")
+    reader = BagReader(bag_dir)
     n_msgs = sum(reader.counts().values())
     print(f"bag: {size / 1e6:.2f} MB for {args.duration:g} s simulated = {size / 1e6 / args.duration:.2f} MB/s "
           f"({n_msgs} messages, {len(reader.topics())} topics, {size / max(n_msgs, 1):.1f} B/message, zstd)")

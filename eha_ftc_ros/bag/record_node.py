@@ -174,8 +174,11 @@ class Recorder:
                  context=None, compression: str = "zstd", chunk_size: int = 1024 * 1024,
                  log_time: Optional[str] = None, expect_topics: Optional[Sequence[str]] = None,
                  ready_topic: Optional[str] = None, attachments: Optional[Sequence[str]] = None,
-                 custom_data: Optional[Dict[str, str]] = None, message_info: bool = True):
+                 custom_data: Optional[Dict[str, str]] = None, message_info: bool = True,
+                 bus=None):
         self._own_node = node is None
+        self._bus = bus            # nodes.bus.LocalBus of a graph process: record its publishers by tap
+        self._tapped: Dict[str, object] = {}
         self.message_info = bool(message_info)  # False with rclpy's EventsExecutor
         self.node = node if node is not None else Node("recorder", context=context)
         n = self.node
@@ -263,6 +266,8 @@ class Recorder:
         if self.ready_topic:
             self._timers.append(n.create_timer(0.05, self.check_ready))
         n.get_logger().info(f"recording to {self.writer.path}")
+        if bus is not None:
+            bus.listen(self._on_local_publisher)
         self.discover()
 
     # -- selection -------------------------------------------------------------------------
@@ -285,7 +290,7 @@ class Recorder:
 
     @property
     def subscribed_topics(self) -> List[str]:
-        return sorted(self._subs)
+        return sorted(set(self._subs) | set(self._tapped))
 
     # -- discovery -------------------------------------------------------------------------
     def discover(self) -> None:
@@ -298,7 +303,7 @@ class Recorder:
         except Exception:  # context shutting down
             return
         for topic, types in names_and_types:
-            if not self.wants(topic) or topic in self._skipped:
+            if not self.wants(topic) or topic in self._skipped or topic in self._tapped:
                 continue
             infos = self._publishers(topic)
             if topic in self._subs:
@@ -318,6 +323,11 @@ class Recorder:
             return self.ready
         self.discover()
         for topic, count in self.expect.items():
+            if topic in self._tapped:
+                if len(self._bus.senders.get(topic, ())) < count:
+                    self._ready_since = None
+                    return False
+                continue
             sub = self._subs.get(topic)
             if sub is None or sub.get_publisher_count() < count:
                 self._ready_since = None
@@ -378,7 +388,9 @@ class Recorder:
         self.node.get_logger().info(
             f"recording {topic} [{type_name}] ({qos.reliability.name.lower()})")
 
-    def _create_sub(self, topic: str, msg_type, qos: QoSProfile) -> None:
+    def _writers(self, topic: str):
+        """(write_one(data, info), write(data)) for ``topic``: the log time (header stamp or
+        receive time) and the write, with and without DDS message info."""
         writer = self.writer
         type_name = writer.topics().get(topic, "")
         stamped = self.log_time == "header" and _starts_with_stamp(type_name)
@@ -405,29 +417,50 @@ class Recorder:
             except BagError as err:  # closed, or the disk is full
                 failed(err)
 
-        self._write_fns[topic] = write_one
-        if self.message_info:
-            callback = write_one
-        else:
-            # rclpy's EventsExecutor cannot pass message info (SystemError): one-argument
-            # form, the same body without info (one Python call per message, not two)
-            def callback(data):
-                if stamped and len(data) >= 12 and data[1] == 1:
-                    sec, nsec = unpack(data, 4)
-                    log = sec * 1_000_000_000 + nsec
-                    received = now[0]()
-                    if log < 0:
-                        log = received
-                else:
-                    log = received = now[0]()
-                try:
-                    write(topic, data, log, received, 0)
-                except BagError as err:
-                    failed(err)
+        # the one-argument form (rclpy's EventsExecutor cannot pass message info, and a bus tap
+        # has none): the same body without info, one Python call per message, not two
+        def write_data(data):
+            if stamped and len(data) >= 12 and data[1] == 1:
+                sec, nsec = unpack(data, 4)
+                log = sec * 1_000_000_000 + nsec
+                received = now[0]()
+                if log < 0:
+                    log = received
+            else:
+                log = received = now[0]()
+            try:
+                write(topic, data, log, received, 0)
+            except BagError as err:
+                failed(err)
+        return write_one, write_data
 
+    def _create_sub(self, topic: str, msg_type, qos: QoSProfile) -> None:
+        write_one, write_data = self._writers(topic)
+        self._write_fns[topic] = write_one
+        callback = write_one if self.message_info else write_data
         self._subs[topic] = self.node.create_subscription(msg_type, topic, callback, qos,
                                                           raw=True)
         self._sub_reliability[topic] = qos.reliability
+
+    def _on_local_publisher(self, sender) -> None:
+        """A publisher hosted in this process (nodes.bus): record its bytes as it publishes them
+        (a tap), not through DDS."""
+        topic = sender.topic_name
+        if self.closed or not self.wants(topic) or topic in self._tapped or topic in self._subs:
+            return
+        with self._lock:
+            if self.writer.closed:
+                return
+            try:
+                self.writer.add_topic(topic, sender.type_name, [sender.qos], strict=False)
+            except BagError as err:
+                self._skipped[topic] = str(err)
+                self.node.get_logger().error(f"not recording {topic}: {err}")
+                return
+        tap = self._writers(topic)[1]
+        self._tapped[topic] = tap
+        self._bus.tap(topic, tap)
+        self.node.get_logger().info(f"recording {topic} [{sender.type_name}] (in-process)")
 
     def _maybe_downgrade(self, topic: str, infos) -> None:
         """A best-effort publisher appeared on a topic subscribed reliably: resubscribe."""
@@ -482,7 +515,7 @@ class Recorder:
         status.values = [
             KeyValue(key="messages_written", value=str(self.writer.message_count)),
             KeyValue(key="bytes_written", value=str(self.writer.bytes_written)),
-            KeyValue(key="topics", value=str(len(self._subs))),
+            KeyValue(key="topics", value=str(len(self._subs) + len(self._tapped))),
             KeyValue(key="output", value=str(self.writer.path)),
         ]
         arr.status = [status]
@@ -543,6 +576,8 @@ class Recorder:
             except Exception:
                 pass
         self._subs.clear()
+        for tap in self._tapped.values():
+            self._bus.untap(tap)
         try:
             self.node.destroy_publisher(self._diag_pub)
         except Exception:

@@ -140,7 +140,10 @@ def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True)
     """The RunLog of one recorded run (see the module docstring for the topics).
 
     ``strict``: every sample 0..n-1 of the scenario must be on every topic (a lockstep
-    bag); otherwise the samples present on all topics are used.
+    bag, one message per sample and topic); otherwise the samples 0..n-1 present on all
+    topics are used, the last message of a sample winning (a realtime bag: the plant re-sends
+    sample 0 until the loop closes; it runs on past the scenario's end until it is stopped,
+    and those samples are not part of the run).
     """
     from ..core.faults import SENSOR_NAMES
     from ..core.simulate import RunLog
@@ -153,13 +156,13 @@ def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True)
         raise BagError(f"bag {str(reader.path)!r} lacks topic(s) {missing} needed to rebuild the run "
                        "(record every /eha/** topic, e.g. with run_scenario)")
     cols, dup = _collect(reader, RUNLOG_TOPICS, T_ns)
-    if dup:
+    if dup and strict:
         raise BagError(f"bag {str(reader.path)!r} has several messages for one sample: {dup}")
     n = int(round(setup.scenario.duration_s / T)) + 1
     keys = None
     for name, col in cols.items():
         keys = set(col) if keys is None else keys & set(col)
-    keys = sorted(keys or [])
+    keys = sorted(k for k in (keys or []) if 0 <= k < n)
     if strict:
         want = list(range(n))
         if keys != want:

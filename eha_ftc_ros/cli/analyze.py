@@ -76,7 +76,7 @@ def write_error(out: Path, err: OSError) -> ValueError:
 
 def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=False, quiet=False) -> dict:
     """Do the work of the CLI; returns the results dict. Raises BagError / ConfigError."""
-    from ..bag.runlog import bag_is_ftc, open_bag, runlog_from_bag, setup_from_bag
+    from ..bag.runlog import bag_custom_data, bag_is_ftc, open_bag, runlog_from_bag, setup_from_bag
     from ..core import metrics
     from ..core.simulate import results_for, run_summary
     inputs = _resolve_inputs(paths)
@@ -91,8 +91,12 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             ftc = bag_is_ftc(reader) if tag is None else tag == "ftc"
             if tag is None:
                 tag = "ftc" if ftc else "no_ftc"
-            logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not partial)
+            realtime = bag_custom_data(reader).get("mode") == "realtime"  # re-sent samples, runs past the end
+            logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not (partial or realtime))
         shutil.rmtree(tmp / ".setup", ignore_errors=True)
+        n_run = int(round(sc.duration_s / setup.plant_cfg.sample_period_s)) + 1
+        coverage = [f"{t}: {len(lg.t)} of {n_run} samples complete on every topic"
+                    for t, lg in logs.items() if len(lg.t) < n_run]
         if len(inputs) == 2:
             res = results_for(setup, logs["no_ftc"], logs["ftc"])
             text = metrics.format_table(res)
@@ -106,6 +110,8 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
                 "measured_outputs": list(log.measured), "duration_s": sc.duration_s,
                 "bag": str(inputs[0][1])})
             text = format_single(res)
+        if coverage:  # a partial or realtime bag with gaps: say what the metrics rest on
+            text += "\n" + "\n".join("WARNING " + c for c in coverage)
         metrics.write_results(tmp / "results.json", res)
         (tmp / "table.txt").write_text(text + "\n")
         if figures:

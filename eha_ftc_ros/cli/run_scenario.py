@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bag.errors import BagError
 from ..interfaces import topics as TP
 
 NODES = ("plant", "fault_injector", "estimator", "controller")
@@ -40,6 +41,8 @@ RECORDER = "recorder"
 GRAPH = "graph"
 DEPLOYMENTS = ("composed", "processes")
 READY_TOPIC = TP.resolve(TP.RECORDER_READY)
+#: realtime: samples run past the scenario's last one before the graph is stopped (diagnostics lag)
+REALTIME_TAIL = 300
 
 
 def expected_topics(setup) -> list:
@@ -103,6 +106,7 @@ def graph_params_file(params_of: dict, path: Path) -> Path:
     import yaml
     doc = {}
     for name, params in params_of.items():
+        section = RECORDER if name == "record" else name  # the graph's record entry is the node "recorder"
         params = dict(params)
         sec = {}
         if params.get("params_file"):
@@ -111,7 +115,7 @@ def graph_params_file(params_of: dict, path: Path) -> Path:
                 sec.update((gains.get(key) or {}).get("ros__parameters", {}))
         params.pop("params_file", None)
         sec.update(params)
-        doc[name] = {"ros__parameters": sec}
+        doc[section] = {"ros__parameters": sec}
     doc[GRAPH] = {"ros__parameters": {"nodes": list(params_of)}}
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
@@ -136,7 +140,9 @@ class Graph:
         self.deployment = deployment
         env = node_env(domain_id)
         log_dir.mkdir(parents=True, exist_ok=True)
-        if recorder_params is not None:
+        if recorder_params is not None and deployment == "composed":
+            params_of = {**params_of, "record": recorder_params}  # hosted in the graph, fed by taps
+        elif recorder_params is not None:
             out = open(log_dir / f"{RECORDER}.log", "w")
             self.recorder = (subprocess.Popen(recorder_command(recorder_params, console_scripts), env=env,
                                               stdout=out, stderr=subprocess.STDOUT, start_new_session=True), out)
@@ -169,6 +175,19 @@ class Graph:
                 return None
         out.close()
         return p.returncode
+
+    def interrupt(self, timeout_s: float = 30.0) -> dict:
+        """SIGINT every node process (a realtime run's end: each closes cleanly, an in-graph
+        recorder closes its bag), wait for them; their exit codes (killed: None)."""
+        self._signal_running(signal.SIGINT)
+        t_end = time.monotonic() + timeout_s
+        codes = {}
+        for n, (p, _) in self.procs.items():
+            try:
+                codes[n] = p.wait(max(0.0, t_end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                codes[n] = None
+        return {n: (0 if c in (0, -signal.SIGINT, 130) else c) for n, c in codes.items()}
 
     def poll(self) -> dict:
         """Exit code (None = running) of every node process, plus the recorder's if it failed."""
@@ -235,15 +254,25 @@ def merge_logs(setup, log_dir: Path, ftc: bool):
 
 def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, config_dir=None,
               console_scripts=False, timeout_s=None, bag_dir=None, deployment="composed",
-              stall_timeout_s=30.0, progress=None, start_timeout_s=180.0):
+              stall_timeout_s=30.0, progress=None, start_timeout_s=180.0, mode="lockstep"):
     """One lockstep run through the graph; returns (RunLog, wall seconds).
 
     ``bag_dir``: record the run into this bag directory (replaced if it exists) with the
     recorder as its own process; the plant starts only when the recorder is ready.
     ``progress``: a Progress to update; the run fails when the loop makes no progress for
     ``stall_timeout_s`` (``start_timeout_s`` before the first sample); ``timeout_s``: an
-    optional hard limit on the whole run."""
-    common = {"scenario": str(scenario), "mode": "lockstep"}
+    optional hard limit on the whole run.
+
+    ``mode`` "realtime": the plant's wall timer at 1/T drives the loop, the injector applies the
+    scenario's faults at their scenario times, and the run is stopped (SIGINT, the bag closed)
+    once the plant has passed the scenario's last sample; the RunLog then comes from the bag
+    (``bag_dir`` is required); ``realtime_timing_of(work, setup)`` gives the loop's timing."""
+    if mode not in ("lockstep", "realtime"):
+        raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
+    if mode == "realtime" and bag_dir is None:
+        raise ValueError("a realtime run is read back from its bag: recording cannot be switched off")
+    realtime = mode == "realtime"
+    common = {"scenario": str(scenario), "mode": mode}
     if config_dir:
         common["config_dir"] = str(config_dir)
     params = {n: {**common, "log_path": str(work / f"{n}.npz")} for n in NODES}
@@ -251,8 +280,12 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
     # the estimator takes its gains as ROS parameters, exactly as `ros2 run ... --params-file` does
     from ..core.simulate import gains_file_for
     params["estimator"]["params_file"] = str(gains_file_for(setup.scenario, config_dir))
-    for n in ("fault_injector", "estimator", "controller"):
-        params[n]["use_sim_time"] = True
+    if realtime:
+        params["plant"]["rate_hz"] = 1.0 / setup.plant_cfg.sample_period_s
+        params["fault_injector"]["faults_from_scenario"] = True
+    else:
+        for n in ("fault_injector", "estimator", "controller"):
+            params[n]["use_sim_time"] = True
     for n in NODES:
         (work / f"{n}.npz").unlink(missing_ok=True)
     rec = None
@@ -265,10 +298,12 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
         rec = {"output": str(bag_dir), "log_time": "header", "expect_topics": expected_topics(setup),
                "ready_topic": READY_TOPIC, "attachments": bag_attachments(scenario, config_dir),
                "custom_data": [f"run={tag}", f"ftc_enabled={str(ftc).lower()}",
-                               f"scenario={setup.scenario.name}", "mode=lockstep"],
+                               f"scenario={setup.scenario.name}", f"mode={mode}"],
                "use_sim_time": False}
         params["plant"]["wait_for_subscribers"] = [f"{READY_TOPIC}:1"]
+    from ..nodes.params import n_samples
     from .progress import Monitor
+    n_run = n_samples(setup)
     t0 = time.monotonic()
     mon = Monitor(domain_id, setup.plant_cfg.sample_period_s)
     g = Graph(params, domain_id, work, console_scripts, recorder_params=rec, deployment=deployment)
@@ -282,7 +317,10 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
             mon.spin(0.2)
             k = mon.sample()
             if progress is not None and k >= 0:
-                progress.update(k)
+                progress.update(min(k, n_run - 1))
+            if realtime and k >= n_run - 1 + REALTIME_TAIL:  # past the scenario's end: stop, close the bag
+                codes = g.interrupt()
+                break
             limit = stall_timeout_s if k >= 0 else start_timeout_s
             if mon.stalled_for() > limit:
                 where = mon.laggard() if k >= 0 else "the graph never reported sample 0"
@@ -306,7 +344,16 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
         tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in names)
         head = stalled or f"node(s) failed: {bad}"
         raise RuntimeError(f"{head}\n{tails}")
+    if realtime:
+        from ..bag.runlog import open_bag, runlog_from_bag
+        return runlog_from_bag(open_bag(bag_dir), setup, ftc, strict=False), wall
     return merge_logs(setup, work, ftc), wall
+
+
+def realtime_timing_of(work: Path, setup) -> dict:
+    """core.timing figures of a realtime run's plant log (run_graph's ``work`` directory)."""
+    from ..core.timing import realtime_timing
+    return realtime_timing(np.load(work / "plant.npz"), 1.0 / setup.plant_cfg.sample_period_s)
 
 
 def main(argv=None) -> int:
@@ -323,12 +370,19 @@ def main(argv=None) -> int:
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--deployment", choices=DEPLOYMENTS, default="composed",
                     help="composed: the four nodes in one graph process (default); processes: one each")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                    help="lockstep (default: every sample waits for its command, results equal simulate) or "
+                         "realtime (the plant's 1/T wall timer; results from the recorded bags)")
     ap.add_argument("--stall-timeout", type=float, default=30.0,
                     help="seconds without sample progress before a run is stopped as stalled (default 30)")
     ap.add_argument("--timeout", type=float, default=None, help="optional hard limit in seconds per run")
     ap.add_argument("--no-record", action="store_true",
                     help="do not record the runs (default: DIR/bags/no_ftc and DIR/bags/ftc)")
     args = ap.parse_args(argv)
+    if args.mode == "realtime" and args.no_record:
+        print("run_scenario: error: --mode realtime reads its results from the bags: drop --no-record",
+              file=sys.stderr)
+        return 2
     try:
         sc = Scenario.from_yaml(args.scenario)
         setup = load_setup(sc, args.config_dir)
@@ -352,16 +406,26 @@ def main(argv=None) -> int:
             prog = Progress(tag, n_samples(setup))
             log, wall = run_graph(Path(args.scenario).resolve(), setup, ftc, domain, out / "logs" / tag,
                                   args.config_dir, args.console_scripts, args.timeout, bag_dir=bag,
-                                  deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=prog)
+                                  deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=prog,
+                                  mode=args.mode)
             n = len(log.t)
-            print(f"{tag}: {n} samples in {wall:.1f} s through the node graph ({args.deployment}, domain {domain})"
-                  + (f", recorded to {bag}" if bag else ""))
+            print(f"{tag}: {n} samples in {wall:.1f} s through the node graph ({args.deployment}, {args.mode}, "
+                  f"domain {domain})" + (f", recorded to {bag}" if bag else ""))
+            if args.mode == "realtime":
+                from ..core.timing import format_timing
+                print(f"{tag}: realtime loop: {format_timing(realtime_timing_of(out / 'logs' / tag, setup))}")
+                if n < n_samples(setup):
+                    print(f"{tag}: WARNING only {n} of {n_samples(setup)} samples are complete on every recorded "
+                          "topic; the metrics use those")
             log.to_npz(out / f"{tag}.npz")
             logs[tag] = log
     except KeyboardInterrupt:
         print("run_scenario: interrupted, nodes stopped", file=sys.stderr)
         return 130
     except RuntimeError as exc:
+        print(f"run_scenario: error: {exc}", file=sys.stderr)
+        return 1
+    except BagError as exc:  # a realtime run read back from its bag
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 1
     finally:

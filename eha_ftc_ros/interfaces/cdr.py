@@ -196,3 +196,12 @@ def decode_pump(b: bytes):
     """(stamp_ns, u) of a pump JointState in our layout, or None."""
     r = PUMP.decode(b)
     return None if r is None else (r[0], r[2][0])
+
+
+_CLOCK = struct.Struct("<4siI")
+
+
+def encode_clock(stamp_ns: int) -> bytes:
+    """rosgraph_msgs/Clock bytes: clock = ``stamp_ns`` (integer ns since 0)."""
+    sec, nsec = divmod(int(stamp_ns), _NS)
+    return _CLOCK.pack(CDR_LE, sec, nsec)

@@ -28,12 +28,14 @@ CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 @dataclass(frozen=True)
 class Topic:
     """One topic: ``name`` (relative unless it starts with '/'), ``type`` ('pkg/msg/Type'),
-    ``publisher`` (node name), ``role`` (hot | on_demand | diagnostics | clock), ``content``."""
+    ``publisher`` (node name), ``role`` (hot | on_demand | diagnostics | clock), ``content``,
+    ``consumers`` (the nodes of the graph that subscribe to it)."""
     name: str
     type: str
     publisher: str
     role: str
     content: str = ""
+    consumers: tuple = ()
 
 
 # --- the hot loop (one message per sample each)
@@ -67,26 +69,37 @@ def _sensor_type(s: str) -> str:
 def graph_topics(faulty_sensors=("rod_pressure",)) -> list:
     """Every topic the four nodes publish (``faulty_sensors``: those with an estimate/fault topic)."""
     T = [Topic(CLOCK, CLOCK_TYPE, "plant", "clock", "t_k once per sample"),
-         Topic(RAW_ALL, VECTOR3_STAMPED, "plant", "hot", "healthy readings x/y/z"),
+         Topic(RAW_ALL, VECTOR3_STAMPED, "plant", "hot", "healthy readings x/y/z", ("fault_injector",)),
          *[Topic(RAW[s], _sensor_type(s), "plant", "on_demand", "healthy reading") for s in SENSORS],
          Topic(TRUTH_JOINT, JOINT_STATE, "plant", "on_demand", "true position, velocity, load force"),
          *[Topic(TRUTH_PRESSURE[s], FLUID_PRESSURE, "plant", "on_demand", "true pressure") for s in SENSORS[1:]],
-         Topic(PUMP_APPLIED, JOINT_STATE, "plant", "on_demand", "pump speed applied over [t_k, t_k+1)"),
-         Topic(SENSORS_ALL, VECTOR3_STAMPED, "fault_injector", "hot", "faulted readings x/y/z"),
+         Topic(PUMP_APPLIED, JOINT_STATE, "plant", "on_demand", "pump speed applied over [t_k, t_k+1)",
+               ("estimator",)),  # realtime
+         Topic(SENSORS_ALL, VECTOR3_STAMPED, "fault_injector", "hot", "faulted readings x/y/z",
+               ("estimator", "controller")),
          *[Topic(FAULTED[s], _sensor_type(s), "fault_injector", "on_demand", "faulted reading") for s in SENSORS],
          *[Topic(INJECTED[s], _sensor_type(s), "fault_injector", "on_demand", "faulted - healthy")
            for s in SENSORS],
-         Topic(ESTIMATE_ALPHA, JOINT_STATE, "estimator", "hot", "position = alpha, effort = f-hat"),
+         Topic(ESTIMATE_ALPHA, JOINT_STATE, "estimator", "hot", "position = alpha, effort = f-hat", ("controller",)),
          Topic(ESTIMATE_JOINT, JOINT_STATE, "estimator", "on_demand", "estimated position, velocity"),
          *[Topic(ESTIMATE_PRESSURE[s], FLUID_PRESSURE, "estimator", "on_demand", "estimated pressure")
            for s in SENSORS[1:]],
          Topic(ESTIMATE_RESIDUAL, JOINT_STATE, "estimator", "on_demand", "residual y - C x-hat"),
          *[Topic(ESTIMATE_FAULT[s], FLUID_PRESSURE, "estimator", "on_demand", "fault estimate")
            for s in faulty_sensors],
-         Topic(PUMP_COMMAND, JOINT_STATE, "controller", "hot", "pump speed command rad/s"),
+         Topic(PUMP_COMMAND, JOINT_STATE, "controller", "hot", "pump speed command rad/s", ("plant", "estimator")),
          Topic(REFERENCE, JOINT_STATE, "controller", "on_demand", "reference position, velocity"),
          Topic(DIAGNOSTICS, DIAGNOSTIC_ARRAY, "*", "diagnostics", "every diagnostics_period_samples")]
     return T
+
+
+def consumers_of(name: str):
+    """The graph nodes that consume topic ``name`` (relative, as a node publishes it): a tuple,
+    () for a topic no node of the graph needs, None for a topic outside the contract."""
+    for t in graph_topics(SENSORS):
+        if t.name == name:
+            return t.consumers
+    return None
 
 
 def resolve(name: str, namespace: str = "/") -> str:

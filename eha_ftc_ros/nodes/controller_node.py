@@ -27,7 +27,8 @@ from .guard import BadInput, Guard, status
 
 
 class ControllerNode(Node):
-    def __init__(self, **kw):
+    def __init__(self, bus=None, **kw):
+        self.bus = bus  # nodes.bus.LocalBus when hosted in a graph process with intra-process delivery
         super().__init__("controller", **kw)
         self.p = c.declare_common(self)
         self.ftc = c.declare(self, "ftc_enabled", True, "subtract alpha x fault estimate from the faulty sensors "
@@ -53,10 +54,10 @@ class ControllerNode(Node):
                                  **W.realtime_clock(self))
         if self.lockstep:
             self.L_xr, self.L_u = np.zeros(self.n), np.zeros(self.n)
-        P, q = self.create_publisher, W.data_qos(self.p["mode"])
+        P, q = W.senders(self), W.data_qos(self.p["mode"])
         self.pub_cmd = W.PumpOut(P(JointState, TP.PUMP_COMMAND, q), self.st)
         self.od = W.OnDemand([W.JointOut(P(JointState, TP.REFERENCE, q), self.st, ("piston",), 1, 1)])
-        self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         self.subs = [W.vec3_subscription(self, self.guard, self.st, TP.SENSORS_ALL, self.on_y, q),
                      W.joint_subscription(self, self.guard, self.st, TP.ESTIMATE_ALPHA, self.faulty,
                                           ("effort", "position"), self.on_alpha, q)]

@@ -31,7 +31,8 @@ MAX_STATS = 600_000  # realtime samples kept for log_path (10 min at 1 kHz)
 
 
 class EstimatorNode(c.UnsetReadsNotSet, Node):
-    def __init__(self, **kw):
+    def __init__(self, bus=None, **kw):
+        self.bus = bus  # nodes.bus.LocalBus when hosted in a graph process with intra-process delivery
         super().__init__("estimator", **kw)
         self.p = c.declare_common(self)
         self.silent = Watchdog(c.declare(self, "input_timeout_samples", 250, "realtime: no new reading for this many "
@@ -61,7 +62,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
             self.L = {"xhat": np.zeros((self.n, 4)), "fhat": np.zeros((self.n, q)),
                       "residual": np.zeros((self.n, p)), "alpha": np.zeros((self.n, q))}
 
-        P, Q = self.create_publisher, W.data_qos(self.p["mode"])
+        P, Q = W.senders(self), W.data_qos(self.p["mode"])
         self.pub_alpha = W.JointOut(P(JointState, TP.ESTIMATE_ALPHA, Q), self.st, self.faulty, position=q, effort=q)
         st = self.st
         self.od = W.OnDemand([W.JointOut(P(JointState, TP.ESTIMATE_JOINT, Q), st, ("piston",), 1, 1),
@@ -69,7 +70,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
                               W.FluidOut(P(FluidPressure, TP.ESTIMATE_PRESSURE["rod_pressure"], Q), st),
                               W.JointOut(P(JointState, TP.ESTIMATE_RESIDUAL, Q), st, self.measured, effort=p)]
                              + [W.FluidOut(P(FluidPressure, TP.ESTIMATE_FAULT[x], Q), st) for x in self.faulty])
-        self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         cmd_topic = TP.PUMP_COMMAND if self.lockstep else TP.PUMP_APPLIED
         S = W.stream_qos(self.p["mode"])  # realtime: every sample, none skipped
         self.subs = [W.vec3_subscription(self, self.guard, self.st, TP.SENSORS_ALL, self.on_meas, S),

@@ -30,13 +30,18 @@ SENSORS = FP.SENSORS
 
 
 class FaultInjectorNode(c.UnsetReadsNotSet, Node):
-    def __init__(self, **kw):
+    def __init__(self, bus=None, **kw):
+        self.bus = bus  # nodes.bus.LocalBus when hosted in a graph process with intra-process delivery
         kw.setdefault("allow_undeclared_parameters", True)  # so that faults.flow.kind reaches on_set's reason
         super().__init__("fault_injector", **kw)
         self.p = c.declare_common(self)
         self.enabled = c.declare(self, "injection_enabled", True,
                                  "accept fault changes (false: lock-out, removes the active faults, refuses new ones)",
                                  dynamic=True)
+        at_start = c.declare(self, "faults_from_scenario", False,
+                             "realtime: apply the scenario's faults at their scenario times (t = k T from sample 0), "
+                             "as lockstep always does; false: faults only by parameter or service",
+                             ptype=c.T.PARAMETER_BOOL, read_only=True)
         c.declare(self, "scenario_faults", "", "YAML with a faults: list for ~/start_scenario ('' = the scenario)",
                   ptype=c.T.PARAMETER_STRING)
         for s in SENSORS:
@@ -57,7 +62,7 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
         self.n = c.n_samples(s)
         self.lockstep = self.p["mode"] == "lockstep"
         self.guard = Guard(self, lambda: self.publish_diag(self.next_k))
-        self.scenario_list = [F.make_fault(x) for x in s.scenario.faults] if self.lockstep else []
+        self.scenario_list = [F.make_fault(x) for x in s.scenario.faults] if self.lockstep or at_start else []
         self.param_faults = {x: None for x in SENSORS}
         self.pending, self.pending_scenario = {}, None
         self.faults = F.FaultSet(self.scenario_list)
@@ -71,7 +76,7 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
         self.add_pre_set_parameters_callback(self.pre_set)
         self.add_on_set_parameters_callback(self.on_set)
 
-        P, q = self.create_publisher, W.data_qos(self.p["mode"])
+        P, q = W.senders(self), W.data_qos(self.p["mode"])
         self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.SENSORS_ALL, W.stream_qos(self.p["mode"])), self.st)
         st, pist = self.st, ("piston",)
         self.od = W.OnDemand([W.JointOut(P(JointState, TP.FAULTED["position"], q), st, pist, position=1),
@@ -80,7 +85,7 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
                               W.JointOut(P(JointState, TP.INJECTED["position"], q), st, pist, position=1),
                               W.FluidOut(P(FluidPressure, TP.INJECTED["head_pressure"], q), st),
                               W.FluidOut(P(FluidPressure, TP.INJECTED["rod_pressure"], q), st)])
-        self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         self.sub = W.vec3_subscription(self, self.guard, self.st, TP.RAW_ALL, self.on_raw,
                                        W.stream_qos(self.p["mode"]))  # every sample: the estimator needs them all
         self.srv_clear = self.create_service(Trigger, "~/clear", self.on_clear)

@@ -12,8 +12,9 @@ Each node keeps the name, parameters, services and topics it has as its own exec
     graph --ros-args -p actuators:=[left_aileron,right_aileron]   # two actuators, one process
 
 Parameters of the graph itself (global ``-p`` or a ``graph:`` section): ``nodes`` (string
-array, default the four; add ``record`` for an in-process recorder) and ``actuators`` (string
-array of namespaces; default none = the process namespace).  Every other ``-p name:=value``
+array, default the four; add ``record`` for an in-process recorder), ``actuators`` (string
+array of namespaces; default none = the process namespace) and ``intra_process`` (bool,
+default true: messages between hosted nodes go through nodes.bus, not DDS; see there).  Every other ``-p name:=value``
 goes to every node, as with separate executables; ``-p NODE.name:=value`` (NODE one of the
 hosted node names) goes to that node only.  A physical parameter ``plant.<field>`` keeps its
 global meaning (it is declared on plant, estimator and controller alike).
@@ -64,14 +65,18 @@ def _is_physical(param: str) -> bool:
 class RecordNode:
     """The recorder hosted in the graph: a node ``recorder`` with bag.record_node.Recorder on it."""
 
-    def __new__(cls, namespace=None, parameter_overrides=None, context=None):
+    def __new__(cls, namespace=None, parameter_overrides=None, context=None, bus=None):
         from rclpy.node import Node
 
         from ..bag.record_node import Recorder
         node = Node("recorder", namespace=namespace, parameter_overrides=parameter_overrides, context=context)
-        rec = Recorder(node, message_info=False)  # EventsExecutor: no message info
+        rec = Recorder(node, message_info=False, bus=bus)  # EventsExecutor: no message info; bus: taps
         node.done = True  # never holds the graph open: the graph ends when the loop's nodes are done
-        node.finish = rec.close
+
+        def finish():
+            rec.drain()   # what DDS delivered (diagnostics, other processes' topics), then close
+            rec.close()
+        node.finish = finish
         node.recorder = rec
         return node
 
@@ -84,13 +89,14 @@ def node_class(name: str):
 
 
 def read_graph_params(context=None) -> tuple:
-    """(nodes, actuators) from the graph's own parameters (global -p or a graph: section)."""
+    """(nodes, actuators, intra_process) from the graph's own parameters (global -p or a graph: section)."""
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     n = Node("graph", context=context)
     try:
         nodes = n.declare_parameter("nodes", list(DEFAULT_NODES)).value
         actuators = n.declare_parameter("actuators", Parameter.Type.STRING_ARRAY).value or []
+        intra = n.declare_parameter("intra_process", True).value
     finally:
         n.destroy_node()
     nodes = [x for x in nodes if x]
@@ -102,11 +108,14 @@ def read_graph_params(context=None) -> tuple:
     for a in actuators:
         if not a or not all(ch.isalnum() or ch in "_/" for ch in a):
             raise ValueError(f"parameter actuators: {a!r} is not a valid namespace")
-    return nodes, list(actuators)
+    if not isinstance(intra, bool):
+        raise ValueError(f"parameter intra_process: expected true or false, got {intra!r}")
+    return nodes, list(actuators), intra
 
 
-def factories(nodes, actuators, overrides, context=None) -> list:
-    """Callables that build each hosted node (per actuator namespace), in start order."""
+def factories(nodes, actuators, overrides, context=None, bus=None) -> list:
+    """Callables that build each hosted node (per actuator namespace), in start order; ``bus``:
+    the process's nodes.bus.LocalBus (intra-process delivery), None = DDS only."""
     from rclpy.parameter import Parameter
     out = []
     for ns in (actuators or [None]):
@@ -114,7 +123,7 @@ def factories(nodes, actuators, overrides, context=None) -> list:
             if name not in nodes:
                 continue
             over = [Parameter(k, value=v) for k, v in overrides.get(name, {}).items()]
-            kw = {"parameter_overrides": over, "context": context}
+            kw = {"parameter_overrides": over, "context": context, "bus": bus}
             if ns is not None:
                 kw["namespace"] = "/" + ns.strip("/")
             out.append(lambda cls=node_class(name), kw=kw: cls(**kw))
@@ -130,13 +139,16 @@ def main(args=None) -> int:
         print(f"graph: {exc}", file=sys.stderr)
         return 1
     try:
-        nodes, actuators = read_graph_params()
+        nodes, actuators, intra = read_graph_params()
     except Exception as exc:  # noqa: BLE001
         print(f"graph: {' '.join(str(exc).split())}", file=sys.stderr)
         import rclpy
         rclpy.try_shutdown()
         return 1
-    return runtime.run_nodes(factories(nodes, actuators, node_overrides(argv)), None, prog="graph", initialised=True)
+    from .bus import LocalBus
+    bus = LocalBus() if intra else None
+    return runtime.run_nodes(factories(nodes, actuators, node_overrides(argv), bus=bus), None, prog="graph",
+                             initialised=True, bus=bus)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from ..core.plant import Plant
 from ..core.sensors import SensorSuite
 from ..core.simulate import initial_state
 from ..core.watchdog import Watchdog
+from ..interfaces import cdr
 from ..interfaces import topics as TP
 from . import params as c
 from . import runtime
@@ -32,7 +33,8 @@ MAX_STATS = 600_000  # realtime timing samples kept for log_path (10 min at 1 kH
 
 
 class PlantNode(Node):
-    def __init__(self, **kw):
+    def __init__(self, bus=None, **kw):
+        self.bus = bus  # nodes.bus.LocalBus when hosted in a graph process with intra-process delivery
         super().__init__("plant", **kw)
         self.p = c.declare_common(self)
         self.rate_hz = c.declare(self, "rate_hz", 1000.0, "realtime: plant step rate (Hz)",
@@ -63,7 +65,7 @@ class PlantNode(Node):
         self.t_pub = self.t_cmd = 0
         self.clock_on = True
 
-        P, q = self.create_publisher, W.data_qos(self.p["mode"])
+        P, q = W.senders(self), W.data_qos(self.p["mode"])
         self.pub_all = W.Vec3Out(P(Vector3Stamped, TP.RAW_ALL, W.stream_qos(self.p["mode"])), self.st)
         self.pub_clock = P(Clock, TP.CLOCK, W.CLOCK_QOS)
         st, pist = self.st, ("piston",)
@@ -74,9 +76,8 @@ class PlantNode(Node):
                               W.FluidOut(P(FluidPressure, TP.TRUTH_PRESSURE["head_pressure"], q), st),
                               W.FluidOut(P(FluidPressure, TP.TRUTH_PRESSURE["rod_pressure"], q), st),
                               W.PumpOut(P(JointState, TP.PUMP_APPLIED, W.stream_qos(self.p["mode"])), self.st)])
-        self.pub_diag = P(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         self.sub_cmd = W.pump_subscription(self, self.guard, self.st, TP.PUMP_COMMAND, self.on_command, q)
-        self.m_clock = Clock()
         if self.lockstep:
             self.start_timer = self.create_timer(0.02, self.try_start)
         else:
@@ -164,8 +165,7 @@ class PlantNode(Node):
         self.t_pub = time.perf_counter_ns()
         self.pub_all.publish(k, h)
         if self.lockstep or self.clock_on:  # realtime: only while /clock has subscribers
-            st.set_time(self.m_clock.clock, k)
-            self.pub_clock.publish(self.m_clock)
+            self.pub_clock.publish(cdr.encode_clock(k * st.T_ns))
         if self.lockstep:
             self.L_x[k] = x
         if self.od.due(k):

@@ -119,9 +119,22 @@ def since_process_start() -> float:
         return float("nan")
 
 
-def run_nodes(factories, args=None, prog="graph", initialised=False) -> int:
+def attach_bus(bus, nodes) -> None:
+    """Every node is built: route the bus's subscriptions, give it its kick timer (steady clock,
+    so /clock never delays delivery) and tell it which nodes are hosted here."""
+    from rclpy.clock import Clock, ClockType
+
+    from ..interfaces.topics import consumers_of
+    for n in nodes:
+        bus.host(n.get_namespace(), n.get_name())
+    kick = nodes[0].create_timer(1e-6, bus.on_kick, clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+    bus.finalize(kick, consumers_of)
+
+
+def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None) -> int:
     """Build nodes with ``factories`` (callables -> Node) after init, spin them on one executor
-    until done or Ctrl-C.  Start-up errors: one line on stderr, exit 1."""
+    until done or Ctrl-C.  ``bus``: the nodes.bus.LocalBus the factories gave the nodes.
+    Start-up errors: one line on stderr, exit 1."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     if not initialised:
@@ -134,6 +147,8 @@ def run_nodes(factories, args=None, prog="graph", initialised=False) -> int:
     try:
         for f in factories:
             nodes.append(f())
+        if bus is not None and nodes:
+            attach_bus(bus, nodes)
         ex = make_executor()
         for n in nodes:
             ex.add_node(n)

@@ -80,6 +80,36 @@ def realtime_clock(node) -> dict:
     return {"period_s": node.setup.plant_cfg.sample_period_s, "clock": time.monotonic}
 
 
+def type_name(msg_type) -> str:
+    """'pkg/msg/Type' of a message class."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+
+def senders(node):
+    """``create_publisher`` for a node: plain rclpy publishers, or, on a node hosted with a
+    LocalBus (``node.bus``), bus.Sender objects that also deliver in-process.  Same call:
+    ``P(MsgType, topic, qos)``; publish serialized bytes (or, without a bus, messages)."""
+    bus = getattr(node, "bus", None)
+    if bus is None:
+        return node.create_publisher
+    from .bus import Sender
+
+    def create(msg_type, topic, qos):
+        pub = node.create_publisher(msg_type, topic, qos)
+        return bus.add_sender(Sender(bus, pub, topic, type_name(msg_type), node.get_namespace(), node.get_name()))
+    return create
+
+
+def _subscribe(node, msg_type, topic, callback, qos):
+    """A raw subscription; on a node with a LocalBus, served in-process when the topic has a
+    hosted publisher (bus.LocalSubscription), else by DDS."""
+    bus = getattr(node, "bus", None)
+    if bus is None:
+        return node.create_subscription(msg_type, topic, callback, qos, raw=True)
+    return bus.subscription(node.resolve_topic_name(topic), callback,
+                            lambda: node.create_subscription(msg_type, topic, callback, qos, raw=True))
+
+
 def _check_stamp(ns):
     if ns < 0:
         raise BadInput(f"negative sample stamp {ns / 1e9:.9f} s")
@@ -111,7 +141,7 @@ def vec3_subscription(node, guard, st: Stamper, topic: str, cb, qos):
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             raise BadInput(f"non-finite reading ({x!r}, {y!r}, {z!r})")
         cb(st.k_of_ns(ns), (x, y, z))
-    return node.create_subscription(Vector3Stamped, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+    return _subscribe(node, Vector3Stamped, topic, guard.wrap(topic, on_bytes), qos)
 
 
 class PumpOut:
@@ -142,7 +172,7 @@ def pump_subscription(node, guard, st: Stamper, topic: str, cb, qos):
         if not math.isfinite(u):
             raise BadInput(f"non-finite pump velocity {u!r}")
         cb(st.k_of_ns(ns), u)
-    return node.create_subscription(JointState, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+    return _subscribe(node, JointState, topic, guard.wrap(topic, on_bytes), qos)
 
 
 class FluidOut:
@@ -192,7 +222,7 @@ def joint_subscription(node, guard, st: Stamper, topic: str, names, fields, cb, 
             vals = [joint_values(m, names, f) for f in fields]
         _check_stamp(ns)
         cb(st.k_of_ns(ns), vals)
-    return node.create_subscription(JointState, topic, guard.wrap(topic, on_bytes), qos, raw=True)
+    return _subscribe(node, JointState, topic, guard.wrap(topic, on_bytes), qos)
 
 
 class OnDemand:

@@ -8,6 +8,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
@@ -36,14 +37,17 @@ def stop(p):
             p.wait()
 
 
-def test_mixed_deployment_two_graph_processes(tmp_path):
+@pytest.mark.parametrize("intra", ["true", "false"])
+def test_mixed_deployment_two_graph_processes(tmp_path, intra):
+    """Each process routes its topics: plant -> fault_injector in-process (bus) or by DDS
+    (intra_process:=false); everything between the two processes by DDS; bit-exact either way."""
     domain = next_domain()
     sc = temp_scenario(tmp_path, duration_s=1.0)
     env = node_env(domain)
-    hw = start(["-p", "nodes:=[plant,fault_injector]", "-p", f"scenario:={sc}",
+    hw = start(["-p", "nodes:=[plant,fault_injector]", "-p", f"intra_process:={intra}", "-p", f"scenario:={sc}",
                 "-p", "plant.wait_for_subscribers:=['/test/go:1']", "-p", f"plant.log_path:={tmp_path / 'plant.npz'}"],
                env, tmp_path / "hw.log")
-    fc = start(["-p", "nodes:=[estimator,controller]", "-p", f"scenario:={sc}", "-p", "controller.ftc_enabled:=false",
+    fc = start(["-p", "nodes:=[estimator,controller]", "-p", f"intra_process:={intra}", "-p", f"scenario:={sc}", "-p", "controller.ftc_enabled:=false",
                 "-p", f"controller.log_path:={tmp_path / 'ctrl.npz'}"], env, tmp_path / "fc.log")
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -80,6 +84,8 @@ def test_graph_bad_node_list_and_params_file_are_one_line(tmp_path):
     env = node_env(next_domain())
     r = subprocess.run(GRAPH + ["-p", "nodes:=[plant,wobbler]"], env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and "wobbler" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    r = subprocess.run(GRAPH + ["-p", "intra_process:=maybe"], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "intra_process" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     bad = tmp_path / "bad.yaml"
     bad.write_text("plant:\n  ros__parameters: {mode: [unclosed\n")
     for f in (bad, tmp_path / "missing.yaml"):

@@ -168,6 +168,39 @@ def test_run_scenario_matches_simulate(tmp_path, deployment):
           f"{wall:.1f} s")
 
 
+def test_run_scenario_realtime_is_recorded_whole_and_controls_like_lockstep(tmp_path):
+    """Realtime 1 kHz, composed, recorded: every sample 0..n-1 on every recorded topic, the
+    paper fault applied at its scenario time, FTC e_max within 20 % of the lockstep run and,
+    before the fault, alpha 0 (no false alarm with the lockstep gate).  Loaded machine: late
+    commands change the numbers a little, never the verdict."""
+    sc = temp_scenario(tmp_path, duration_s=4.0, windows_s=[[0.0, 2.0], [2.0, 4.0]],
+                       faults=[{"sensor": "rod_pressure", "kind": "bias", "onset_s": 2.0, "magnitude": 6000.0}])
+    env = os.environ.copy()
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    runs = {}
+    for mode in ("lockstep", "realtime"):
+        r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out",
+                            str(tmp_path / mode), "--domain-id", str(next_domain()), "--no-figures", "--mode", mode],
+                           env=env, capture_output=True, text=True, timeout=400)
+        assert r.returncode == 0, r.stdout + r.stderr
+        runs[mode] = json.loads((tmp_path / mode / "results.json").read_text())
+    assert "realtime loop:" in r.stdout and "command before the next sample" in r.stdout
+    from eha_ftc_ros.bag.reader import BagReader
+    for tag in ("no_ftc", "ftc"):
+        counts = bag_counts(tmp_path / "realtime" / "bags" / tag)
+        assert counts["/eha/pump/applied"] >= 4001   # realtime: the applied command is recorded too
+        stamps = {}
+        with BagReader(tmp_path / "realtime" / "bags" / tag) as rd:
+            for topic, _t, msg in rd.decoded(["/eha/sensors/all", "/eha/estimate/alpha", "/eha/pump/command"]):
+                stamps.setdefault(topic, set()).add(round((msg.header.stamp.sec * 1e9 + msg.header.stamp.nanosec) / 1e6))
+        for topic, ks in stamps.items():
+            assert set(range(4001)) <= ks, f"{tag} {topic}: {4001 - len(set(range(4001)) & ks)} samples missing"
+    lk, rt = runs["lockstep"], runs["realtime"]
+    for w, (a, b) in enumerate(zip(lk["ftc"]["e_max_mm"], rt["ftc"]["e_max_mm"])):
+        assert abs(b - a) <= 0.2 * a, f"window {w}: FTC e_max {b:.4f} mm realtime vs {a:.4f} mm lockstep"
+    assert rt["ftc"]["false_alarm_rate"] == 0.0 and not rt["ftc"]["missed_detection"]
+
+
 def restart_node(g, tmp_path, domain, name, params):
     """Start one node process again (same environment as run_scenario's Graph)."""
     from eha_ftc_ros.cli.run_scenario import node_command, node_env

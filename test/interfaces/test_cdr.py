@@ -53,6 +53,14 @@ def test_pump_round_trip(ns, u):
     assert got[0] == ns and same(got[1], u)
 
 
+@pytest.mark.parametrize("ns", [0, 1, 999_999_999, 1_000_000_000, 25_000_000_000, (2**31 - 1) * NS + NS - 1, -NS, -1])
+def test_clock_bytes_are_what_rclpy_serializes(ns):
+    from rosgraph_msgs.msg import Clock
+    m = deserialize_message(cdr.encode_clock(ns), Clock)
+    assert m.clock.sec * NS + m.clock.nanosec == ns
+    assert serialize_message(m) == cdr.encode_clock(ns)
+
+
 @pytest.mark.parametrize("names", [("rod_pressure",), ("head_pressure", "rod_pressure"), ("position", "x", "abc")])
 @pytest.mark.parametrize("fields", [(1, 0, 1), (1, 1, 1), (0, 0, 1), (0, 0, 0)])
 def test_joint_round_trip(names, fields):
