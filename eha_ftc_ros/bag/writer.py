@@ -19,14 +19,16 @@ from __future__ import annotations
 
 import errno
 import os
+import queue
 import struct
 import threading
+import zlib
 from pathlib import Path
 from typing import Dict, Optional, Union
 
 import yaml
-from mcap.records import MessageIndex
-from mcap.writer import CompressionType, Writer
+from mcap.records import Chunk, ChunkIndex, MessageIndex
+from mcap.writer import CompressionType, IndexType, Writer
 
 from .errors import BagError
 from .qos import dump_yaml, qos_profiles_to_yaml
@@ -125,6 +127,8 @@ class _FastAppend:
     HEADER = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish
 
     def __init__(self, writer: Writer, chunk_size: int):
+        self.writer = writer
+        self.worker: Optional[_ChunkWorker] = None
         self.stats = writer._Writer__statistics
         self.chunk = writer._Writer__chunk_builder
         self.finalize = writer._Writer__finalize_chunk
@@ -145,6 +149,22 @@ class _FastAppend:
             return fast if ok else None
         except AttributeError:
             return None
+
+    def detach(self) -> None:
+        """Background finalize: from now on a full chunk is handed to a _ChunkWorker (its own
+        thread compresses and writes it) and appending goes on into a fresh chunk builder."""
+        self.worker = _ChunkWorker(self.writer)
+        self.finalize = self._hand_off
+
+    def _hand_off(self) -> None:
+        rb = self.writer._Writer__record_builder
+        if rb.count:  # records mcap keeps outside chunks (an attachment): into the file first, in order
+            self.worker.sync()
+            self.writer._Writer__flush()
+        full = self.chunk
+        fresh = type(full)()
+        self.writer._Writer__chunk_builder = self.chunk = fresh
+        self.worker.submit(full)
 
     def __call__(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                  sequence: int) -> None:
@@ -178,18 +198,114 @@ class _FastAppend:
             self.finalize()
 
 
+class _ChunkWorker:
+    """Compresses and writes full chunks on a thread of its own, so that a recording node's
+    executor never waits for zstd (1 MB: 3-5 ms quiet, up to 70 ms loaded; a realtime loop has
+    1 ms per sample).  zstd, lz4, zlib.crc32 and os.write release the GIL: the work runs on
+    the other core.  The records are mcap's own ``Writer.__finalize_chunk`` ones, in the same
+    order (the fast-append test compares the files byte for byte).
+
+    Only the worker writes to the file while a chunk is pending: every other write
+    (BagWriter.add_topic, add_attachment, flush_chunk, close) calls :meth:`sync` first.  A
+    write error is kept and raised by the next ``sync``/``check`` in the caller's thread."""
+
+    def __init__(self, writer: Writer):
+        self.w = writer
+        self.q: "queue.Queue" = queue.Queue()
+        self.error: Optional[BaseException] = None
+        self.error_pos = 0
+        self.raised_pos: Optional[int] = None
+        self.thread = threading.Thread(target=self._run, name="bag-chunk-writer", daemon=True)
+        self.thread.start()
+
+    def submit(self, builder) -> None:
+        self.check()
+        self.q.put(builder)
+
+    def check(self) -> None:
+        """Raise the worker's write error (once), here, in the caller's thread; ``raised_pos``
+        is then where the failed chunk began (the file is cut back there)."""
+        if self.error is not None:
+            err, self.error = self.error, None
+            self.raised_pos = self.error_pos
+            raise err
+
+    def sync(self) -> None:
+        """Wait until every handed-off chunk is in the file; raise its write error if any."""
+        self.q.join()
+        self.check()
+
+    def stop(self) -> None:
+        self.q.put(None)
+        self.thread.join(timeout=30)
+
+    def _run(self) -> None:
+        while True:
+            builder = self.q.get()
+            try:
+                if builder is None:
+                    return
+                if self.error is None:
+                    self._finalize(builder)
+            except BaseException as err:  # noqa: BLE001 - raised in the caller's thread by check()
+                self.error = err
+            finally:
+                self.q.task_done()
+
+    def _finalize(self, cb) -> None:
+        w = self.w
+        stream = w._Writer__stream
+        self.error_pos = stream.tell()
+        w._Writer__statistics.chunk_count += 1
+        chunk_data = cb.end()
+        comp = w._Writer__compression
+        if comp == CompressionType.LZ4:
+            import lz4.frame
+            name, data = "lz4", lz4.frame.compress(chunk_data)
+        elif comp == CompressionType.ZSTD:
+            import zstandard
+            name, data = "zstd", zstandard.compress(chunk_data)
+        else:
+            name, data = "", chunk_data
+        chunk = Chunk(compression=name, data=data, message_start_time=cb.message_start_time,
+                      message_end_time=cb.message_end_time,
+                      uncompressed_crc=zlib.crc32(chunk_data) if w._Writer__enable_crcs else 0,
+                      uncompressed_size=len(chunk_data))
+        rb = type(w._Writer__record_builder)()
+        start = stream.tell()
+        chunk.write(rb)
+        index = ChunkIndex(message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+                           chunk_start_offset=start, chunk_length=rb.count, message_index_offsets={},
+                           message_index_length=0, compression=chunk.compression, compressed_size=len(data),
+                           uncompressed_size=chunk.uncompressed_size)
+        index_start = start + rb.count
+        mark = rb.count
+        if w._Writer__index_types & IndexType.MESSAGE:
+            for cid, mi in cb.message_indices.items():
+                index.message_index_offsets[cid] = index_start + rb.count - mark
+                mi.write(rb)
+        index.message_index_length = rb.count - mark
+        out = rb.end()
+        if w._Writer__enable_data_crcs:
+            w._Writer__data_section_crc = zlib.crc32(out, w._Writer__data_section_crc)
+        stream.write(out)
+        w._Writer__chunk_indices.append(index)
+
+
 class BagWriter:
     """Writes a rosbag2 MCAP bag directory (``bag_dir/metadata.yaml`` + ``bag_dir/NAME_0.mcap``).
 
     ``compression``: "zstd" (default), "lz4" or "none" (MCAP chunk compression; the
     bag's ``compression_format`` stays '' as rosbag2 reports for storage-level compression).
     ``chunk_size``: uncompressed bytes per chunk before it is compressed and written.
+    ``background`` (with the fast append): full chunks are compressed and written by a thread
+    of their own (_ChunkWorker), so ``write`` never waits for compression.
     Thread-safe. Use as a context manager or call :meth:`close`.
     """
 
     def __init__(self, bag_dir: PathLike, compression: Optional[str] = "zstd",
                  chunk_size: int = DEFAULT_CHUNK_SIZE, *, custom_data: Optional[Dict] = None,
-                 ros_distro: Optional[str] = None, fast: bool = True):
+                 ros_distro: Optional[str] = None, fast: bool = True, background: bool = True):
         self.path = Path(bag_dir)
         if self.path.exists():
             raise BagError(f"refusing to overwrite existing path {str(self.path)!r}: "
@@ -215,6 +331,8 @@ class BagWriter:
                 self._writer.start(profile="ros2", library=LIBRARY)
                 self._append = _FastAppend.bind(self._writer, int(chunk_size)) \
                     if fast else None
+                if self._append is not None and background:
+                    self._append.detach()
             except BaseException:
                 self._sink.close()
                 raise
@@ -262,6 +380,7 @@ class BagWriter:
         """
         with self._lock:
             self._check_open()
+            self._sync()  # schema and channel go into the open chunk, which may be finalized here
             if not topic.startswith("/"):
                 raise BagError(f"topic {topic!r} must be an absolute name starting with '/'")
             if topic in self._channels:
@@ -339,7 +458,9 @@ class BagWriter:
             try:
                 self._append(channel_id, log_time_ns, data, publish, sequence)
             except OSError as err:
-                self._write_failed(err, pos)
+                worker = self._append.worker
+                self._write_failed(err, worker.raised_pos if worker is not None and worker.raised_pos is not None
+                                   else pos)
             if self._sink.disk_full is not None:
                 self._close_full()
 
@@ -349,6 +470,7 @@ class BagWriter:
         """Store a file (e.g. the scenario YAML of a run) as an MCAP attachment."""
         with self._lock:
             self._check_open()
+            self._sync()
             payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
             self._guarded(self._writer.add_attachment, create_time=int(log_time_ns),
                           log_time=int(log_time_ns), name=str(name), media_type=media_type,
@@ -358,7 +480,18 @@ class BagWriter:
         """Write the chunk in progress to the file now (bounds what a crash can lose)."""
         with self._lock:
             if not self.closed:
+                self._sync()
                 self._guarded(self._writer.flush)
+
+    def _sync(self) -> None:
+        """Every handed-off chunk is in the file (before anything else writes to it)."""
+        worker = self._append.worker if self._append is not None else None
+        if worker is not None:
+            pos = self._sink.tell()
+            try:
+                worker.sync()
+            except OSError as err:
+                self._write_failed(err, worker.raised_pos if worker.raised_pos is not None else pos)
 
     def _guarded(self, fn, *args, **kwargs):
         """Call a mcap Writer method; when the disk fills up, close the bag with what it has
@@ -405,6 +538,7 @@ class BagWriter:
 
     def _finish_file(self) -> None:
         """Summary, footer, fsync and ``metadata.yaml`` (the file must be open)."""
+        self._sync()
         info = self.metadata()
         self._writer.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
         self._writer.finish()
@@ -469,7 +603,13 @@ class BagWriter:
                 if not self.closed:
                     self._sink.close()
                     self.closed = True
+                self._stop_worker()
             return self.path
+
+    def _stop_worker(self) -> None:
+        worker = self._append.worker if self._append is not None else None
+        if worker is not None and worker.thread.is_alive():
+            worker.stop()
 
     def _check_open(self) -> None:
         if self.closed:
