@@ -76,20 +76,56 @@ def save_npz(path: str, **arrays) -> None:
     os.replace(tmp, path)
 
 
+#: end of a lockstep run: how long, in all, the publishers wait for their readers to acknowledge
+#: everything before the process exits (returns as soon as they have).  What a reader has not
+#: received when its publisher's process exits is lost.  A DDS reader holds at most 5000 unread
+#: samples per topic (Fast DDS's default resource limit, whatever the depth); the rest, and any
+#: sample dropped on the way, is re-sent only after the writer's next heartbeat (every 3 s), so
+#: a recorder that is behind needs more than one period.  Bounded, so a reader that died (still matched until its lease
+#: expires) does not hold the node forever; below run_scenario's 30-s stall timeout.
+END_ACK_TIMEOUT_S = 15.0
+#: the same wait when the node was stopped (SIGINT/SIGTERM) before its run was done
+STOP_ACK_TIMEOUT_S = 2.0
+
+
+def wait_acked(nodes, timeout_s: float) -> list:
+    """Wait until every publisher of ``nodes`` has had all its messages acknowledged by its
+    (reliable) readers, at most ``timeout_s`` in all; returns the topics still unacknowledged."""
+    import time
+    from rclpy.duration import Duration
+    t_end = time.monotonic() + max(0.0, timeout_s)
+    late = []
+    for n in nodes:
+        for pub in n.publishers:
+            left = max(0.0, t_end - time.monotonic())  # 0: check without waiting (never < 0: forever)
+            try:
+                if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                    late.append(pub.topic_name)
+            except Exception:  # noqa: BLE001 - context shut down
+                pass
+    return late
+
+
 def spin(ex, nodes, ok) -> None:
     """spin_once until every node is done (lockstep end) or ``ok()`` is False, then let the
-    publishers deliver what they hold (a lockstep reader may still wait for the last sample)."""
-    from rclpy.duration import Duration
+    publishers deliver what they hold (a lockstep reader, or the recorder, may still be behind):
+    see END_ACK_TIMEOUT_S."""
     import gc
+    import time
     gc.freeze()  # the objects built so far are never collected: cheaper collections in the loop
     while ok() and not all(getattr(n, "done", False) for n in nodes):
         ex.spin_once(timeout_sec=0.1)
-    for n in nodes:
-        for pub in n.publishers:
-            try:
-                pub.wait_for_all_acked(Duration(seconds=2.0))
-            except Exception:  # noqa: BLE001
-                pass
+    done = all(getattr(n, "done", False) for n in nodes)
+    t0 = time.monotonic()
+    late = wait_acked(nodes, END_ACK_TIMEOUT_S if done else STOP_ACK_TIMEOUT_S)
+    if late and nodes:
+        try:
+            nodes[0].get_logger().warning(
+                f"{len(late)} publisher(s) not acknowledged by every reader after "
+                f"{time.monotonic() - t0:.1f} s (a reader is slow or gone; what it lacks is lost): "
+                + ", ".join(sorted(set(late))))
+        except Exception:  # noqa: BLE001
+            pass
 
 
 def shutdown(ex, nodes) -> None:
