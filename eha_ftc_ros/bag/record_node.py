@@ -33,14 +33,24 @@ Parameters (node ``recorder``):
   scenario and config YAML of a run, so ``analyze`` needs nothing but the bag);
   ``NAME=PATH`` stores PATH under the name NAME.
 * ``custom_data`` (string array of ``key=value``): the bag's ``custom_data`` metadata.
+* ``expect_samples`` (int, 0) and ``stop_timeout_s`` (double, 20.0): when the message count of
+  each sample topic is known (``expect_samples`` messages on every topic of ``expect_topics``,
+  or without it of ``topics``, but ``/diagnostics``), a stop signal does not cut the
+  recording: the recorder keeps spinning until every sample topic has that many messages, at
+  most ``stop_timeout_s``, then drains and closes the bag.  A bag closed short logs one line
+  (``bag incomplete (...): 1 of 23 topics short of 1001 messages: /eha/reference 998``) and
+  ``record`` exits 3.  The wait ends early at a second signal, or once every short topic has
+  lost its publishers and nothing came for ``STOP_QUIET_S`` (2 s).  0 (default) = unknown:
+  the stop described below.  ``run_scenario`` sets both (the run's sample count, 20 s): the
+  recorder is slower than the graph and can still be behind when the nodes exit.
 
 Messages are taken serialized (``raw=True``) and written as received; the log time is the
 receive time on the node clock, the publish time the DDS source timestamp. Subscriptions
 are RELIABLE (BEST_EFFORT if any publisher is best effort), KEEP_LAST 1000, TRANSIENT_LOCAL
 if every publisher is; ``/clock`` likewise (KEEP_LAST 1000; BEST_EFFORT KEEP_LAST 100
 if a publisher is best effort). The publishers' offered QoS is stored as the channel's
-``offered_qos_profiles``. SIGINT or SIGTERM stops recording within a second, even while
-the graph keeps publishing: the messages the DDS readers already hold are taken and
+``offered_qos_profiles``. Without ``expect_samples``, SIGINT or SIGTERM stops recording
+within a second, even while the graph keeps publishing: the messages the DDS readers already hold are taken and
 written (without spinning, so nothing new is accepted; at most ``STOP_DRAIN_S``, 0.5 s),
 then the bag is closed (footer, summary, ``metadata.yaml``). There is no ``drain_s``
 parameter any more (it spun until 0.3 s of silence, which a running graph never gives).
@@ -76,6 +86,14 @@ DEPTH = 30_000  # a lockstep run may outpace the recorder by many seconds: keep 
 CLOCK_DEPTH = 100
 #: at SIGINT/SIGTERM, time allowed to write what the DDS readers hold (then the bag closes)
 STOP_DRAIN_S = 0.5
+#: at SIGINT/SIGTERM with ``expect_samples``: longest wait for the expected counts (parameter
+#: ``stop_timeout_s``)
+STOP_TIMEOUT_S = 20.0
+#: ... which ends early once every short topic has lost its publishers and nothing has come for
+#: this long (what was not delivered is lost with them)
+STOP_QUIET_S = 2.0
+#: ``record``'s exit code when the bag was closed short of ``expect_samples``
+EXIT_INCOMPLETE = 3
 
 
 def default_output() -> str:
@@ -175,7 +193,8 @@ class Recorder:
                  log_time: Optional[str] = None, expect_topics: Optional[Sequence[str]] = None,
                  ready_topic: Optional[str] = None, attachments: Optional[Sequence[str]] = None,
                  custom_data: Optional[Dict[str, str]] = None, message_info: bool = True,
-                 bus=None):
+                 bus=None, expect_samples: Optional[int] = None,
+                 stop_timeout_s: Optional[float] = None):
         self._own_node = node is None
         self._bus = bus            # nodes.bus.LocalBus of a graph process: record its publishers by tap
         self._tapped: Dict[str, object] = {}
@@ -209,6 +228,13 @@ class Recorder:
         p_custom = _declare(n, "custom_data", Parameter.Type.STRING_ARRAY,
                             ParameterType.PARAMETER_STRING_ARRAY,
                             "key=value entries of the bag's custom_data")
+        p_samples = _declare(n, "expect_samples", 0, ParameterType.PARAMETER_INTEGER,
+                             "messages each per-sample topic will have (0 = unknown): at the "
+                             "stop, keep recording until every one has them")
+        p_stop = _declare(n, "stop_timeout_s", STOP_TIMEOUT_S, ParameterType.PARAMETER_DOUBLE,
+                          "at the stop, longest wait for the expect_samples counts")
+        self.expect_samples = int(expect_samples if expect_samples is not None else (p_samples or 0))
+        self.stop_timeout_s = float(stop_timeout_s if stop_timeout_s is not None else p_stop)
         self.log_time = str(log_time or p_logt or "receive")
         if self.log_time not in ("receive", "header"):
             raise BagError(f"log_time must be 'receive' or 'header', got {self.log_time!r}")
@@ -292,6 +318,22 @@ class Recorder:
     def subscribed_topics(self) -> List[str]:
         return sorted(set(self._subs) | set(self._tapped))
 
+    @property
+    def sample_topics(self) -> List[str]:
+        """The topics that get ``expect_samples`` messages each: those of ``expect_topics`` (or,
+        without them, of ``topics``) but ``/diagnostics`` and the ready topic (periodic)."""
+        names = list(self.expect) or list(self.topics_filter)
+        return [t for t in names if t not in ("/diagnostics", self.ready_topic)]
+
+    def missing(self) -> Dict[str, int]:
+        """{topic: messages written} of the sample topics short of ``expect_samples``
+        (empty when ``expect_samples`` is 0: nothing is expected)."""
+        if self.expect_samples <= 0:
+            return {}
+        counts = self.writer.counts
+        return {t: counts.get(t, 0) for t in self.sample_topics
+                if counts.get(t, 0) < self.expect_samples}
+
     # -- discovery -------------------------------------------------------------------------
     def discover(self) -> None:
         """Subscribe to matching topics that appeared since the last call."""
@@ -344,6 +386,17 @@ class Recorder:
         self.node.get_logger().info(
             f"ready: {len(self.expect)} expected topics matched; subscribed {self.ready_topic}")
         return True
+
+    def publisher_count(self, topic: str) -> int:
+        """Publishers matched to the recorder's subscription on ``topic``, or tapped on the
+        process's bus (0 if none)."""
+        if topic in self._tapped:
+            return len(self._bus.senders.get(topic, ()))
+        sub = self._subs.get(topic)
+        try:
+            return sub.get_publisher_count() if sub is not None else 0
+        except Exception:  # noqa: BLE001 - destroyed or context shut down
+            return 0
 
     def _publishers(self, topic: str):
         try:
@@ -641,11 +694,71 @@ def drain(executor, recorder: "Recorder", quiet_s: float = 0.3, max_s: float = 0
         recorder.drain(max_s=max_s)
 
 
+def finish(recorder: "Recorder", spin, abort=lambda: False,
+           timeout_s: Optional[float] = None) -> Dict[str, int]:
+    """The end of a recording, after the stop signal, before ``recorder.close()``.
+
+    With ``expect_samples`` set, keep spinning (``spin(timeout_s)`` handles the node's events)
+    until every sample topic has that many messages, at most ``timeout_s`` (default the
+    ``stop_timeout_s`` parameter); it ends early if ``abort()`` (a second signal) or once every
+    short topic has no publisher left and nothing came for ``STOP_QUIET_S``.  Then
+    :meth:`Recorder.drain` takes what the readers hold.  Without ``expect_samples``, only the
+    drain (the stop within a second of a by-hand ``record``).  Returns ``recorder.missing()``:
+    the short topics and their counts, empty when the bag is complete; if not empty, it was
+    logged as one line."""
+    log = recorder.node.get_logger()
+    timeout_s = recorder.stop_timeout_s if timeout_s is None else float(timeout_s)
+    t0 = time.monotonic()
+    short = recorder.missing()
+    why = ""
+    if short:
+        log.info(f"stop: waiting (at most {timeout_s:g} s) for {len(short)} topic(s) to reach "
+                 f"{recorder.expect_samples} messages")
+        progress = lambda: sum(recorder.writer.counts.get(t, 0) for t in recorder.sample_topics)  # noqa: E731
+        last_n, last_t = progress(), t0
+        while short:
+            now = time.monotonic()
+            if now - t0 >= timeout_s:
+                why = f"stop timeout {timeout_s:g} s"
+                break
+            if abort():
+                why = "second stop signal"
+                break
+            if recorder.failed or recorder.closed:
+                why = "writer failed"
+                break
+            spin(0.05)
+            if progress() != last_n:
+                last_n, last_t = progress(), time.monotonic()
+            elif time.monotonic() - last_t >= STOP_QUIET_S and not any(
+                    recorder.publisher_count(t) for t in short):
+                why = f"their publishers are gone and nothing came for {STOP_QUIET_S:g} s"
+                break
+            short = recorder.missing()
+    if not recorder.failed:
+        recorder.drain(max_s=STOP_DRAIN_S)
+    short = recorder.missing()
+    if recorder.expect_samples > 0:
+        if short:
+            log.error(
+                f"bag incomplete ({why or 'after the drain'}, {time.monotonic() - t0:.1f} s after "
+                f"the stop): {len(short)} of {len(recorder.sample_topics)} topics short of "
+                f"{recorder.expect_samples} messages: "
+                + ", ".join(f"{t} {n}" for t, n in sorted(short.items())))
+        else:
+            log.info(f"stop: all {len(recorder.sample_topics)} sample topics have "
+                     f"{recorder.expect_samples} messages ({time.monotonic() - t0:.2f} s after "
+                     f"the stop)")
+    return short
+
+
 def main(args: Optional[List[str]] = None) -> int:
     """Console script ``record``: record until SIGINT/SIGTERM, then close the bag."""
     stop = threading.Event()
+    signals = []
 
     def _on_signal(signum, _frame):
+        signals.append(signum)
         stop.set()
 
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -670,7 +783,11 @@ def main(args: Optional[List[str]] = None) -> int:
         if recorder.failed:
             code = 1  # the bag was closed with what it had; the error said so
         else:
-            recorder.drain(max_s=STOP_DRAIN_S)
+            short = finish(recorder, spin, abort=lambda: len(signals) > 1)
+            if recorder.failed:
+                code = 1
+            elif short:
+                code = EXIT_INCOMPLETE  # closed and readable, but short of expect_samples
     finally:
         if recorder is not None:
             recorder.close()
