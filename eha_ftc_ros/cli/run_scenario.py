@@ -43,6 +43,11 @@ DEPLOYMENTS = ("composed", "processes")
 READY_TOPIC = TP.resolve(TP.RECORDER_READY)
 #: realtime: samples run past the scenario's last one before the graph is stopped (diagnostics lag)
 REALTIME_TAIL = 300
+#: at the end of a run, the recorder records until every sample topic has every sample, at most
+#: this long (its stop_timeout_s); then it closes the bag short and says which topics are
+RECORDER_STOP_TIMEOUT_S = 20.0
+#: the recorder's exit code for a bag closed short of its expected counts (record_node.EXIT_INCOMPLETE)
+EXIT_INCOMPLETE = 3
 
 
 def expected_topics(setup) -> list:
@@ -156,8 +161,9 @@ class Graph:
             self.procs[name] = (subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT,
                                                  start_new_session=True), out)
 
-    def stop_recorder(self, timeout_s: float = 30.0):
-        """SIGINT the recorder (it drains and closes the bag); its exit code, None if killed."""
+    def stop_recorder(self, timeout_s: float = RECORDER_STOP_TIMEOUT_S + 30.0):
+        """SIGINT the recorder (it records until the bag has every sample, drains and closes the
+        bag); its exit code (EXIT_INCOMPLETE: the bag is short), None if it had to be killed."""
         if self.recorder is None:
             return 0
         p, out = self.recorder
@@ -211,10 +217,19 @@ class Graph:
         return {n: p.poll() for n, (p, _) in self.procs.items()}
 
     def stop(self, grace_s: float = 3.0) -> None:
+        rec = None
         if self.recorder is not None:
-            self.procs[RECORDER] = self.recorder
+            rec = self.procs[RECORDER] = self.recorder
             self.recorder = None
         self._signal_running(signal.SIGTERM)
+        if rec is not None and rec[0].poll() is None:
+            # a second signal: the recorder closes the bag with what it has, without waiting
+            # for the expected counts (the run is being torn down)
+            time.sleep(0.2)
+            try:
+                os.killpg(rec[0].pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
         t_end = time.monotonic() + grace_s
         for p, _ in self.procs.values():
             try:
@@ -288,6 +303,8 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
             params[n]["use_sim_time"] = True
     for n in NODES:
         (work / f"{n}.npz").unlink(missing_ok=True)
+    from ..nodes.params import n_samples
+    n_run = n_samples(setup)
     rec = None
     if bag_dir is not None:
         bag_dir = Path(bag_dir)
@@ -300,11 +317,16 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
                "custom_data": [f"run={tag}", f"ftc_enabled={str(ftc).lower()}",
                                f"scenario={setup.scenario.name}", f"mode={mode}"],
                "use_sim_time": False}
+        if deployment != "composed" and not realtime:
+            # a recorder process, a lockstep run: one message per sample on every sample topic.
+            # At the stop the recorder waits for them all (it is slower than the graph and can
+            # still be behind when the node processes exit).  (The in-graph recorder of the
+            # composed graph is fed by taps as the nodes publish, and has no such stop.)
+            rec.update(expect_samples=n_run, stop_timeout_s=RECORDER_STOP_TIMEOUT_S)
         params["plant"]["wait_for_subscribers"] = [f"{READY_TOPIC}:1"]
-    from ..nodes.params import n_samples
     from .progress import Monitor
-    n_run = n_samples(setup)
     t0 = time.monotonic()
+    incomplete = ""
     mon = Monitor(domain_id, setup.plant_cfg.sample_period_s)
     g = Graph(params, domain_id, work, console_scripts, recorder_params=rec, deployment=deployment)
     stalled = None
@@ -332,6 +354,10 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
                 break
         if stalled is None and rec is not None and all(c == 0 for c in codes.values()):
             codes[RECORDER] = g.stop_recorder()
+            if codes[RECORDER] == EXIT_INCOMPLETE:  # the run is fine, its bag is not complete
+                codes[RECORDER] = 0
+                lines = (work / f"{RECORDER}.log").read_text().splitlines()
+                incomplete = next((ln for ln in lines if "bag incomplete" in ln), "bag incomplete")
     finally:
         g.stop()
         mon.close()
@@ -344,6 +370,9 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
         tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in names)
         head = stalled or f"node(s) failed: {bad}"
         raise RuntimeError(f"{head}\n{tails}")
+    if incomplete:
+        print(f"run_scenario: warning: {bag_dir}: {incomplete.split('recorder]: ', 1)[-1]}",
+              file=sys.stderr)
     if realtime:
         from ..bag.runlog import open_bag, runlog_from_bag
         return runlog_from_bag(open_bag(bag_dir), setup, ftc, strict=False), wall
