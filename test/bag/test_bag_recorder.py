@@ -253,3 +253,139 @@ def test_recorder_stops_fast_while_graph_publishes(graph, tmp_path):
     assert reader.metadata["message_count"] == reader.counts()["/eha/pressure"] == len(values)
     print(f"bag: {len(values)} messages (gapless from 0), metadata.yaml {reader.metadata['message_count']}, "
           f"{reported} reported written before the signal")
+
+
+def _lockstep_qos():
+    """The data QoS of a lockstep run (nodes.wire): reliable, keep last 30000, transient local."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=30_000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def test_recorder_stop_waits_for_expected_samples(graph, tmp_path):
+    """The end of a processes run, in one process: publishers (another participant, the real
+    transport) publish N samples on four topics while the recorder does not spin (it is
+    behind), wait for their readers' acknowledgements (the nodes' end of run,
+    runtime.wait_acked) and are destroyed; only then comes the stop.  With expect_samples the
+    stop records until every topic has N, from what the DDS readers still hold: the bag has
+    exactly N of each, gapless."""
+    from eha_ftc_ros.bag.record_node import finish
+    from eha_ftc_ros.nodes.runtime import wait_acked
+    topics = [f"/eha/stop_test/{k}" for k in "abcd"]
+    n = 4000  # a DDS reader holds at most 5000 unread samples (Fast DDS default resource limit)
+    rec = Recorder(context=graph.context, output=str(tmp_path / "stop_bag"), topics=topics,
+                   discovery_period_s=0.1, expect_samples=n, stop_timeout_s=30.0)
+    graph.add(rec.node)
+    assert sorted(rec.sample_topics) == sorted(topics)
+    ctx = Context()  # the publishers' own participant, as a node process has
+    rclpy.init(context=ctx, domain_id=graph.domain_id)
+    pub_node = rclpy.create_node("stop_test_publisher", context=ctx)
+    try:
+        pubs = [pub_node.create_publisher(JointState, t, _lockstep_qos()) for t in topics]
+        assert graph.spin_until(lambda: sorted(rec.subscribed_topics) == sorted(topics)
+                                and all(p.get_subscription_count() >= 1 for p in pubs), 20.0)
+        t0 = time.monotonic()
+        for i in range(n):
+            for p in pubs:
+                p.publish(joint(i))
+        t_pub = time.monotonic() - t0
+        assert wait_acked([pub_node], 15.0) == []
+        written_before = sum(rec.counts.get(t, 0) for t in topics)
+    finally:
+        pub_node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert written_before == 0  # the recorder has not run: everything is still to be taken
+    t_stop = time.monotonic()
+    short = finish(rec, lambda s: graph.executor.spin_once(timeout_sec=s))
+    stop_s = time.monotonic() - t_stop
+    assert short == {}
+    path = rec.close()
+    reader = BagReader(path)
+    assert reader.complete
+    assert reader.counts() == {t: n for t in topics}
+    for t in topics:
+        assert [m.velocity[0] for _, _, m in reader.decoded(t)] == [float(i) for i in range(n)], t
+    print(f"\n{len(topics) * n} messages published in {t_pub:.2f} s, 0 recorded before the stop, "
+          f"all after it ({stop_s:.2f} s), publishers already gone")
+
+
+def test_recorder_behind_publisher_waits_and_stop_waits(graph, tmp_path):
+    """A recorder more than 5000 samples behind (what one DDS reader holds unread) and still
+    not spinning 2.5 s after the publisher's last sample: the rest reaches it only while the
+    publisher lives (re-sent after the writer's next heartbeat, every 3 s in Fast DDS).  The
+    publisher (a process, _bag_publish_child.py) ends as a node does (runtime.wait_acked with
+    END_ACK_TIMEOUT_S) and waits for it; the stop, signalled while the recorder is behind,
+    records until it has all N: exactly N in the bag.  Measured with either old end instead:
+    5975 and 7233 of 8000 with the 2-s wait (the publisher went first), 7247 with the stop's
+    0.5-s drain of what the reader held."""
+    from eha_ftc_ros.bag.record_node import finish
+    topic, n = "/eha/behind_test", 8000
+    rec = Recorder(context=graph.context, output=str(tmp_path / "behind_bag"), topics=[topic],
+                   discovery_period_s=0.1, expect_samples=n, stop_timeout_s=30.0)
+    graph.add(rec.node)
+    env = os.environ.copy()
+    env["ROS_DOMAIN_ID"] = str(graph.domain_id)
+    child = subprocess.Popen([sys.executable, str(Path(__file__).with_name("_bag_publish_child.py")),
+                              topic, str(n)], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+    try:
+        assert graph.spin_until(lambda: rec.publisher_count(topic) >= 1, 30.0), "no publisher"
+        t_match = time.monotonic()
+        while time.monotonic() - t_match < 0.5:  # let the child's writer see the match
+            graph.executor.spin_once(timeout_sec=0.05)
+        lines = []
+        for line in child.stdout:  # the recorder does not spin while the child publishes
+            lines.append(line.strip())
+            if line.startswith("PUBLISHED"):
+                break
+        assert lines and lines[-1] == "PUBLISHED", lines
+        time.sleep(2.5)  # the recorder is behind: it gets no time yet
+        t_stop = time.monotonic()
+        short = finish(rec, lambda s: graph.executor.spin_once(timeout_sec=s))
+        stop_s = time.monotonic() - t_stop
+        out, _ = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    acked = [ln for ln in out.splitlines() if ln.startswith("ACKED")]
+    assert acked and acked[0].endswith(" -"), out  # every sample acknowledged before it exited
+    assert short == {}
+    reader = BagReader(rec.close())
+    assert reader.counts() == {topic: n}
+    assert [m.velocity[0] for _, _, m in reader.decoded(topic)] == [float(i) for i in range(n)]
+    print(f"\npublisher: {acked[0]} (seconds after its last sample); stop took {stop_s:.2f} s; "
+          f"{n} of {n} in the bag")
+
+
+def test_recorder_stop_short_bag_is_bounded_and_said(graph, tmp_path):
+    """expect_samples more than will ever come: the stop ends (early, once the publishers are
+    gone and nothing comes; at stop_timeout_s while one is still there), the bag is closed
+    with what came and missing() names the short topics with their counts."""
+    from eha_ftc_ros.bag.record_node import STOP_QUIET_S, finish
+    topics = ["/eha/short/a", "/eha/short/b"]
+    m = 20
+    rec = Recorder(context=graph.context, output=str(tmp_path / "short_bag"), topics=topics,
+                   discovery_period_s=0.1, expect_samples=m + 5, stop_timeout_s=1.0)
+    graph.add(rec.node)
+    node = graph.node("short_publisher")
+    pubs = [node.create_publisher(JointState, t, _lockstep_qos()) for t in topics]
+    assert graph.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 20.0)
+    for i in range(m):
+        for p in pubs:
+            p.publish(joint(i))
+    spin = lambda s: graph.executor.spin_once(timeout_sec=s)  # noqa: E731
+    t0 = time.monotonic()
+    short = finish(rec, spin)  # publishers alive: the timeout ends the wait
+    took = time.monotonic() - t0
+    assert short == {t: m for t in topics}
+    assert 1.0 <= took < 3.0, took
+    node.destroy_publisher(pubs[0])
+    node.destroy_publisher(pubs[1])
+    t0 = time.monotonic()
+    short = finish(rec, spin, timeout_s=30.0)  # publishers gone, nothing comes: ends early
+    took = time.monotonic() - t0
+    assert short == {t: m for t in topics}
+    assert STOP_QUIET_S <= took < STOP_QUIET_S + 3.0, took
+    assert BagReader(rec.close()).counts() == {t: m for t in topics}
