@@ -41,8 +41,9 @@ Parameters (node ``recorder``):
   (``bag incomplete (...): 1 of 23 topics short of 1001 messages: /eha/reference 998``) and
   ``record`` exits 3.  The wait ends early at a second signal, or once every short topic has
   lost its publishers and nothing came for ``STOP_QUIET_S`` (2 s).  0 (default) = unknown:
-  the stop described below.  ``run_scenario`` sets both (the run's sample count, 20 s): the
-  recorder is slower than the graph and can still be behind when the nodes exit.
+  the stop described below.  ``run_scenario`` sets both (the run's sample count, 20 s) for its
+  recorder process of a lockstep run: the recorder is slower than the graph and can still be
+  behind when the node processes exit.
 
 Messages are taken serialized (``raw=True``) and written as received; the log time is the
 receive time on the node clock, the publish time the DDS source timestamp. Subscriptions
