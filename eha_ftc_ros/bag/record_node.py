@@ -47,9 +47,11 @@ Parameters (node ``recorder``):
 
 Messages are taken serialized (``raw=True``) and written as received; the log time is the
 receive time on the node clock, the publish time the DDS source timestamp. Subscriptions
-are RELIABLE (BEST_EFFORT if any publisher is best effort), KEEP_LAST 1000, TRANSIENT_LOCAL
-if every publisher is; ``/clock`` likewise (KEEP_LAST 1000; BEST_EFFORT KEEP_LAST 100
-if a publisher is best effort). The publishers' offered QoS is stored as the channel's
+are RELIABLE (BEST_EFFORT if any publisher is best effort), KEEP_LAST ``DEPTH`` (30000),
+TRANSIENT_LOCAL if every publisher is; ``/clock`` likewise (BEST_EFFORT KEEP_LAST 100 if a
+publisher is best effort). In a ``graph`` process with intra-process delivery the hosted
+publishers' topics are recorded by tap instead (``bus``: the published bytes as they are
+published, nothing through DDS). The publishers' offered QoS is stored as the channel's
 ``offered_qos_profiles``. Without ``expect_samples``, SIGINT or SIGTERM stops recording
 within a second, even while the graph keeps publishing: the messages the DDS readers already hold are taken and
 written (without spinning, so nothing new is accepted; at most ``STOP_DRAIN_S``, 0.5 s),
