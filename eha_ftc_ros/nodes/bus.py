@@ -15,10 +15,13 @@ hosted nodes that subscribe to the topic, in publication order, on the executor'
   a DDS subscriber (``ros2 topic echo``, a recorder elsewhere), re-checked every publication
   for the first REFRESH, then every REFRESH publications, as the on-demand topics do;
 * deliveries are queued, never made inside ``publish``: a callback runs only after the callback
-  that published has returned (no re-entrancy).  A one-shot timer on the steady clock (the kick,
-  ~2 us to fire) starts draining the queue when the executor is idle; a drain stops after
-  BATCH deliveries and kicks again, so services, parameters, timers and DDS traffic are served
-  in between, even while a lockstep loop keeps the queue busy for a whole run;
+  that published has returned (no re-entrancy).  Every timer, subscription and service
+  callback of a hosted node is wrapped (``wrap``) so that the queue is drained right after it
+  returns, on the executor's thread; a one-shot timer on the steady clock (the kick) drains
+  what is published elsewhere.  A drain stops after BATCH deliveries and kicks again, so
+  services, parameters, timers and DDS traffic are served in between, even while a lockstep
+  loop keeps the queue busy for a whole run.  ``defer(fn)`` runs low-priority work (a realtime
+  node's periodic diagnostics) after the messages in flight;
 * a *tap* (the recorder) is called inline with each publication: it only stores the bytes.
 
 Bytes in, bytes out: the subscriber's callback is the same one its DDS subscription would call,
@@ -100,8 +103,9 @@ class LocalBus:
         self.listeners: list = []   # callback(Sender) for every hosted publisher (the recorder's taps)
         self.hosted: set = set()    # (namespace, node name) of every hosted node
         self.kick = None            # the one-shot timer that drains (set by finalize)
-        self.kicked = self.draining = self.final = False
+        self.kicked = self.draining = self.final = self.in_callback = False
         self.delivered = 0
+        self.deferred: deque = deque()  # low-priority work (realtime diagnostics): after the queue
 
     # ------------------------------------------------------------------ wiring
     def add_sender(self, sender: Sender) -> Sender:
@@ -167,7 +171,35 @@ class LocalBus:
         q = self.queue
         for cb in callbacks:
             q.append((cb, data))
-        if not self.draining and not self.kicked and self.kick is not None:
+        if not (self.draining or self.kicked or self.in_callback) and self.kick is not None:
+            self._kick()
+
+    def defer(self, fn) -> None:
+        """Run ``fn()`` once the queue is empty (or at the end of the drain): work that must not
+        delay the messages in flight, e.g. a realtime node's periodic diagnostics."""
+        self.deferred.append(fn)
+        if not (self.draining or self.kicked or self.in_callback) and self.kick is not None:
+            self._kick()
+
+    def wrap(self, callback):
+        """``callback`` (a hosted node's timer, subscription or service callback) followed by a
+        drain: what it published is delivered as soon as it returns, on the same thread, with
+        no timer in between (the kick is only the fallback)."""
+        def then_drain(*args):
+            outer = self.in_callback
+            self.in_callback = True
+            try:
+                return callback(*args)
+            finally:
+                self.in_callback = outer
+                if not outer and (self.queue or self.deferred) and not self.draining:
+                    self._drain_batch()
+        then_drain.__wrapped__ = callback
+        return then_drain
+
+    def _drain_batch(self) -> None:
+        self.drain(self.batch)
+        if (self.queue or self.deferred) and not self.kicked and self.kick is not None:
             self._kick()
 
     def _kick(self) -> None:
@@ -178,9 +210,7 @@ class LocalBus:
         """The kick timer's callback: cancel it, drain a batch, kick again if more is queued."""
         self.kick.cancel()
         self.kicked = False
-        self.drain(self.batch)
-        if self.queue:
-            self._kick()
+        self._drain_batch()
 
     def drain(self, limit: int) -> int:
         """Deliver up to ``limit`` queued messages (each to one callback); returns how many."""
@@ -193,6 +223,8 @@ class LocalBus:
                 cb, data = q.popleft()
                 n += 1
                 cb(data)
+            while self.deferred:
+                self.deferred.popleft()()
         finally:
             self.draining = False
             self.delivered += n

@@ -104,7 +104,7 @@ class ControllerNode(Node):
             self.L_xr[k], self.L_u[k] = last["x_ref_m"], u
         self.k = k + 1
         if k % self.p["diagnostics_period_samples"] == 0:
-            self.publish_diag(k, u)
+            W.periodic_diag(self, self.publish_diag, k, u)
         if self.lockstep and k >= self.n - 1:
             self.finish()
             self.done = self.p["exit_at_end"]

@@ -151,7 +151,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
             L["xhat"][k], L["fhat"][k], L["residual"][k], L["alpha"][k] = xhat, fhat, r, alpha
         self.last = (xhat, fhat, r, alpha)
         if k % self.p["diagnostics_period_samples"] == 0:
-            self.publish_diag(k)
+            W.periodic_diag(self, self.publish_diag, k)
 
     def publish_diag(self, k):
         xhat, fhat, r, alpha = self.last

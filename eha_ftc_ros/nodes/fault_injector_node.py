@@ -117,7 +117,7 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
             self.L_h[k], self.L_y[k] = h, y
         self.next_k = k + 1
         if k % self.p["diagnostics_period_samples"] == 0:
-            self.publish_diag(k)
+            W.periodic_diag(self, self.publish_diag, k)
         if self.lockstep and k >= self.n - 1:
             self.finish()
             self.done = self.p["exit_at_end"]

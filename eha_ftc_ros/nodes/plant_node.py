@@ -180,7 +180,7 @@ class PlantNode(Node):
         if on[3]:
             pubs[3].publish(k, (x[0],), (x[1],), (self.plant.load_force_n(),))
         if k % self.p["diagnostics_period_samples"] == 0:
-            self.publish_diag()
+            W.periodic_diag(self, self.publish_diag)
 
     def publish_diag(self):
         d = DiagnosticArray()

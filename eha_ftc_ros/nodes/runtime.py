@@ -165,6 +165,10 @@ def attach_bus(bus, nodes) -> None:
         bus.host(n.get_namespace(), n.get_name())
     kick = nodes[0].create_timer(1e-6, bus.on_kick, clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
     bus.finalize(kick, consumers_of)
+    for n in nodes:  # drain right after every callback that may have published
+        for ent in list(n.timers) + list(n.subscriptions) + list(n.services):
+            if ent is not kick and not hasattr(ent.callback, "__wrapped__"):
+                ent.callback = bus.wrap(ent.callback)
 
 
 def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None) -> int:

@@ -100,6 +100,16 @@ def senders(node):
     return create
 
 
+def periodic_diag(node, publish, *args) -> None:
+    """A node's periodic /diagnostics: at once, or, for a realtime node on a LocalBus, after the
+    messages in flight (bus.defer), so the status never delays a sample on its way round the loop."""
+    bus = getattr(node, "bus", None)
+    if bus is None or node.lockstep:
+        publish(*args)
+    else:
+        bus.defer(lambda: publish(*args))
+
+
 def _subscribe(node, msg_type, topic, callback, qos):
     """A raw subscription; on a node with a LocalBus, served in-process when the topic has a
     hosted publisher (bus.LocalSubscription), else by DDS."""
