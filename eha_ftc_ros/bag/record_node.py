@@ -552,7 +552,7 @@ class Recorder:
         with self._lock:
             if not self.closed and not self.writer.closed:
                 try:
-                    self.writer.flush_chunk()
+                    self.writer.flush_chunk(wait=False)  # to the chunk thread: never compresses here
                 except BagError as err:
                     self._writer_failed(err)
 

@@ -476,12 +476,27 @@ class BagWriter:
                           log_time=int(log_time_ns), name=str(name), media_type=media_type,
                           data=payload)
 
-    def flush_chunk(self) -> None:
-        """Write the chunk in progress to the file now (bounds what a crash can lose)."""
+    def flush_chunk(self, wait: bool = True) -> None:
+        """Write the chunk in progress to the file now (bounds what a crash can lose).
+        With the background worker, ``wait=False`` only hands the chunk to it (the caller
+        never compresses: a recorder's periodic flush must not stall its executor)."""
         with self._lock:
-            if not self.closed:
-                self._sync()
-                self._guarded(self._writer.flush)
+            if self.closed:
+                return
+            if self._append is not None and self._append.worker is not None:
+                if self._append.chunk.num_messages:
+                    pos = self._sink.tell()
+                    try:
+                        self._append.finalize()      # the hand-off
+                    except OSError as err:
+                        w = self._append.worker
+                        self._write_failed(err, w.raised_pos if w.raised_pos is not None else pos)
+                if wait:
+                    self._sync()
+                    if self._writer._Writer__record_builder.count:  # records outside chunks
+                        self._guarded(self._writer._Writer__flush)
+                return
+            self._guarded(self._writer.flush)
 
     def _sync(self) -> None:
         """Every handed-off chunk is in the file (before anything else writes to it)."""

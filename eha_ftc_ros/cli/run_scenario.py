@@ -367,6 +367,8 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
     bad = {n: c for n, c in codes.items() if c != 0}
     if stalled or bad:
         names = [n for n in bad if (work / f"{n}.log").exists()] or list(g.procs)
+        if stalled and RECORDER not in names and (work / f"{RECORDER}.log").exists():
+            names.append(RECORDER)  # a plant waiting for the recorder's ready topic: say why
         tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in names)
         head = stalled or f"node(s) failed: {bad}"
         raise RuntimeError(f"{head}\n{tails}")

@@ -4,7 +4,9 @@ each single-node executable; ``run_nodes`` hosts several nodes in one process (t
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -47,11 +49,26 @@ def check_params_files(args) -> None:
                 raise StartupError(f"params file {path}: expected 'node_name: {{ros__parameters: ...}}' sections")
 
 
+#: set by SIGINT / SIGTERM (see init): the spin loop ends, nodes finish, the recorder closes its bag
+STOP = threading.Event()
+
+
+def _on_signal(signum, frame) -> None:
+    STOP.set()
+
+
 def init(args=None, context=None):
-    """rclpy.init with the params files checked first and rcl errors as one line."""
+    """rclpy.init with the params files checked first and rcl errors as one line.
+
+    SIGINT / SIGTERM set STOP instead of raising KeyboardInterrupt (rclpy's handler, installed
+    on top, still shuts the context down and chains to this one): an exception raised at an
+    arbitrary line of a callback could cut a recorder's chunk or a node's log in half."""
     import rclpy
     os.environ.setdefault("ROS_LOG_DIR", os.path.join(os.environ.get("HOME") or "/tmp", ".ros", "log"))
     check_params_files(args)
+    if context is None and threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, _on_signal)
     try:
         rclpy.init(args=args, context=context)
     except Exception as exc:  # noqa: BLE001 - RCLError: rcl's multi-line message
@@ -113,7 +130,7 @@ def spin(ex, nodes, ok) -> None:
     import gc
     import time
     gc.freeze()  # the objects built so far are never collected: cheaper collections in the loop
-    while ok() and not all(getattr(n, "done", False) for n in nodes):
+    while ok() and not STOP.is_set() and not all(getattr(n, "done", False) for n in nodes):
         ex.spin_once(timeout_sec=0.1)
     done = all(getattr(n, "done", False) for n in nodes)
     t0 = time.monotonic()
