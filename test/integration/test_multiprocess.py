@@ -267,7 +267,11 @@ def test_realtime_watchdog(tmp_path):
           f"from sample {k_zero} ({k_zero - k_arr} samples after, watchdog_samples = {W}); diagnostics: "
           f"{errs[0]}; recovered: {recovered}")
     assert "watchdog" in errs[0]
-    # slack: the probe takes the two topics in its own order (a few samples either way), and the
-    # terminated controller's last command can reach the probe and not the plant
-    assert W - 3 <= k_zero - k_arr <= W + 10 and k_zero - k_cmd >= W - 1
+    # lower bound from the stamps alone: the plant zeroes no earlier than W - 1 ticks after the last
+    # command's sample.  Upper bound from the probe's arrival order: no later than W (+ slack) ticks
+    # after the plant's sample when the last command arrived.  That estimate can only come out late
+    # (the probe takes the two topics in its own order; a terminated controller's last command can
+    # reach the probe well after the plant, seen once under load: k_arr 3 samples past k_zero), which
+    # loosens the upper bound, never fails it wrongly.
+    assert k_zero - k_cmd >= W - 1 and k_zero - k_arr <= W + 10
     assert recovered, "plant did not report OK / pump again after the controller restarted"
