@@ -96,24 +96,33 @@ def test_a_topic_without_a_hosted_publisher_is_a_dds_subscription(ctx):
 
 def test_a_busy_chain_never_starves_the_executor(ctx):
     """A lockstep-like chain that keeps the queue busy (each delivery publishes the next) still
-    lets a timer run between batches, and every message arrives once, in order."""
+    lets the executor run other events between batches: a timer armed early in the chain fires
+    long before the chain ends.  Every message arrives once, in order."""
+    from rclpy.clock import Clock, ClockType
     bus = LocalBus()
     a, b = make(ctx, "a", bus), make(ctx, "b", bus)
-    N = 30 * BATCH
-    got, ticks = [], []
+    N = 100 * BATCH   # 2 N deliveries, 200 batches: ~0.2-2 s, the timer needs microseconds
+    got, fired = [], []
     pa = W.senders(a)(UInt32, "ping", QOS)
     pb = W.senders(b)(UInt32, "pong", QOS)
-    bus.subscription("/ping", lambda d: (got.append(val(d)), pb.publish(d)), None)
+    other = a.create_timer(1e-6, lambda: (fired.append(len(got)), other.cancel()),
+                           clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+
+    def on_ping(d):
+        got.append(val(d))
+        if len(got) == 5 * BATCH:
+            other.reset()     # another event becomes ready while the chain is running
+        pb.publish(d)
+    bus.subscription("/ping", on_ping, None)
     bus.subscription("/pong", lambda d: val(d) + 1 < N and pa.publish(u32(val(d) + 1)), None)
-    a.create_timer(0.001, lambda: ticks.append(len(got)))
     runtime.attach_bus(bus, [a, b])
     start = a.create_timer(0.01, lambda: (pa.publish(u32(0)), start.cancel()))
     ex = runtime.make_executor(ctx)
     ex.add_node(a), ex.add_node(b)
-    spin_until(ex, lambda: bus.delivered == 2 * N, timeout=60)   # N pings, N pongs
+    spin_until(ex, lambda: bus.delivered == 2 * N, timeout=120)   # N pings, N pongs
     assert got == list(range(N)) and not bus.queue
-    during = [k for k in ticks if 0 < k < N]
-    assert len(during) >= 3, f"the timer ran {len(during)} times during a {N}-message chain"
+    assert fired and fired[0] < N, f"the timer ran only after the {N}-message chain ({fired})"
+    print(f"\nthe timer armed at message {5 * BATCH} fired at message {fired[0]} of {N}")
     ex.shutdown()
 
 
