@@ -234,6 +234,9 @@ def test_realtime_watchdog(tmp_path):
         os.killpg(ctrl.pid, signal.SIGTERM)
         ctrl.wait(10)
         n_before = len(probe.msgs["/eha/pump/applied"])
+        probe.spin(lambda: False, 0.05)   # take what had arrived: the plant's sample when the controller was gone
+        st = probe.msgs["/eha/pump/applied"][-1].header.stamp if probe.msgs["/eha/pump/applied"] else None
+        k_exit = (st.sec * 1_000_000_000 + st.nanosec) // 1_000_000 if st is not None else 0  # stamps k T, T = 1 ms
 
         def error_seen():
             return any(lvl == DiagnosticStatus.ERROR for lvl, _ in plant_levels(probe))
@@ -268,10 +271,11 @@ def test_realtime_watchdog(tmp_path):
           f"{errs[0]}; recovered: {recovered}")
     assert "watchdog" in errs[0]
     # lower bound from the stamps alone: the plant zeroes no earlier than W - 1 ticks after the last
-    # command's sample.  Upper bound from the probe's arrival order: no later than W (+ slack) ticks
-    # after the plant's sample when the last command arrived.  That estimate can only come out late
-    # (the probe takes the two topics in its own order; a terminated controller's last command can
-    # reach the probe well after the plant, seen once under load: k_arr 3 samples past k_zero), which
-    # loosens the upper bound, never fails it wrongly.
-    assert k_zero - k_cmd >= W - 1 and k_zero - k_arr <= W + 10
+    # command's sample.  Upper bound against the controller's exit: the pump stops within W ticks of
+    # the last command the plant received, which came before the controller was gone; k_exit (the
+    # newest applied sample the probe had then) can only lag the plant, so the bound is W plus a
+    # generous 250 ticks (0.5 s at 500 Hz) for that lag on a loaded machine.  (The probe's order of
+    # arrival of two topics was tried as the reference and is not one: the probe can miss a dying
+    # controller's last commands, seen twice in 25 loaded runs.)
+    assert k_zero - k_cmd >= W - 1 and k_zero - k_exit <= W + 250, (k_zero, k_cmd, k_arr, k_exit)
     assert recovered, "plant did not report OK / pump again after the controller restarted"
