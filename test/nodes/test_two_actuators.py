@@ -3,12 +3,15 @@ injected on the left one appears on the left one only; each equals its offline r
 import time
 
 import numpy as np
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 
 from eha_ftc_ros.nodes import graph
+from eha_ftc_ros.nodes.bus import LocalBus
+from eha_ftc_ros.nodes.runtime import attach_bus
 from eha_ftc_ros.nodes.runtime import make_executor
 from graph_util import Collector, next_domain, temp_scenario
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -18,13 +21,17 @@ from test_graph_inprocess import BIAS, call, offline, pval
 SIDES = ("left_aileron", "right_aileron")
 
 
-def test_fault_on_one_actuator_does_not_appear_on_the_other(tmp_path):
+@pytest.mark.parametrize("intra", [False, True], ids=["dds", "bus"])
+def test_fault_on_one_actuator_does_not_appear_on_the_other(tmp_path, intra):
     sc = temp_scenario(tmp_path, duration_s=1.0, faults=[])
     ctx = Context()
     rclpy.init(context=ctx, domain_id=next_domain())
     over = {n: {"scenario": str(sc)} for n in graph.DEFAULT_NODES}
     over["plant"]["wait_for_subscribers"] = ["/test/go:1"]
-    nodes = [f() for f in graph.factories(graph.DEFAULT_NODES, list(SIDES), over, context=ctx)]
+    bus = LocalBus() if intra else None   # as the graph executable hosts them (intra_process, default true)
+    nodes = [f() for f in graph.factories(graph.DEFAULT_NODES, list(SIDES), over, context=ctx, bus=bus)]
+    if bus is not None:
+        attach_bus(bus, nodes)
     ex = make_executor(ctx)
     topics = []
     for s in SIDES:
