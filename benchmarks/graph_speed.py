@@ -74,20 +74,9 @@ def realtime(sc, tmp, seconds, rate_hz=1000.0, deployment="composed"):
     S = np.load(work / "plant_rt.npz")
     E = np.load(work / "estimator_rt.npz") if (work / "estimator_rt.npz").exists() else None
     plant_log = (work / ("graph.log" if deployment == "composed" else "plant.log")).read_text()
-    fresh, t_pub, t_cmd = S["fresh"].astype(bool), S["t_pub_ns"], S["t_cmd_ns"]
-    first = int(np.argmax(fresh)) if fresh.any() else len(fresh)
+    from eha_ftc_ros.core.timing import realtime_timing
     # the window of the CPU measurement: ticks between t0 and t1 (perf_counter and monotonic share CLOCK_MONOTONIC)
-    sel = (t_pub >= t0 * 1e9) & (t_pub <= t1 * 1e9)
-    sel[: first + int(rate_hz)] = False
-    n = int(sel.sum())
-    lat = (t_cmd[sel & (t_cmd > 0)] - t_pub[sel & (t_cmd > 0)]) / 1e3
-    period = np.diff(t_pub[sel]) / 1e3
-    return {"ticks": n, "on_time": float(fresh[sel].mean()) if n else float("nan"),
-            "cmd_missing": float(np.mean(t_cmd[sel] == 0)) if n else float("nan"),
-            "lat_p50_us": float(np.percentile(lat, 50)) if len(lat) else float("nan"),
-            "lat_p99_us": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
-            "lat_max_us": float(lat.max()) if len(lat) else float("nan"),
-            "period_std_us": float(period.std()) if len(period) else float("nan"),
+    return {**realtime_timing(S, rate_hz, window_ns=(t0 * 1e9, t1 * 1e9)),
             "watchdog_trips": plant_log.count("watchdog: no pump command"),
             "resets": int(E["resets"]) if E is not None else -1,
             "alpha_pos": float(np.mean(E["alpha"][:, 0] > 0)) if E is not None and len(E["alpha"]) else float("nan"),

@@ -71,9 +71,6 @@ class Sender:
     def get_subscription_count(self) -> int:
         return len(self.local) + len(self.taps) + self.pub.get_subscription_count()
 
-    def wait_for_all_acked(self, timeout):
-        return self.pub.wait_for_all_acked(timeout)
-
 
 class LocalSubscription:
     """A hosted node's subscription: served by the bus when the topic has a hosted publisher,
