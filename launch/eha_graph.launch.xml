@@ -9,7 +9,7 @@
   Every file comes from the package's share directory unless given.
 -->
 <launch>
-  <arg name="mode" default="realtime" description="realtime (timers at rate_hz) or lockstep (sim time, runs the scenario once)"/>
+  <arg name="mode" default="realtime" description="realtime (timers at rate_hz) or lockstep (the plant waits for each command, runs the scenario once)"/>
   <arg name="rate_hz" default="1000.0" description="realtime: the plant's sample rate, Hz"/>
   <arg name="ftc" default="true" description="controller compensates the estimated fault (ftc_enabled)"/>
   <arg name="scenario" default="$(find-pkg-share eha_ftc_ros)/config/scenarios/paper.yaml" description="scenario YAML"/>
@@ -17,8 +17,7 @@
   <arg name="record" default="false" description="record every /eha topic, /diagnostics and /clock into the bag directory 'bag'"/>
   <arg name="bag" default="bags/eha_graph" description="record: output bag directory (must not exist)"/>
   <arg name="live_view" default="false" description="serve the graph to Foxglove on ws://localhost:8765"/>
-
-  <let name="sim_time" value="$(eval '\'$(var mode)\' == \'lockstep\'')"/>
+  <arg name="use_sim_time" default="false" description="the nodes' ROS clock follows the plant's /clock (tools only: every time the nodes use comes from the sample stamps; costs one /clock callback per node per sample)"/>
 
   <node pkg="eha_ftc_ros" exec="plant" name="plant" output="screen">
     <param name="mode" value="$(var mode)"/>
@@ -28,19 +27,19 @@
   <node pkg="eha_ftc_ros" exec="fault_injector" name="fault_injector" output="screen">
     <param name="mode" value="$(var mode)"/>
     <param name="scenario" value="$(var scenario)"/>
-    <param name="use_sim_time" value="$(var sim_time)"/>
+    <param name="use_sim_time" value="$(var use_sim_time)"/>
   </node>
   <node pkg="eha_ftc_ros" exec="estimator" name="estimator" output="screen">
     <param from="$(var gains)"/>
     <param name="mode" value="$(var mode)"/>
     <param name="scenario" value="$(var scenario)"/>
-    <param name="use_sim_time" value="$(var sim_time)"/>
+    <param name="use_sim_time" value="$(var use_sim_time)"/>
   </node>
   <node pkg="eha_ftc_ros" exec="controller" name="controller" output="screen">
     <param name="mode" value="$(var mode)"/>
     <param name="scenario" value="$(var scenario)"/>
     <param name="ftc_enabled" value="$(var ftc)"/>
-    <param name="use_sim_time" value="$(var sim_time)"/>
+    <param name="use_sim_time" value="$(var use_sim_time)"/>
   </node>
   <node pkg="eha_ftc_ros" exec="record" name="recorder" output="screen" if="$(var record)">
     <param name="output" value="$(var bag)"/>

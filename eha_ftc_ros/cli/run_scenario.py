@@ -298,9 +298,6 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
     if realtime:
         params["plant"]["rate_hz"] = 1.0 / setup.plant_cfg.sample_period_s
         params["fault_injector"]["faults_from_scenario"] = True
-    else:
-        for n in ("fault_injector", "estimator", "controller"):
-            params[n]["use_sim_time"] = True
     for n in NODES:
         (work / f"{n}.npz").unlink(missing_ok=True)
     from ..nodes.params import n_samples

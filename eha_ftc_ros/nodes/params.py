@@ -71,9 +71,10 @@ def declare_common(node) -> dict:
     on_dynamic(node, {"diagnostics_period_samples": lambda v: p.__setitem__("diagnostics_period_samples", v)})
     if p["mode"] not in MODES:
         raise ValueError(f"parameter mode must be one of {MODES}, got {p['mode']!r}")
-
-    if p["mode"] == "lockstep" and node.get_name() != "plant":
-        node.set_parameters([Parameter("use_sim_time", value=True)])
+    # use_sim_time is left to the user, in lockstep too: a node takes every time it uses from the
+    # sample stamps (t_k = k T), never from its ROS clock, so sim time changes nothing but the clock
+    # tools read -- and costs a /clock callback per node per sample (a third of the four-process
+    # graph's CPU, docs/interfaces.md "Performance")
     return p
 
 

@@ -72,8 +72,8 @@ def test_launch_file_names_only_what_the_install_has(install):
                 assert node.get("name") in doc and "ros__parameters" in doc[node.get("name")], path
                 continue
             name = param.get("name")
-            if name == "use_sim_time":  # declared by rclpy itself; the let computes it
-                assert param.get("value") == "$(var sim_time)"
+            if name == "use_sim_time":  # declared by rclpy itself; the launch argument of the same name
+                assert param.get("value") == "$(var use_sim_time)"
                 continue
             assert f'"{name}"' in source, f"{exe} declares no parameter {name!r}"
             value = substitute(param.get("value"), share, args)
@@ -82,4 +82,3 @@ def test_launch_file_names_only_what_the_install_has(install):
     for name, default in args.items():
         if default.startswith("$(find-pkg-share"):
             assert Path(substitute(default, share, args)).is_file(), (name, default)
-    assert re.search(r"mode.*lockstep", root.find("let").get("value"))
