@@ -50,16 +50,38 @@ RECORDER_STOP_TIMEOUT_S = 20.0
 EXIT_INCOMPLETE = 3
 
 
-def expected_topics(setup) -> list:
-    """Every topic the lockstep graph publishes, as the recorder's expect_topics
-    (``topic:count`` = matched publishers; /diagnostics: the four nodes + the recorder)."""
+def expected_topics(setup, topics=None) -> list:
+    """The recorder's expect_topics (``topic:count`` = matched publishers; /diagnostics: the four
+    nodes + the recorder): every topic the lockstep graph publishes, or the subset ``topics``
+    (see select_topics)."""
     out = []
     for t in TP.graph_topics(setup.design.est.faulty_sensors):
         if t.name == TP.PUMP_APPLIED:  # realtime only
             continue
         name = TP.resolve(t.name)
+        if topics is not None and name not in topics:
+            continue
         out.append(f"{name}:5" if t.role == "diagnostics" else name)
     return out
+
+
+def select_topics(setup, names, mode: str = "lockstep"):
+    """``--topics``: the fully qualified names of ``names`` (as ``ros2 topic list`` shows them, with or
+    without the leading '/'), checked against the graph's topics; a realtime run also records the
+    topics its results are read from.  Returns (topics, added): ``added`` = those not asked for.
+    Raises ValueError naming an unknown topic."""
+    from ..bag.runlog import RUNLOG_TOPICS
+    known = [TP.resolve(t.name) for t in TP.graph_topics(setup.design.est.faulty_sensors)
+             if t.name != TP.PUMP_APPLIED]
+    chosen = []
+    for n in names:
+        full = TP.resolve(n)
+        if full not in known:
+            raise ValueError(f"--topics: {n!r} is not a topic of the graph (one of: {', '.join(known)})")
+        if full not in chosen:
+            chosen.append(full)
+    added = [t for t in RUNLOG_TOPICS if t not in chosen] if mode == "realtime" else []
+    return chosen + added, added
 
 
 def bag_attachments(scenario: Path, config_dir) -> list:
@@ -269,11 +291,12 @@ def merge_logs(setup, log_dir: Path, ftc: bool):
 
 def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, config_dir=None,
               console_scripts=False, timeout_s=None, bag_dir=None, deployment="composed",
-              stall_timeout_s=30.0, progress=None, start_timeout_s=180.0, mode="lockstep"):
+              stall_timeout_s=30.0, progress=None, start_timeout_s=180.0, mode="lockstep", topics=None):
     """One lockstep run through the graph; returns (RunLog, wall seconds).
 
     ``bag_dir``: record the run into this bag directory (replaced if it exists) with the
     recorder as its own process; the plant starts only when the recorder is ready.
+    ``topics``: record only these (fully qualified names, see select_topics); default every topic.
     ``progress``: a Progress to update; the run fails when the loop makes no progress for
     ``stall_timeout_s`` (``start_timeout_s`` before the first sample); ``timeout_s``: an
     optional hard limit on the whole run.
@@ -309,11 +332,13 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
             shutil.rmtree(bag_dir)
         bag_dir.parent.mkdir(parents=True, exist_ok=True)
         tag = "ftc" if ftc else "no_ftc"
-        rec = {"output": str(bag_dir), "log_time": "header", "expect_topics": expected_topics(setup),
+        rec = {"output": str(bag_dir), "log_time": "header", "expect_topics": expected_topics(setup, topics),
                "ready_topic": READY_TOPIC, "attachments": bag_attachments(scenario, config_dir),
                "custom_data": [f"run={tag}", f"ftc_enabled={str(ftc).lower()}",
                                f"scenario={setup.scenario.name}", f"mode={mode}"],
                "use_sim_time": False}
+        if topics is not None:
+            rec["topics"] = list(topics)
         if deployment != "composed" and not realtime:
             # a recorder process, a lockstep run: one message per sample on every sample topic.
             # At the stop the recorder waits for them all (it is slower than the graph and can
@@ -406,6 +431,10 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=None, help="optional hard limit in seconds per run")
     ap.add_argument("--no-record", action="store_true",
                     help="do not record the runs (default: DIR/bags/no_ftc and DIR/bags/ftc)")
+    ap.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
+                    help="record only these topics (e.g. /eha/sensors/all /eha/pump/command /diagnostics); "
+                         "default every topic of the graph. Realtime runs also record the topics their "
+                         "results are read from; `analyze` needs those too")
     args = ap.parse_args(argv)
     if args.mode == "realtime" and args.no_record:
         print("run_scenario: error: --mode realtime reads its results from the bags: drop --no-record",
@@ -417,6 +446,23 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 2
+    topics = None
+    if args.topics is not None:
+        if args.no_record:
+            print("run_scenario: error: --topics selects what is recorded: drop --no-record", file=sys.stderr)
+            return 2
+        try:
+            topics, added = select_topics(setup, args.topics, args.mode)
+        except ValueError as exc:
+            print(f"run_scenario: error: {exc}", file=sys.stderr)
+            return 2
+        from ..bag.runlog import RUNLOG_TOPICS
+        print(f"recording {len(topics)} topic(s): {' '.join(topics)}"
+              + (f" ({len(added)} added: realtime results are read from them)" if added else ""))
+        lacking = [t for t in RUNLOG_TOPICS if t not in topics]
+        if lacking:
+            print(f"note: `analyze` cannot rebuild these runs from their bags: {len(lacking)} topic(s) it needs "
+                  f"are not recorded ({' '.join(lacking)})")
     domain = args.domain_id if args.domain_id is not None else random.randint(100, 230)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -435,7 +481,7 @@ def main(argv=None) -> int:
             log, wall = run_graph(Path(args.scenario).resolve(), setup, ftc, domain, out / "logs" / tag,
                                   args.config_dir, args.console_scripts, args.timeout, bag_dir=bag,
                                   deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=prog,
-                                  mode=args.mode)
+                                  mode=args.mode, topics=topics)
             n = len(log.t)
             print(f"{tag}: {n} samples in {wall:.1f} s through the node graph ({args.deployment}, {args.mode}, "
                   f"domain {domain})" + (f", recorded to {bag}" if bag else ""))
