@@ -17,10 +17,14 @@ hosted nodes that subscribe to the topic, in publication order, on the executor'
 * deliveries are queued, never made inside ``publish``: a callback runs only after the callback
   that published has returned (no re-entrancy).  Every timer, subscription and service
   callback of a hosted node is wrapped (``wrap``) so that the queue is drained right after it
-  returns, on the executor's thread; a one-shot timer on the steady clock (the kick) drains
-  what is published elsewhere.  A drain stops after BATCH deliveries and kicks again, so
-  services, parameters, timers and DDS traffic are served in between, even while a lockstep
-  loop keeps the queue busy for a whole run.  ``defer(fn)`` runs low-priority work (a realtime
+  returns, on the executor's thread.  A drain stops after BATCH deliveries; the rest is drained
+  by the spin loop (``runtime.spin``, after ``driven_by_loop``), one batch after each executor
+  event, so services, parameters, timers and DDS traffic are served in between, even while a
+  lockstep loop keeps the queue busy for a whole run.  An executor spun elsewhere (tests) gets a
+  one-shot timer on the steady clock instead (the kick).  The kick alone starved services: with
+  it, ``ros2 param get`` took 1.4 s to forever during a composed lockstep run (rclpy's
+  EventsExecutor served the re-armed timer before the waiting requests); drained by the loop,
+  7-93 ms.  ``defer(fn)`` runs low-priority work (a realtime
   node's periodic diagnostics) after the messages in flight;
 * a *tap* (the recorder) is called inline with each publication: it only stores the bytes.
 
@@ -193,6 +197,21 @@ class LocalBus:
                     self._drain_batch()
         then_drain.__wrapped__ = callback
         return then_drain
+
+    def driven_by_loop(self) -> None:
+        """The spin loop drains from now on (``has_work`` / ``drain_batch`` between executor
+        events): the kick timer is cancelled and never re-armed."""
+        if self.kick is not None:
+            self.kick.cancel()
+        self.kick, self.kicked = None, False
+
+    def has_work(self) -> bool:
+        """Deliveries or deferred work waiting?"""
+        return bool(self.queue or self.deferred)
+
+    def drain_batch(self) -> None:
+        """One batch (the spin loop's call between executor events)."""
+        self._drain_batch()
 
     def _drain_batch(self) -> None:
         self.drain(self.batch)

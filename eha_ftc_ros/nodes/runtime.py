@@ -123,15 +123,22 @@ def wait_acked(nodes, timeout_s: float) -> list:
     return late
 
 
-def spin(ex, nodes, ok) -> None:
+def spin(ex, nodes, ok, bus=None) -> None:
     """spin_once until every node is done (lockstep end) or ``ok()`` is False, then let the
     publishers deliver what they hold (a lockstep reader, or the recorder, may still be behind):
-    see END_ACK_TIMEOUT_S."""
+    see END_ACK_TIMEOUT_S.  ``bus``: the nodes' LocalBus; while it has deliveries waiting, the
+    loop alternates one executor event (without waiting) with one batch of deliveries."""
     import gc
     import time
     gc.freeze()  # the objects built so far are never collected: cheaper collections in the loop
+    if bus is not None:
+        bus.driven_by_loop()
     while ok() and not STOP.is_set() and not all(getattr(n, "done", False) for n in nodes):
-        ex.spin_once(timeout_sec=0.1)
+        if bus is not None and bus.has_work():
+            ex.spin_once(timeout_sec=0.0)
+            bus.drain_batch()
+        else:
+            ex.spin_once(timeout_sec=0.1)
     done = all(getattr(n, "done", False) for n in nodes)
     t0 = time.monotonic()
     late = wait_acked(nodes, END_ACK_TIMEOUT_S if done else STOP_ACK_TIMEOUT_S)
@@ -212,7 +219,7 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None) -
         t = since_process_start()
         for n in nodes:
             n.get_logger().info(f"ready ({t:.2f} s after process start)")
-        spin(ex, nodes, rclpy.ok)
+        spin(ex, nodes, rclpy.ok, bus)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # noqa: BLE001 - configuration errors: one line, exit 1

@@ -80,6 +80,64 @@ def test_mixed_deployment_two_graph_processes(tmp_path, intra):
     np.testing.assert_array_equal(np.load(tmp_path / "plant.npz")["x"], ref.x)
 
 
+def test_services_and_parameters_answer_during_a_composed_lockstep_run(tmp_path):
+    """A composed lockstep run keeps its executor busy for the whole run; parameter and node
+    services are still answered promptly between batches of deliveries, and the run goes on.
+    (With the bus driven by its re-armed kick timer alone, a get_parameters took 1.4 s to forever.)"""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rcl_interfaces.srv import GetParameters
+    from std_srvs.srv import Trigger
+    domain = next_domain()
+    sc = temp_scenario(tmp_path, duration_s=600.0)   # longer than the test: the loop runs throughout
+    g = start(["-p", f"scenario:={sc}", "-p", "plant.wait_for_subscribers:=['/test/go:1']"], node_env(domain),
+              tmp_path / "graph.log")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = Node("service_probe", context=ctx)
+    ex = make_executor(ctx)
+    ex.add_node(node)
+    newest = [-1]
+
+    def on_diag(m):
+        for st in m.status:
+            if st.name == "eha/plant":
+                newest[0] = max(newest[0], int(next(v.value for v in st.values if v.key == "sample")))
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    calls = [(GetParameters, f"/{n}/get_parameters", GetParameters.Request(names=["mode"]))
+             for n in ("plant", "fault_injector", "estimator", "controller")]
+    calls += [(Trigger, "/fault_injector/clear", Trigger.Request())] * 2
+    clients = [(node.create_client(t, name), name, req) for t, name, req in calls]
+    try:
+        for c, name, _ in clients:
+            assert c.wait_for_service(timeout_sec=60), (name, (tmp_path / "graph.log").read_text()[-800:])
+        node.create_subscription(JointState, "/test/go", lambda m: None, 10)   # the plant starts
+        t_end = time.monotonic() + 60
+        while newest[0] < 2000 and time.monotonic() < t_end and g.poll() is None:
+            ex.spin_once(timeout_sec=0.1)
+        assert newest[0] >= 2000, (newest, (tmp_path / "graph.log").read_text()[-800:])
+        waits = []
+        for c, name, req in clients:
+            k0, t0 = newest[0], time.monotonic()
+            f = c.call_async(req)
+            while not f.done() and time.monotonic() - t0 < 10:
+                ex.spin_once(timeout_sec=0.01)
+            waits.append(time.monotonic() - t0)
+            assert f.done(), f"{name}: no answer in 10 s while the loop ran (sample {k0} -> {newest[0]})"
+            assert waits[-1] < 3.0, f"{name}: answered after {waits[-1]:.2f} s"
+        k_calls = newest[0]
+        t_end = time.monotonic() + 30
+        while newest[0] < k_calls + 2000 and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.1)
+        assert newest[0] >= k_calls + 2000, "the loop stopped after the service calls"
+        assert g.poll() is None
+        print(f"\n{len(waits)} service calls during the run, answered in {min(waits) * 1e3:.0f}-{max(waits) * 1e3:.0f} ms")
+    finally:
+        stop(g)
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_graph_bad_node_list_and_params_file_are_one_line(tmp_path):
     env = node_env(next_domain())
     r = subprocess.run(GRAPH + ["-p", "nodes:=[plant,wobbler]"], env=env, capture_output=True, text=True, timeout=60)
