@@ -223,7 +223,7 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None) -
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # noqa: BLE001 - configuration errors: one line, exit 1
-        if not nodes or rclpy.ok():  # else a callback raced the shutdown (SIGINT/SIGTERM): a normal end
+        if not STOP.is_set() and (not nodes or rclpy.ok()):  # else SIGINT/SIGTERM raced it: a normal end
             print(f"{prog}: {' '.join(str(exc).split())}", file=sys.stderr)
             code = 1
     finally:
