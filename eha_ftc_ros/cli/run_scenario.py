@@ -50,19 +50,18 @@ RECORDER_STOP_TIMEOUT_S = 20.0
 EXIT_INCOMPLETE = 3
 
 
+def graph_record_topics(setup) -> list:
+    """(fully qualified name, role) of every topic the lockstep graph publishes (what a run records)."""
+    return [(TP.resolve(t.name), t.role) for t in TP.graph_topics(setup.design.est.faulty_sensors)
+            if t.name != TP.PUMP_APPLIED]  # realtime only
+
+
 def expected_topics(setup, topics=None) -> list:
     """The recorder's expect_topics (``topic:count`` = matched publishers; /diagnostics: the four
     nodes + the recorder): every topic the lockstep graph publishes, or the subset ``topics``
     (see select_topics)."""
-    out = []
-    for t in TP.graph_topics(setup.design.est.faulty_sensors):
-        if t.name == TP.PUMP_APPLIED:  # realtime only
-            continue
-        name = TP.resolve(t.name)
-        if topics is not None and name not in topics:
-            continue
-        out.append(f"{name}:5" if t.role == "diagnostics" else name)
-    return out
+    return [f"{name}:5" if role == "diagnostics" else name for name, role in graph_record_topics(setup)
+            if topics is None or name in topics]
 
 
 def select_topics(setup, names, mode: str = "lockstep"):
@@ -71,8 +70,7 @@ def select_topics(setup, names, mode: str = "lockstep"):
     topics its results are read from.  Returns (topics, added): ``added`` = those not asked for.
     Raises ValueError naming an unknown topic."""
     from ..bag.runlog import RUNLOG_TOPICS
-    known = [TP.resolve(t.name) for t in TP.graph_topics(setup.design.est.faulty_sensors)
-             if t.name != TP.PUMP_APPLIED]
+    known = [name for name, _ in graph_record_topics(setup)]
     chosen = []
     for n in names:
         full = TP.resolve(n)

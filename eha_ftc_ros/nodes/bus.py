@@ -194,7 +194,7 @@ class LocalBus:
             finally:
                 self.in_callback = outer
                 if not outer and (self.queue or self.deferred) and not self.draining:
-                    self._drain_batch()
+                    self.drain_batch()
         then_drain.__wrapped__ = callback
         return then_drain
 
@@ -210,10 +210,8 @@ class LocalBus:
         return bool(self.queue or self.deferred)
 
     def drain_batch(self) -> None:
-        """One batch (the spin loop's call between executor events)."""
-        self._drain_batch()
-
-    def _drain_batch(self) -> None:
+        """One batch (after a wrapped callback, from the kick, or the spin loop's call between
+        executor events); kicks again if more is waiting and the kick is in use."""
         self.drain(self.batch)
         if (self.queue or self.deferred) and not self.kicked and self.kick is not None:
             self._kick()
@@ -226,7 +224,7 @@ class LocalBus:
         """The kick timer's callback: cancel it, drain a batch, kick again if more is queued."""
         self.kick.cancel()
         self.kicked = False
-        self._drain_batch()
+        self.drain_batch()
 
     def drain(self, limit: int) -> int:
         """Deliver up to ``limit`` queued messages (each to one callback); returns how many."""
