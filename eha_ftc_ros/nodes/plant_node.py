@@ -74,8 +74,9 @@ class PlantNode(Node):
                               W.FluidOut(P(FluidPressure, TP.RAW["rod_pressure"], q), st),
                               W.JointOut(P(JointState, TP.TRUTH_JOINT, q), st, pist, 1, 1, 1),
                               W.FluidOut(P(FluidPressure, TP.TRUTH_PRESSURE["head_pressure"], q), st),
-                              W.FluidOut(P(FluidPressure, TP.TRUTH_PRESSURE["rod_pressure"], q), st),
-                              W.PumpOut(P(JointState, TP.PUMP_APPLIED, W.stream_qos(self.p["mode"])), self.st)])
+                              W.FluidOut(P(FluidPressure, TP.TRUTH_PRESSURE["rod_pressure"], q), st)]
+                             # realtime only (lockstep applies exactly the command it took): no empty topic
+                             + ([] if self.lockstep else [W.PumpOut(P(JointState, TP.PUMP_APPLIED, W.RT_STREAM_QOS), st)]))
         self.pub_diag = self.create_publisher(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
         self.sub_cmd = W.pump_subscription(self, self.guard, self.st, TP.PUMP_COMMAND, self.on_command, q)
         if self.lockstep:

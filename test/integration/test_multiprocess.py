@@ -161,7 +161,8 @@ def test_run_scenario_matches_simulate(tmp_path, deployment):
     b = json.loads((tmp_path / "s" / "results.json").read_text())
     assert a == b
     counts = bag_counts(tmp_path / "g" / "bags" / "ftc")
-    per_sample = {t: n for t, n in counts.items() if t not in ("/diagnostics", "/eha/pump/applied")}  # (realtime only)
+    assert "/eha/pump/applied" not in counts   # realtime only: lockstep has no such publisher (no empty channel)
+    per_sample = {t: n for t, n in counts.items() if t != "/diagnostics"}
     assert per_sample and all(n == 1001 for n in per_sample.values()), per_sample
     assert "/eha/pump/command" in counts and "/eha/sensors/all" in counts
     print(f"\n{deployment}: run_scenario == simulate (results.json identical), {len(counts)} topics recorded, "
