@@ -10,20 +10,35 @@ offset None is not joined: its newest value is held (realtime controller: the ne
   once, older ones are dropped; with ``redo_newest`` a repeated newest sample is acted on
   again (the realtime plant re-sends sample 0 until the loop is closed).
 
-Stamps are checked against the receiver's notion of now: the newest sample accepted so far
-(lockstep: at least the sample it waits for), in realtime advanced by the wall time elapsed
-since it was accepted (``period_s`` and ``clock``), so a stream that resumes after a pause is
-taken again.  A stamp more than ``max_ahead`` samples ahead of now is refused with StampAhead
-and changes nothing, so a run of far-future stamps never stops the loop.
+Stamps are checked against the receiver's notion of now:
+* lockstep: the newest sample accepted so far, at least the sample it waits for; a stamp more
+  than ``max_ahead`` samples ahead of it is refused with StampAhead.  A second message for a
+  sample already taken or buffered is refused with DuplicateSample: one reliable writer never
+  delivers a sample twice, so it comes from a second publisher on the topic.
+* realtime with a clock (``period_s``, ``clock``): now = (clock - c) / period_s, where c is the
+  smallest (arrival time - k period_s) of the samples accepted so far -- a sample cannot arrive
+  before it was made, so a genuine stamp is never more than a sample or two ahead of that.  A
+  stamp more than ``jump`` samples ahead (default max(5, 5 ms)) is taken only when the next
+  message on that input confirms it (newer, and not further ahead than the wall time since
+  allows); until then it is refused with StampAhead.  So one stray sample stamped ahead
+  changes nothing, and a stream that really jumps (an upstream restarted later) is taken again
+  from its second message.  A stream that resumes after a pause is behind now: taken at once.
+* realtime without a clock: the newest sample accepted, with ``max_ahead``.
+A refused message changes nothing, so a run of far-future stamps never stops the loop.
 Buffers are bounded (``depth`` samples per input; the oldest is forgotten).
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Tuple, Union
 
 
 class StampAhead(ValueError):
     """A stamp too far ahead of the newest accepted sample (a bad input: the message is dropped)."""
+
+
+class DuplicateSample(ValueError):
+    """Lockstep: a second message for a sample already taken or buffered (a second publisher)."""
 
 
 class SampleJoiner:
@@ -39,13 +54,15 @@ class SampleJoiner:
     depth : samples kept per input.
     redo_newest : realtime: a complete sample equal to the last one acted on is acted on again.
     default : value of a held (offset None) input before its first message.
-    period_s, clock : realtime: sample period (s) and a monotonic clock (s) that advance now()
-        between accepted samples (None: now() is the newest accepted sample).
+    period_s, clock : realtime: sample period (s) and a monotonic clock (s): now() follows the
+        clock (None: now() is the newest accepted sample).
+    jump : realtime with a clock: samples ahead of now() beyond which a stamp needs confirmation
+        (default max(5, 5 ms of samples)).
     """
 
     def __init__(self, inputs: Union[Mapping[str, Optional[int]], Iterable[str]], *, lockstep: bool,
                  max_ahead: int = 1000, depth: int = 64, redo_newest: bool = False, default: Any = None,
-                 period_s: Optional[float] = None, clock=None):
+                 period_s: Optional[float] = None, clock=None, jump: Optional[int] = None):
         self.offsets: Dict[str, Optional[int]] = dict(inputs) if isinstance(inputs, Mapping) else {n: 0 for n in inputs}
         if not self.offsets:
             raise ValueError("SampleJoiner needs at least one input")
@@ -65,16 +82,37 @@ class SampleJoiner:
         self.newest = -1         # newest sample (k + offset) accepted on any joined input
         self.rejected_ahead = 0
         self.period_s, self.clock = period_s, clock
+        self.timed = bool(period_s) and clock is not None and not lockstep
+        self.jump = int(jump) if jump is not None else (max(5, math.ceil(0.005 / period_s)) if self.timed else 0)
+        if self.timed and self.jump < 1:
+            raise ValueError(f"jump must be >= 1, got {jump}")
         self.single = len(self.offsets) == 1 and self.offsets[self.joined[0]] == 0
-        self._t_newest = 0.0
+        self._c = math.inf       # realtime: min over accepted samples of (arrival - k period_s)
+        self._cand: Dict[str, Tuple[int, float]] = {}   # realtime: an unconfirmed jump per input
 
     def now(self) -> int:
         """The receiver's notion of now: newest accepted sample (lockstep: at least the one waited for)."""
         if self.lockstep:
             return max(self.newest, self.next_k)
-        if self.period_s and self.clock is not None and self.newest >= 0:
-            return self.newest + int((self.clock() - self._t_newest) / self.period_s)
+        if self.timed and self.newest >= 0:
+            return max(self.newest, math.floor((self.clock() - self._c) / self.period_s))
         return self.newest
+
+    def _check_timed(self, name: str, k: int) -> None:
+        """Realtime with a clock: refuse (StampAhead) an unconfirmed jump of more than ``jump``
+        samples ahead of now(); on acceptance, tighten the arrival-time bound."""
+        t = self.clock()
+        if self.newest >= 0:
+            ref = self.now()
+            if k > ref + self.jump:
+                c = self._cand.get(name)
+                if not (c is not None and c[0] < k <= c[0] + math.floor((t - c[1]) / self.period_s) + self.jump):
+                    self._cand[name] = (k, t)
+                    self.rejected_ahead += 1
+                    raise StampAhead(f"stamp of sample {k} is {k - ref} samples ahead of now (sample {ref}); "
+                                     "taken only when the next message confirms it")
+        self._cand.pop(name, None)
+        self._c = min(self._c, t - k * self.period_s)
 
     def put(self, name: str, stamp_k: int, value: Any) -> List[Tuple[int, Dict[str, Any]]]:
         """Accept input ``name`` stamped ``stamp_k``; return the samples to act on now, in
@@ -91,30 +129,36 @@ class SampleJoiner:
             return out
         d = self.offsets[name]
         if d is None:
-            if stamp_k > self.now() + self.max_ahead and self.newest >= 0:
+            ahead = self.jump if self.timed else self.max_ahead
+            if stamp_k > self.now() + ahead and self.newest >= 0:
                 self.rejected_ahead += 1
-                raise StampAhead(f"stamp of sample {stamp_k} is more than {self.max_ahead} samples ahead "
+                raise StampAhead(f"stamp of sample {stamp_k} is more than {ahead} samples ahead "
                                  f"of the newest sample {self.now()}")
             if stamp_k >= self.held_k[name]:
                 self.held[name], self.held_k[name] = value, stamp_k
             return []
         k = stamp_k + d
-        ref = self.now()
-        if (self.lockstep or self.newest >= 0) and k > ref + self.max_ahead:
-            self.rejected_ahead += 1
-            raise StampAhead(f"stamp of sample {stamp_k} is more than {self.max_ahead} samples ahead "
-                             f"of the newest sample {ref}")
-        oldest = self.next_k - (1 if (self.redo and not self.lockstep) else 0)
-        if k < oldest:
-            return []  # stale
         b = self.buf[name]
+        if self.timed:
+            if k < self.next_k - (1 if self.redo else 0):
+                return []  # stale
+            self._check_timed(name, k)
+        else:
+            ref = self.now()
+            if (self.lockstep or self.newest >= 0) and k > ref + self.max_ahead:
+                self.rejected_ahead += 1
+                raise StampAhead(f"stamp of sample {stamp_k} is more than {self.max_ahead} samples ahead "
+                                 f"of the newest sample {ref}")
+            if self.lockstep and (k < self.next_k or k in b):
+                raise DuplicateSample(f"a second message for sample {k} (stamp of sample {stamp_k}): "
+                                      "another publisher on this topic?")
+            if k < self.next_k - (1 if (self.redo and not self.lockstep) else 0):
+                return []  # stale
         b[k] = value
         if len(b) > self.depth:
             del b[min(b)]
         if k > self.newest:
             self.newest = k
-            if self.clock is not None:
-                self._t_newest = self.clock()
         return self._ready() if self.lockstep else self._newest(k)
 
     def _complete(self, k: int) -> bool:

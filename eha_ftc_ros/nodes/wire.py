@@ -12,10 +12,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..core.faults import SENSOR_NAMES, SENSOR_RANGES, full_scale, in_range
 from ..interfaces import cdr
-from ..interfaces.topics import FRAME_ID  # noqa: F401  (re-exported)
+from ..interfaces.topics import FRAME_ID
 from .guard import BadInput, joint_values
 
 DEPTH = 1000
+#: a received stamp may differ from t_k = k T by this much (float-built stamps, e.g. Time(seconds=k*T))
+GRID_TOL_NS = 1000
 #: lockstep data topics: a writer keeps a whole run (30 s at 1 kHz), so a recorder that lags the composed
 #: graph by many seconds still loses nothing (KEEP_LAST drops unread samples beyond the depth)
 LOCKSTEP_DEPTH = 30_000
@@ -71,6 +73,17 @@ class Stamper:
     def k_of_ns(self, ns: int) -> int:
         return (ns + self.half) // self.T_ns
 
+    def k_checked(self, ns: int) -> int:
+        """k of a received stamp; BadInput unless it is t_k = k T (within GRID_TOL_NS) with k >= 0."""
+        if ns < 0:
+            raise BadInput(f"negative sample stamp {ns / 1e9:.9f} s")
+        k = (ns + self.half) // self.T_ns
+        off = ns - k * self.T_ns
+        if abs(off) > GRID_TOL_NS:
+            raise BadInput(f"stamp {ns / 1e9:.9f} s is off the sample grid by {off / 1e3:+.1f} us "
+                           f"(samples are stamped k x {self.T:g} s)")
+        return k
+
 
 def realtime_clock(node) -> dict:
     """SampleJoiner keywords that make a realtime node's notion of now advance with its wall clock."""
@@ -120,9 +133,9 @@ def _subscribe(node, msg_type, topic, callback, qos):
                             lambda: node.create_subscription(msg_type, topic, callback, qos, raw=True))
 
 
-def _check_stamp(ns):
-    if ns < 0:
-        raise BadInput(f"negative sample stamp {ns / 1e9:.9f} s")
+def _check_frame(header):
+    if header.frame_id != FRAME_ID:
+        raise BadInput(f"frame_id {header.frame_id!r} (expected {FRAME_ID!r})")
 
 
 class Vec3Out:
@@ -145,12 +158,13 @@ def vec3_subscription(node, guard, st: Stamper, topic: str, cb, qos):
         r = decode(b)
         if r is None:  # another layout (frame_id, endianness): the general path
             m = deserialize_message(b, Vector3Stamped)
+            _check_frame(m.header)
             r = (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m.vector.x, m.vector.y, m.vector.z)
         ns, x, y, z = r
-        _check_stamp(ns)
+        k = st.k_checked(ns)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             raise BadInput(f"non-finite reading ({x!r}, {y!r}, {z!r})")
-        cb(st.k_of_ns(ns), (x, y, z))
+        cb(k, (x, y, z))
     return _subscribe(node, Vector3Stamped, topic, guard.wrap(topic, on_bytes), qos)
 
 
@@ -175,13 +189,14 @@ def pump_subscription(node, guard, st: Stamper, topic: str, cb, qos):
         r = decode(b)
         if r is None:  # another layout (frame_id, more joints, ...): the general path with full validation
             m = deserialize_message(b, JointState)
+            _check_frame(m.header)
             r = (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
                  joint_values(m, ("pump",), "velocity")[0])
         ns, u = r
-        _check_stamp(ns)
+        k = st.k_checked(ns)
         if not math.isfinite(u):
             raise BadInput(f"non-finite pump velocity {u!r}")
-        cb(st.k_of_ns(ns), u)
+        cb(k, u)
     return _subscribe(node, JointState, topic, guard.wrap(topic, on_bytes), qos)
 
 
@@ -228,10 +243,10 @@ def joint_subscription(node, guard, st: Stamper, topic: str, names, fields, cb, 
                         raise BadInput(f"non-finite values {vals}")
         else:  # another layout: the general path with full validation
             m = deserialize_message(b, JointState)
+            _check_frame(m.header)
             ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
             vals = [joint_values(m, names, f) for f in fields]
-        _check_stamp(ns)
-        cb(st.k_of_ns(ns), vals)
+        cb(st.k_checked(ns), vals)
     return _subscribe(node, JointState, topic, guard.wrap(topic, on_bytes), qos)
 
 

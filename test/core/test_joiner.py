@@ -2,7 +2,7 @@
 held inputs, bounded buffers and the stamp-ahead door."""
 import pytest
 
-from eha_ftc_ros.core.joiner import SampleJoiner, StampAhead
+from eha_ftc_ros.core.joiner import DuplicateSample, SampleJoiner, StampAhead
 
 
 def test_lockstep_acts_in_order_when_every_input_is_there():
@@ -12,8 +12,21 @@ def test_lockstep_acts_in_order_when_every_input_is_there():
     assert j.put("y", 0, "y0") == []
     assert j.put("est", 0, "e0") == [(0, {"y": "y0", "est": "e0"}), (1, {"y": "y1", "est": "e1"})]
     assert j.next_k == 2
-    assert j.put("y", 1, "again") == []         # stale: sample 1 was acted on
-    assert j.put("est", 0, "late") == []
+    with pytest.raises(DuplicateSample):        # sample 1 was acted on: a second publisher
+        j.put("y", 1, "again")
+    with pytest.raises(DuplicateSample):
+        j.put("est", 0, "late")
+    assert j.next_k == 2 and j.put("est", 2, "e2") == [] and j.put("y", 2, "y2") == [(2, {"y": "y2", "est": "e2"})]
+
+
+def test_lockstep_second_message_for_a_buffered_sample_is_refused_and_the_first_kept():
+    """A stray publisher that got in first is not silently overridden, nor silently obeyed
+    later: its rival is refused with a reason (the node reports it)."""
+    j = SampleJoiner(["y", "est"], lockstep=True)
+    assert j.put("y", 0, "first") == []
+    with pytest.raises(DuplicateSample, match="sample 0"):
+        j.put("y", 0, "second")
+    assert j.put("est", 0, "e0") == [(0, {"y": "first", "est": "e0"})]
 
 
 def test_offset_input_belongs_to_the_next_sample():
@@ -98,3 +111,68 @@ def test_realtime_now_advances_with_the_wall_clock():
     assert j.put("y", 5100, "b") == [(5100, {"y": "b"})]
     with pytest.raises(StampAhead):
         j.put("y", 10 ** 12, "bogus")
+
+
+def test_realtime_one_stray_sample_far_ahead_changes_nothing():
+    """Issue: one valid-looking sample stamped 900 samples ahead made a realtime receiver drop
+    every genuine sample as stale until the stamps caught up (the plant's watchdog stopped the
+    pump).  Now it is refused, and so is every later one of its kind that nothing confirms."""
+    t = [10.0]
+    T = 1e-3
+    j = SampleJoiner(["y"], lockstep=False, period_s=T, clock=lambda: t[0])
+    for k in range(100):
+        t[0] += T
+        assert j.put("y", k, k) == [(k, {"y": k})]
+    for stray in (99 + 900, 99 + 9, 10 ** 9):
+        with pytest.raises(StampAhead, match="ahead"):
+            j.put("y", stray, "stray")
+        t[0] += T
+        k += 1
+        assert j.put("y", k, k) == [(k, {"y": k})]     # the genuine stream goes on, not stale
+    assert j.rejected_ahead == 3 and j.newest == k
+
+
+def test_realtime_genuine_jump_is_taken_from_its_second_message():
+    """An upstream restarted later (or a receiver whose first samples came late) jumps ahead
+    for real: the next message confirms the jump and the stream is taken again."""
+    t = [0.0]
+    T = 1e-3
+    j = SampleJoiner(["y"], lockstep=False, period_s=T, clock=lambda: t[0])
+    t[0] = 0.050                      # sample 0 arrived 50 ms late (start-up under load) ...
+    assert j.put("y", 0, 0) == [(0, {"y": 0})]
+    t[0] = 0.0601                     # ... the next ones are on time: sample 60 is 50 ahead of now
+    with pytest.raises(StampAhead):
+        j.put("y", 60, 60)
+    t[0] = 0.0611
+    assert j.put("y", 61, 61) == [(61, {"y": 61})]   # confirmed
+    t[0] = 0.0621
+    assert j.put("y", 62, 62) == [(62, {"y": 62})]   # and the arrival bound is now tight
+    assert j.now() == 62
+    with pytest.raises(StampAhead):                   # so a stray 10 ahead is refused at once
+        j.put("y", 72, "stray")
+
+
+def test_realtime_jump_confirmation_needs_a_consistent_successor():
+    """Two stray stamps far apart in the future do not confirm each other, nor does an older one."""
+    t = [1.0]
+    T = 1e-3
+    j = SampleJoiner(["y"], lockstep=False, period_s=T, clock=lambda: t[0])
+    assert j.put("y", 10, 10) == [(10, {"y": 10})]
+    with pytest.raises(StampAhead):
+        j.put("y", 1000, "a")
+    t[0] += T
+    with pytest.raises(StampAhead):
+        j.put("y", 5000, "b")        # not within one sample (+ jump) of 1000
+    t[0] += T
+    with pytest.raises(StampAhead):
+        j.put("y", 4000, "c")        # older than the candidate 5000
+    assert j.newest == 10
+
+
+def test_realtime_held_input_far_ahead_is_refused():
+    t = [1.0]
+    j = SampleJoiner({"y": 0, "est": None}, lockstep=False, period_s=1e-3, clock=lambda: t[0])
+    assert j.put("y", 5, 5) == [(5, {"y": 5, "est": None})]
+    with pytest.raises(StampAhead):
+        j.put("est", 500, "stray")
+    assert j.put("est", 5, "e5") == [] and j.held["est"] == "e5"

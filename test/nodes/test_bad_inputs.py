@@ -16,17 +16,18 @@ from test_graph_inprocess import POS, offline, run_graph
 NAN, INF = float("nan"), float("inf")
 
 
-def vec(k, x, y, z, frame="eha"):
+def vec(k, x, y, z, frame="eha", off_ns=0):
     m = Vector3Stamped()
     m.header.frame_id = frame
-    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1_000_000 + off_ns, 1_000_000_000)
     m.vector.x, m.vector.y, m.vector.z = x, y, z
     return m
 
 
-def joint(k, names, **fields):
+def joint(k, names, frame="eha", off_ns=0, **fields):
     m = JointState(name=list(names), **fields)
-    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+    m.header.frame_id = frame
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1_000_000 + off_ns, 1_000_000_000)
     return m
 
 
@@ -41,7 +42,13 @@ def bad_messages(k):
             ("/eha/pump/command", joint(k, ["motor"], velocity=[1.0])),       # wrong joint name
             ("/eha/estimate/alpha", joint(k, ["rod_pressure"], position=[0.5])),  # effort missing
             ("/eha/estimate/alpha", joint(k, ["rod_pressure"], position=[NAN], effort=[1.0])),
-            ("/eha/estimate/alpha", joint(k, ["head_pressure"], position=[0.0], effort=[0.0]))]
+            ("/eha/estimate/alpha", joint(k, ["head_pressure"], position=[0.0], effort=[0.0])),
+            # well-formed values, but not ours: another frame_id, or a stamp off the sample grid
+            (c.RAW_ALL, vec(k, 0.03, 2.4e7, 2.4e7, frame="WRONG")),
+            (c.SENSORS_ALL, vec(k, 0.03, 2.4e7, 2.4e7, off_ns=400_000)),
+            ("/eha/pump/command", joint(k, ["pump"], frame="WRONG", velocity=[100.0])),
+            ("/eha/pump/command", joint(k, ["pump"], off_ns=-400_000, velocity=[100.0])),
+            ("/eha/estimate/alpha", joint(k, ["rod_pressure"], frame="", position=[1.0], effort=[1e5]))]
 
 
 def publish_bad(node, k, qos):
@@ -65,7 +72,7 @@ def test_lockstep_rejects_bad_inputs_and_stays_exact(tmp_path):
         t_end = time.monotonic() + 10
         while any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < t_end:
             g.ex.spin_once(timeout_sec=0.05)
-        for k in (0, 3, 250):
+        for k in (0, 3, 250, *range(10, 70)):
             for topic, msg in bad_messages(k):
                 pubs[topic].publish(msg)
         t_end = time.monotonic() + 1.0
@@ -81,8 +88,8 @@ def test_lockstep_rejects_bad_inputs_and_stays_exact(tmp_path):
     np.testing.assert_array_equal(graph["g"].nodes["controller"].L_u, ref.u)
     counts = graph["counts"]
     print(f"\nrejected inputs per node: {counts}")
-    assert counts["fault_injector"] >= 6 and counts["plant"] >= 9
-    assert counts["estimator"] >= 9 and counts["controller"] >= 12
+    n = 63  # stamps; bad messages per stamp each node takes: fault injector 3, plant 5, estimator 3 + 5, controller 3 + 4
+    assert counts == {"fault_injector": 3 * n, "plant": 5 * n, "estimator": 8 * n, "controller": 7 * n}, counts
     warn = {st.name for m in diags for st in m.status
             if st.level == DiagnosticStatus.WARN and "rejected" in st.message}
     assert {"eha/plant", "eha/fault_injector", "eha/estimator", "eha/controller"} <= warn, warn
@@ -108,6 +115,10 @@ def test_realtime_nan_reading_keeps_loop_running(tmp_path):
         for i in range(20):
             for topic, msg in bad_messages(plant.k):
                 pubs[topic].publish(msg)
+            # and a well-formed sample stamped far ahead: it used to make the receivers drop
+            # every genuine sample as stale until the stamps caught up (watchdog trip)
+            pubs[c.RAW_ALL].publish(vec(plant.k + 900, 0.0, 1e5, 1e5))
+            pubs[c.SENSORS_ALL].publish(vec(plant.k + 400 + 50 * i, 0.0, 1e5, 1e5))
             g.ex.spin_once(timeout_sec=0.01)
         t_end = time.monotonic() + 2.0
         g.spin_until(lambda: time.monotonic() > t_end, 5.0)
