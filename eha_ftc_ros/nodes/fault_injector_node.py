@@ -42,8 +42,13 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
                              "realtime: apply the scenario's faults at their scenario times (t = k T from sample 0), "
                              "as lockstep always does; false: faults only by parameter or service",
                              ptype=c.T.PARAMETER_BOOL, read_only=True)
-        c.declare(self, "scenario_faults", "", "YAML with a faults: list for ~/start_scenario ('' = the scenario)",
-                  ptype=c.T.PARAMETER_STRING)
+        sf = c.declare(self, "scenario_faults", "", "YAML with a faults: list for ~/start_scenario ('' = the scenario; "
+                       "checked when set)", ptype=c.T.PARAMETER_STRING)
+        if sf:
+            try:
+                FP.scenario_faults(sf, 0.0)
+            except (ConfigError, ValueError) as exc:
+                raise ConfigError(f"scenario_faults: {exc}") from None
         for s in SENSORS:
             c.declare(self, f"faults.{s}.kind", "", f"fault kind on {s}: '' (none) or one of {', '.join(F.FAULT_KINDS)}",
                       ptype=c.T.PARAMETER_STRING)
@@ -157,13 +162,16 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
 
     def on_set(self, params):
         try:
+            for p in params:  # checked now, not at the service call
+                if p.name == "scenario_faults" and p.type_ == Parameter.Type.STRING and p.value:
+                    FP.scenario_faults(p.value, 0.0)
             enabled, touched = FP.parse_request(
                 [(p.name, p.value, p.type_ == Parameter.Type.NOT_SET) for p in params], self.enabled,
                 self.has_parameter, self.st.T)
             new = FP.build_request(touched, self.field_value, self.now_s(),
                                    {**self.param_faults, **self.pending}, self.st.T)
-        except (ConfigError, ValueError, TypeError, OverflowError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
+        except (ConfigError, ValueError, TypeError, OverflowError, OSError) as exc:
+            return SetParametersResult(successful=False, reason=" ".join(str(exc).split()))
         if self.enabled and not enabled:  # lock-out: every active fault goes (pre_set cleared the kinds)
             self.pending_scenario = []
             new = {s: None for s in SENSORS}
@@ -187,7 +195,7 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
             t0 = self.now_s()
             self.pending_scenario = FP.scenario_faults(path, t0)
         except (ConfigError, ValueError, OSError) as exc:
-            resp.success, resp.message = False, str(exc)
+            resp.success, resp.message = False, " ".join(str(exc).split())
             return resp
         resp.success = True
         resp.message = f"{len(self.pending_scenario)} fault(s) from {path}, onsets relative to t = {t0:.6f} s"

@@ -107,6 +107,19 @@ def pre_set(params: Iterable[tuple[str, str, Any]], enabled: bool, active_kinds:
     return out
 
 
+def _is_seq(value) -> bool:
+    return hasattr(value, "__len__") and not isinstance(value, (str, bytes, dict))
+
+
+def _show(value, n: int = 8) -> str:
+    """repr of a request value, a long array abbreviated (a rejected 500,000-point request used
+    to be echoed whole: megabytes in the reply)."""
+    if _is_seq(value) and len(value) > n:
+        head = ", ".join(repr(v) for v in list(value[:n // 2]))
+        return f"[{head}, ..., {value[-1]!r}] ({len(value)} values)"
+    return repr(value)
+
+
 def _nan_hint(value) -> str:
     if isinstance(value, str) and value.strip().lower().lstrip("+-.") in ("nan", "inf", "infinity"):
         return " (YAML writes NaN as .nan and infinity as .inf: ros2 param set sent the string " \
@@ -127,9 +140,11 @@ def parse_request(params: Iterable[tuple[str, Any, bool]], enabled: bool, declar
     touched: dict[str, dict] = {}
     for name, value, unset in params:
         if name.startswith(BAD_TYPE):
-            name, _, tname = name[len(BAD_TYPE):].rpartition(".")
+            raw, (name, _, tname) = name, name[len(BAD_TYPE):].rpartition(".")
+            if _field_of(name) is None:
+                raise ConfigError(f"unknown parameter {raw!r}")
             sensor, field = _field_of(name)
-            raise ConfigError(f"{name} = {value!r}: expected a {FIELD_TYPES[field].lower().replace('_', ' ')}, "
+            raise ConfigError(f"{name} = {_show(value)}: expected a {FIELD_TYPES[field].lower().replace('_', ' ')}, "
                               f"got a {tname.lower().replace('_', ' ')}{_nan_hint(value)}; "
                               f"range: {F.field_range_text(sensor, field)}")
         if name == "injection_enabled":
@@ -150,14 +165,16 @@ def parse_request(params: Iterable[tuple[str, Any, bool]], enabled: bool, declar
                                   "to remove the fault")
             if field == "kind":
                 if not isinstance(value, str) or not (is_none_kind(value) or value in KIND_FIELDS):
-                    raise ConfigError(f"{name} = {value!r}: unknown kind (one of '', {', '.join(F.FAULT_KINDS)})")
+                    raise ConfigError(f"{name} = {_show(value)}: unknown kind (one of '', {', '.join(F.FAULT_KINDS)})")
             else:
                 try:
+                    if field == "points" and _is_seq(value) and len(value) > 2 * F.MAX_POINTS:
+                        raise ConfigError(f"{len(value) // 2} points, at most {F.MAX_POINTS} are allowed")
                     check = points_pairs(value) if field == "points" else value
                     if not (field == "max_abs" and value == 0):
                         F.validate_field(sensor, field, check, sample_period_s)
                 except ConfigError as exc:
-                    raise ConfigError(f"{name} = {value!r}: {exc}; range: "
+                    raise ConfigError(f"{name} = {_show(value)}: {exc}; range: "
                                       f"{F.field_range_text(sensor, field, sample_period_s)}") from None
             touched.setdefault(sensor, {})[field] = value
         elif declared is not None and not declared(name):
@@ -233,7 +250,25 @@ def build_request(touched: Mapping[str, Mapping], current: Callable[[str, str], 
     return out
 
 
+#: a faults file larger than this is not one (and is never read whole into the node)
+MAX_FAULTS_FILE_BYTES = 1_000_000
+
+
 def scenario_faults(path: str, t0: float) -> list:
-    """The ``faults:`` of ``path`` with every onset shifted by ``t0`` (start now)."""
+    """The ``faults:`` of ``path`` with every onset shifted by ``t0`` (start now).  ConfigError,
+    before anything is read, unless ``path`` is a regular file of at most MAX_FAULTS_FILE_BYTES
+    (a FIFO blocked the node's only thread; /dev/zero would be read without end)."""
+    from pathlib import Path
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError as exc:
+        raise ConfigError(f"{path}: {'file not found' if not p.exists() else exc.strerror}") from None
+    import stat
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(f"{path}: not a regular file (a directory, FIFO or device)")
+    if st.st_size > MAX_FAULTS_FILE_BYTES:
+        raise ConfigError(f"{path}: {st.st_size} bytes, more than a faults file can be "
+                          f"(at most {MAX_FAULTS_FILE_BYTES})")
     specs = F.FaultSet.from_yaml(path).specs()
     return [F.make_fault({**sp, "onset_s": sp["onset_s"] + t0}) for sp in specs]

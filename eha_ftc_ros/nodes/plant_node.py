@@ -13,11 +13,13 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from ..core.joiner import SampleJoiner
+from ..core.params import ConfigError
 from ..core.plant import Plant
 from ..core.sensors import SensorSuite
 from ..core.simulate import initial_state
@@ -30,6 +32,8 @@ from . import wire as W
 from .guard import BadInput, Guard, status
 
 MAX_STATS = 600_000  # realtime timing samples kept for log_path (10 min at 1 kHz)
+SIM_TIME_REFUSED = ("use_sim_time: the plant is the source of /clock and cannot run on it (its timers "
+                    "would wait for the clock it publishes: the loop froze); set use_sim_time on the other nodes only")
 
 
 class PlantNode(Node):
@@ -37,6 +41,9 @@ class PlantNode(Node):
         self.bus = bus  # nodes.bus.LocalBus when hosted in a graph process with intra-process delivery
         super().__init__("plant", **kw)
         self.p = c.declare_common(self)
+        if self.get_parameter("use_sim_time").value:
+            raise ConfigError(SIM_TIME_REFUSED)
+        self.add_on_set_parameters_callback(self._refuse_sim_time)
         self.rate_hz = c.declare(self, "rate_hz", 1000.0, "realtime: plant step rate (Hz)",
                                  ptype=c.T.PARAMETER_DOUBLE, float_range=(1.0, 20000.0), read_only=True)
         self.watchdog = Watchdog(c.declare(self, "watchdog_samples", 5,
@@ -86,6 +93,10 @@ class PlantNode(Node):
             self.publish_sample()
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
         self.get_logger().info(f"plant: scenario {s.scenario.name}, mode {self.p['mode']}, T = {self.st.T} s")
+
+    def _refuse_sim_time(self, params):
+        bad = any(p.name == "use_sim_time" and p.value is True for p in params)
+        return SetParametersResult(successful=not bad, reason=SIM_TIME_REFUSED if bad else "")
 
     # ------------------------------------------------------------------ lockstep
     def try_start(self):

@@ -42,6 +42,12 @@ def test_dynamic_parameters_take_effect_and_read_only_ones_are_refused(tmp_path)
         assert not r[0].successful and plant.watchdog.limit_samples == 7
         r = param_set(g, cli, "controller", ftc_enabled=True)
         assert r[0].successful and ctrl.ctrl.ftc_enabled is True
+        k = plant.k   # the plant publishes /clock: on sim time its timer waited for it (the loop froze)
+        r = param_set(g, cli, "plant", use_sim_time=True)
+        assert not r[0].successful and "source of /clock" in r[0].reason
+        assert plant.get_parameter("use_sim_time").value is False and not plant.get_clock().ros_time_is_active
+        assert param_set(g, cli, "estimator", use_sim_time=True)[0].successful   # a follower may
+        g.spin_until(lambda: plant.k > k + 50, 10.0)
         t_end = time.monotonic() + 0.5
         g.spin_until(lambda: time.monotonic() > t_end, 5.0)
         assert not plant.watchdog.tripped

@@ -181,6 +181,50 @@ def test_bad_requests_rejected_and_change_nothing(tmp_path):
     np.testing.assert_array_equal(col.array(POS[0])[1], offline(sc, True).x[:, 0])
 
 
+def test_scenario_faults_is_checked_when_set_and_never_blocks(tmp_path):
+    """scenario_faults is checked when set: a missing file, a directory, a FIFO (its read blocked
+    the node's only thread: every node of the process fell silent), a file too big to be a
+    faults file and a malformed one are refused with one line and change nothing; a file
+    swapped for a FIFO after it was accepted is refused by ~/start_scenario at once."""
+    import os
+    sc = temp_scenario(tmp_path, duration_s=0.3)
+    good = tmp_path / "good.yaml"
+    good.write_text("faults:\n  - {kind: bias, sensor: rod_pressure, onset_s: 0.0, magnitude: 1000.0}\n")
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    big = tmp_path / "big.yaml"
+    big.write_text("# " + "x" * 1_100_000 + "\n")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("faults: [unclosed\n")
+    seen = {}
+
+    def check(g, node):
+        for label, path in (("missing", tmp_path / "nope.yaml"), ("directory", tmp_path), ("fifo", fifo),
+                            ("big", big), ("malformed", bad)):
+            t0 = time.monotonic()
+            r = set_atomically(g, node, scenario_faults=str(path))
+            seen[label] = (r.successful, r.reason, time.monotonic() - t0)
+        got = call(g, node, GetParameters, "/fault_injector/get_parameters",
+                   GetParameters.Request(names=["scenario_faults"]))
+        seen["value after"] = got.values[0].string_value
+        assert set_atomically(g, node, scenario_faults=str(good)).successful
+        good.rename(tmp_path / "moved.yaml")
+        os.mkfifo(good)
+        t0 = time.monotonic()
+        res = call(g, node, Trigger, "/fault_injector/start_scenario", Trigger.Request())
+        seen["swapped"] = (res.success, res.message, time.monotonic() - t0)
+
+    run_graph(sc, before_start=check)
+    print("\n" + "\n".join(f"{k}: {v}" for k, v in seen.items()))
+    for label in ("missing", "directory", "fifo", "big", "malformed", "swapped"):
+        ok, why, dt = seen[label]
+        assert not ok and why and "\n" not in why and dt < 5.0, (label, why, dt)
+    assert "not found" in seen["missing"][1] and "not a regular file" in seen["fifo"][1]
+    assert "not a regular file" in seen["directory"][1] and "bytes" in seen["big"][1]
+    assert "YAML" in seen["malformed"][1] and "not a regular file" in seen["swapped"][1]
+    assert seen["value after"] == ""
+
+
 def test_clear_and_start_scenario(tmp_path):
     """~/start_scenario starts the scenario's faults now (onsets relative), ~/clear removes them."""
     sc = temp_scenario(tmp_path, duration_s=0.4, faults=[{"kind": "bias", "sensor": "rod_pressure",
