@@ -16,8 +16,11 @@ array, default the four; add ``record`` for an in-process recorder), ``actuators
 array of namespaces; default none = the process namespace) and ``intra_process`` (bool,
 default true: messages between hosted nodes go through nodes.bus, not DDS; see there).  Every other ``-p name:=value``
 goes to every node, as with separate executables; ``-p NODE.name:=value`` (NODE one of the
-hosted node names) goes to that node only.  A physical parameter ``plant.<field>`` keeps its
-global meaning (it is declared on plant, estimator and controller alike).
+hosted node names) goes to that node only (of every actuator), ``-p ACTUATOR.NODE.name:=value``
+to that node of one actuator.  A physical parameter ``plant.<field>`` keeps its global meaning
+(it is declared on plant, estimator and controller alike).  In a params file, sections are
+matched by rcl against the fully qualified node name: ``/left_aileron/controller:`` for one
+actuator, ``/**/controller:`` for every one (``controller:`` means ``/controller`` only).
 """
 from __future__ import annotations
 
@@ -36,22 +39,36 @@ DEFAULT_NODES = ("plant", "fault_injector", "estimator", "controller")
 ORDER = ("record", "estimator", "controller", "fault_injector", "plant")
 
 
-def node_overrides(argv) -> dict:
+def node_overrides(argv, actuators=()) -> dict:
     """{node: {param: value}} from ``-p NODE.param:=value`` in the ROS arguments (values parsed as
-    YAML, as rcl does).  The arguments themselves are left to rcl (as globals they are harmless:
-    a node ignores parameters it does not declare)."""
+    YAML, as rcl does), and {(actuator, node): {param: value}} from ``-p ACTUATOR.NODE.param:=value``
+    (one actuator's node; ``actuators``: the graph's namespaces).  The arguments themselves are
+    left to rcl (as globals they are harmless: a node ignores parameters it does not declare).
+    Raises ValueError for ``X.NODE.param`` when X is not one of the actuators (it would be
+    ignored without a word)."""
     import yaml
     out: dict = {}
     argv = list(argv)
+    acts = {a.strip("/") for a in actuators}
     for i, a in enumerate(argv[:-1]):
         if a not in ("-p", "--param"):
             continue
         name, sep, val = argv[i + 1].partition(":=")
         node, dot, param = name.partition(".")
-        node = "record" if node == "recorder" else node
-        if not (sep and dot and param and node in NODE_CLASSES) or (node == "plant" and _is_physical(param)):
+        key = node = "record" if node == "recorder" else node
+        if node not in NODE_CLASSES:
+            act, _, rest = name.partition(".")
+            node, dot, param = rest.partition(".")
+            node = "record" if node == "recorder" else node
+            if not (sep and dot and param and node in NODE_CLASSES):
+                continue
+            if act not in acts:
+                raise ValueError(f"parameter {name}: {act!r} is not one of the actuators "
+                                 f"{sorted(acts) or '(none: set -p actuators:=[...])'}")
+            key = (act, node)
+        if not (sep and dot and param) or (node == "plant" and _is_physical(param)):
             continue
-        out.setdefault(node, {})[param] = yaml.safe_load(val) if val else ""
+        out.setdefault(key, {})[param] = yaml.safe_load(val) if val else ""
     return out
 
 
@@ -122,7 +139,8 @@ def factories(nodes, actuators, overrides, context=None, bus=None) -> list:
         for name in ORDER:
             if name not in nodes:
                 continue
-            over = [Parameter(k, value=v) for k, v in overrides.get(name, {}).items()]
+            per = {**overrides.get(name, {}), **(overrides.get((ns.strip("/"), name), {}) if ns else {})}
+            over = [Parameter(k, value=v) for k, v in per.items()]
             kw = {"parameter_overrides": over, "context": context, "bus": bus}
             if ns is not None:
                 kw["namespace"] = "/" + ns.strip("/")
@@ -147,7 +165,14 @@ def main(args=None) -> int:
         return 1
     from .bus import LocalBus
     bus = LocalBus() if intra else None
-    return runtime.run_nodes(factories(nodes, actuators, node_overrides(argv), bus=bus), None, prog="graph",
+    try:
+        over = node_overrides(argv, actuators)
+    except ValueError as exc:
+        print(f"graph: {exc}", file=sys.stderr)
+        import rclpy
+        rclpy.try_shutdown()
+        return 1
+    return runtime.run_nodes(factories(nodes, actuators, over, bus=bus), None, prog="graph",
                              initialised=True, bus=bus)
 
 

@@ -26,3 +26,20 @@ def test_graph_per_node_overrides():
                         "-p", "plant.wait_for_subscribers:=['/go:1']", "--params-file", "x.yaml"])
     assert o == {"controller": {"ftc_enabled": False}, "plant": {"rate_hz": 500, "wait_for_subscribers": ["/go:1"]},
                  "record": {"output": "b"}}
+
+
+def test_graph_per_actuator_overrides():
+    """-p ACTUATOR.NODE.param:=value: that node of one actuator (it used to be ignored without a
+    word); a prefix that is not an actuator is an error, not silence."""
+    import pytest
+
+    from eha_ftc_ros.nodes.graph import node_overrides
+    argv = ["--ros-args", "-p", "right_aileron.controller.ftc_enabled:=false", "-p", "controller.ftc_enabled:=true",
+            "-p", "left_aileron.plant.rate_hz:=250.0", "-p", "faults.rod_pressure.kind:=bias"]
+    o = node_overrides(argv, ["left_aileron", "right_aileron"])
+    assert o == {("right_aileron", "controller"): {"ftc_enabled": False}, "controller": {"ftc_enabled": True},
+                 ("left_aileron", "plant"): {"rate_hz": 250.0}}
+    with pytest.raises(ValueError, match="'righ_aileron' is not one of the actuators"):
+        node_overrides(["-p", "righ_aileron.controller.ftc_enabled:=false"], ["left_aileron", "right_aileron"])
+    with pytest.raises(ValueError, match="none"):
+        node_overrides(["-p", "right_aileron.controller.ftc_enabled:=false"])

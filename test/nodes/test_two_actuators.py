@@ -75,3 +75,21 @@ def test_fault_on_one_actuator_does_not_appear_on_the_other(tmp_path, intra):
     np.testing.assert_array_equal(col.array("/left_aileron/eha/truth/joint_state")[1], faulty.x[:, 0])
     print(f"\nleft: fault 6000 Pa from 0.5 s, max |x_left - x_right| = "
           f"{np.max(np.abs(faulty.x[:, 0] - clean.x[:, 0])) * 1e3:.4f} mm; right: no fault, exact")
+
+
+def test_per_actuator_parameter_reaches_that_actuator_only():
+    """graph -p right_aileron.controller.ftc_enabled:=false: the right controller only (it used
+    to be ignored without a word); -p controller.ftc_enabled applies to both."""
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    argv = ["--ros-args", "-p", "right_aileron.controller.ftc_enabled:=false",
+            "-p", "controller.estimate_timeout_samples:=33"]
+    nodes = [f() for f in graph.factories(["controller"], list(SIDES), graph.node_overrides(argv, SIDES), context=ctx)]
+    try:
+        got = {n.get_namespace(): (n.get_parameter("ftc_enabled").value, n.get_parameter("estimate_timeout_samples").value)
+               for n in nodes}
+        assert got == {"/left_aileron": (True, 33), "/right_aileron": (False, 33)}, got
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.shutdown(context=ctx)
