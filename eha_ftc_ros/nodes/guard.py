@@ -101,9 +101,16 @@ class Guard:
             self._t_diag = now
             self.on_report()
 
+    #: set by the runtime while the graph has another node of this node's name (runtime.name_clash)
+    name_clash = ""
+
     def status(self, level, message, values):
-        """Fold rejected inputs into a diagnostic status: level >= WARN while the last one is < HOLD_S old."""
+        """Fold rejected inputs into a diagnostic status: level >= WARN while the last one is < HOLD_S
+        old; ERROR while another node has this node's name."""
         import time
+        if self.name_clash:
+            from diagnostic_msgs.msg import DiagnosticStatus
+            level, message = max(level, DiagnosticStatus.ERROR), self.name_clash + "; " + message
         values["rejected_inputs"] = self.count
         if self.since_report or time.monotonic() - self._t_bad < self.HOLD_S:
             from diagnostic_msgs.msg import DiagnosticStatus

@@ -123,6 +123,47 @@ def wait_acked(nodes, timeout_s: float) -> list:
     return late
 
 
+#: how often the graph is searched for a second node of a hosted node's name
+NAME_CHECK_PERIOD_S = 1.0
+
+
+def name_clash(nodes) -> list:
+    """Fully qualified names of ``nodes`` that another node of the domain also has (ROS 2 does
+    not refuse a second ``/fault_injector``: the two then mix their messages and split the
+    parameter and service requests).  Each clashing node's Guard gets ``name_clash`` (its
+    diagnostics go to ERROR) and logs it once; cleared when the other one is gone.  Not a
+    refusal: a node restarted after a crash sees its dead predecessor until the DDS lease
+    expires."""
+    if not nodes:
+        return []
+    try:
+        names = nodes[0].get_node_names_and_namespaces()
+    except Exception:  # noqa: BLE001 - context shutting down
+        return []
+    out = []
+    for n in nodes:
+        me = (n.get_name(), n.get_namespace())
+        fq = (me[1].rstrip("/") + "/" + me[0])
+        clash = names.count(me) > 1
+        guard = getattr(n, "guard", None)
+        was = getattr(guard, "name_clash", "") if guard is not None else getattr(n, "_name_clash", "")
+        msg = ""
+        if clash:
+            out.append(fq)
+            dom = n.context.get_domain_id()
+            msg = (f"another node named {fq} is running in ROS_DOMAIN_ID={dom}: the two mix their messages "
+                   "and parameters; stop one, or start it in its own namespace (--ros-args -r __ns:=/NAME)")
+            if not was:
+                n.get_logger().error(msg)
+        elif was:
+            n.get_logger().info(f"the other node named {fq} is gone")
+        if guard is not None:
+            guard.name_clash = msg
+        else:
+            n._name_clash = msg
+    return out
+
+
 def spin(ex, nodes, ok, bus=None) -> None:
     """spin_once until every node is done (lockstep end) or ``ok()`` is False, then let the
     publishers deliver what they hold (a lockstep reader, or the recorder, may still be behind):
@@ -133,7 +174,11 @@ def spin(ex, nodes, ok, bus=None) -> None:
     gc.freeze()  # the objects built so far are never collected: cheaper collections in the loop
     if bus is not None:
         bus.driven_by_loop()
+    t_check = time.monotonic() + NAME_CHECK_PERIOD_S
     while ok() and not STOP.is_set() and not all(getattr(n, "done", False) for n in nodes):
+        if time.monotonic() >= t_check:
+            t_check = time.monotonic() + NAME_CHECK_PERIOD_S
+            name_clash(nodes)
         if bus is not None and bus.has_work():
             ex.spin_once(timeout_sec=0.0)
             bus.drain_batch()
