@@ -85,7 +85,8 @@ class PlantNode(Node):
                              # realtime only (lockstep applies exactly the command it took): no empty topic
                              + ([] if self.lockstep else [W.PumpOut(P(JointState, TP.PUMP_APPLIED, W.RT_STREAM_QOS), st)]))
         self.pub_diag = self.create_publisher(DiagnosticArray, TP.DIAGNOSTICS, W.DIAG_QOS)
-        self.sub_cmd = W.pump_subscription(self, self.guard, self.st, TP.PUMP_COMMAND, self.on_command, q)
+        self.sub_cmd = W.pump_subscription(self, self.guard, self.st, TP.PUMP_COMMAND, self.on_command,
+                                            W.command_qos(self.p["mode"]))
         if self.lockstep:
             self.start_timer = self.create_timer(0.02, self.try_start)
         else:

@@ -44,6 +44,18 @@ RT_STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliabili
                            durability=DurabilityPolicy.VOLATILE)
 
 
+#: realtime: the plant's command reader keeps 10, so a burst of other messages on the topic (a
+#: foreign publisher's junk) cannot push out the controller's command before the plant takes it
+#: (with 1 a flood tripped the watchdog); stale commands are dropped by stamp, not by the queue
+RT_COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
+
+
+def command_qos(mode: str) -> QoSProfile:
+    """QoS of the plant's command subscription."""
+    return QOS if mode == "lockstep" else RT_COMMAND_QOS
+
+
 def data_qos(mode: str) -> QoSProfile:
     return QOS if mode == "lockstep" else RT_QOS
 

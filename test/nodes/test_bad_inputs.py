@@ -134,3 +134,46 @@ def test_realtime_nan_reading_keeps_loop_running(tmp_path):
         assert {"eha/plant", "eha/fault_injector", "eha/estimator", "eha/controller"} <= warn, warn
     finally:
         g.close()
+
+
+def test_realtime_flood_of_bad_commands_does_not_push_out_the_real_ones(tmp_path):
+    """A foreign publisher flooding /eha/pump/command with malformed commands (~2000/s): the
+    plant takes and rejects every one -- none is dropped by its reader's queue, so none can
+    push out a command of the controller -- and the loop goes on without a watchdog trip.  With
+    a KEEP_LAST 1 reader three in four were overwritten unseen (1302 of 5348 taken); across
+    processes that junk overwrote the controller's commands and tripped the watchdog."""
+    sc = temp_scenario(tmp_path, duration_s=600.0, faults=[])
+    rt = {"mode": "realtime"}
+    g = Graph(sc, extra_params={"plant": {**rt, "rate_hz": 200.0, "watchdog_samples": 3},
+                                "estimator": rt, "controller": rt, "fault_injector": rt})
+    try:
+        node = Node("flooder", context=g.ctx)
+        g.ex.add_node(node)
+        pub = node.create_publisher(JointState, "/eha/pump/command", c.RT_QOS)
+        plant = g.nodes["plant"]
+        g.spin_until(lambda: plant.closed and plant.k > 100 and pub.get_subscription_count() >= 1, 30.0)
+        import threading
+        trips0, k0, sent = plant.watchdog.trips, plant.k, [0]
+        stop = threading.Event()
+
+        def flood():   # about 2000 messages/s from another thread, as a foreign process would
+            while not stop.is_set():
+                for _ in range(4):
+                    pub.publish(joint(plant.k, ["pump"], velocity=[NAN]))
+                    sent[0] += 1
+                time.sleep(0.002)
+        th = threading.Thread(target=flood, daemon=True)
+        th.start()
+        t_end = time.monotonic() + 3.0
+        try:
+            g.spin_until(lambda: time.monotonic() > t_end, 10.0)
+        finally:
+            stop.set()
+            th.join()
+        n = sent[0]
+        print(f"\nflood: {n} bad commands, plant rejected {plant.guard.count}, advanced {plant.k - k0} samples, "
+              f"watchdog trips {plant.watchdog.trips - trips0}")
+        assert plant.guard.count > n // 2
+        assert plant.watchdog.trips == trips0 and plant.k - k0 > 100
+    finally:
+        g.close()
