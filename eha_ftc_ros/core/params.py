@@ -130,17 +130,63 @@ def kernel_vector(p: PlantParams) -> np.ndarray:
     return np.array([float(getattr(p, n)) for n in KERNEL_FIELDS], dtype=np.float64)
 
 
+def yaml_float_hint(v: Any) -> str:
+    """For a string that reads as a number but that YAML 1.1 (PyYAML) loaded as a string, the
+    hint " (YAML 1.1 reads 1.0e308 as a string: a float needs a signed exponent, write 1.0e+308)";
+    else ""."""
+    if not isinstance(v, str):
+        return ""
+    text = v.strip()
+    if text.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+        return " (YAML writes NaN as .nan and infinity as .inf)"
+    try:
+        float(text)
+    except ValueError:
+        return ""
+    mant, e, exp = text.lower().partition("e")
+    needs, fixed = [], mant
+    if "." not in mant:
+        needs.append("a decimal point")
+        fixed = mant + ".0"
+    if e:
+        if exp[:1] not in ("+", "-"):
+            needs.append("a signed exponent")
+            exp = "+" + exp
+        fixed += "e" + exp
+    if not needs:
+        return ""
+    return f" (YAML 1.1 reads {text} as a string: a float needs {' and '.join(needs)}, write {fixed})"
+
+
+def yaml_problem(exc: yaml.YAMLError) -> str:
+    """One line for a YAML parse error: "line L, column C: problem" (1-based, where PyYAML knows it)."""
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    what = getattr(exc, "problem", None) or " ".join(str(exc).split()) or type(exc).__name__
+    ctx = getattr(exc, "context", None)
+    if ctx:
+        what = f"{ctx}: {what}"
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return where + what
+
+
 def load_yaml(path: str | Path, label: str | None = None):
-    """The parsed YAML document of ``path``; ConfigError "<label>: file not found" / "not valid YAML
-    (...)" otherwise (``label`` defaults to the path)."""
+    """The parsed YAML document of ``path``; one-line ConfigError "<label>: file not found" /
+    "is a directory, not a file" / "not valid YAML: line L, column C: ..." otherwise
+    (``label`` defaults to the path)."""
     path = Path(path)
     label = str(path) if label is None else label
     try:
         return yaml.safe_load(path.read_text())
     except FileNotFoundError:
         raise ConfigError(f"{label}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{label}: is a directory, not a file") from None
+    except OSError as exc:
+        raise ConfigError(f"{label}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{label}: not a text (UTF-8) file") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{label}: not valid YAML ({exc})") from None
+        raise ConfigError(f"{label}: not valid YAML: {yaml_problem(exc)}") from None
 
 
 def read_ros_params(path: str | Path, node: str = "/**") -> dict:

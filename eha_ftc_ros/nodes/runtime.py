@@ -41,10 +41,8 @@ def check_params_files(args) -> None:
             except OSError as exc:
                 raise StartupError(f"params file {path}: {exc.strerror or exc}") from None
             except yaml.YAMLError as exc:
-                mark = getattr(exc, "problem_mark", None)
-                where = f" line {mark.line + 1}" if mark is not None else ""
-                raise StartupError(f"params file {path}:{where} not valid YAML "
-                                   f"({getattr(exc, 'problem', None) or type(exc).__name__})") from None
+                from ..core.params import yaml_problem
+                raise StartupError(f"params file {path}: not valid YAML: {yaml_problem(exc)}") from None
             if not isinstance(doc, dict):
                 raise StartupError(f"params file {path}: expected 'node_name: {{ros__parameters: ...}}' sections")
 

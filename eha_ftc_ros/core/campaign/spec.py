@@ -32,7 +32,7 @@ import numpy as np
 import yaml
 
 from ..faults import FAULT_KINDS, SENSOR_NAMES, SENSOR_UNITS
-from ..params import ConfigError, PlantParams, load_plant_config
+from ..params import ConfigError, PlantParams, load_plant_config, load_yaml, yaml_problem
 from ..simulate import Scenario, package_config_dir
 
 SPEC_KEYS = {"name", "description", "seed", "base", "base_scenario", "sampling", "axes", "uncertainty",
@@ -241,7 +241,7 @@ def load_envelope(config_dir: Path, plant: PlantParams) -> dict:
         try:
             doc = yaml.safe_load(path.read_text()) or {}
         except yaml.YAMLError as exc:
-            raise _err(f"{path}: not valid YAML ({exc})") from None
+            raise _err(f"{path}: not valid YAML: {yaml_problem(exc)}") from None
         if isinstance(doc, Mapping) and "/**" in doc:
             doc = (doc["/**"] or {}).get("ros__parameters", {}) or {}
 
@@ -425,12 +425,7 @@ class CampaignSpec:
     @classmethod
     def from_yaml(cls, path: str | Path, config_dir: str | Path | None = None) -> "CampaignSpec":
         path = Path(path)
-        try:
-            doc = yaml.safe_load(path.read_text())
-        except FileNotFoundError:
-            raise _err(f"campaign spec {path}: file not found") from None
-        except yaml.YAMLError as exc:
-            raise _err(f"campaign spec {path}: not valid YAML ({' '.join(str(exc).split())})") from None
+        doc = load_yaml(path, f"campaign spec {path}")
         return cls(doc, f"campaign spec {path}", path.parent, config_dir)
 
     def hash(self) -> str:
