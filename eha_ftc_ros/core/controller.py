@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ConfigError, PlantParams, read_ros_params
+from .params import ConfigError, PlantParams, read_ros_params, yaml_float_hint
 
 MODES = ("pressure", "position")
 
@@ -42,7 +42,7 @@ class ReferenceParams:
         for k in ("amplitude_m", "frequency_rad_s", "offset_m"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ConfigError(f"reference.{k} must be a finite number, got {v!r}")
+                raise ConfigError(f"reference.{k} must be a finite number, got {v!r}{yaml_float_hint(v)}")
         if abs(self.offset_m) + abs(self.amplitude_m) > 0.03:
             raise ConfigError("reference: |offset_m| + |amplitude_m| must stay within the 30 mm half stroke")
 

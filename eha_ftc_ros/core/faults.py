@@ -47,7 +47,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .params import ConfigError, load_yaml
+from .params import ConfigError, load_yaml, yaml_float_hint
 
 SENSOR_NAMES = ("position", "head_pressure", "rod_pressure")
 SENSOR_UNITS = {"position": "m", "head_pressure": "Pa", "rod_pressure": "Pa"}
@@ -211,7 +211,7 @@ def _number(label: str, key: str, v: Any, *, allow_inf: bool = False, minimum: f
                 hint = (" (YAML writes NaN as .nan and infinity as .inf; only duration_s may be .inf, "
                         "every other field must be finite)")
             else:
-                hint = " (a YAML 1.1 float needs a decimal point, e.g. 6.0e3 not 6e3)"
+                hint = yaml_float_hint(v)
         raise ConfigError(f"fault '{label}': {key} must be a number, got {type(v).__name__} {v!r}{hint}")
     x = float(v)
     if math.isnan(x) or (math.isinf(x) and not allow_inf):

@@ -27,6 +27,10 @@ from .synthesis import Design, EstimatorConfig, build_design, check_gains, load_
 
 SCENARIO_KEYS = {"name", "description", "duration_s", "reference", "faults", "sensor_noise",
                  "plant_overrides", "estimator", "controller_mode", "windows_s", "config"}
+#: keys of a scenario's ``reference:`` (ReferenceParams) and ``estimator:`` (the estimator file and
+#: gains file under the config dir, plus EstimatorConfig overrides)
+REFERENCE_KEYS = tuple(f.name for f in dataclasses.fields(ReferenceParams))
+ESTIMATOR_OVERRIDE_KEYS = ("file", "gains") + tuple(f.name for f in dataclasses.fields(EstimatorConfig))
 
 
 def package_config_dir() -> Path:
@@ -69,9 +73,18 @@ class Scenario:
         unknown = sorted(set(doc) - SCENARIO_KEYS)
         if unknown:
             raise ConfigError(f"scenario {where}: unknown key(s) {unknown}")
+        for key, known in (("reference", REFERENCE_KEYS), ("estimator", ESTIMATOR_OVERRIDE_KEYS)):
+            sec = doc.get(key)
+            if sec is None:
+                continue
+            if not isinstance(sec, dict):
+                raise ConfigError(f"scenario {where}: {key} must be a mapping, got {sec!r}")
+            for k in sec:
+                if k not in known:
+                    raise ConfigError(f"scenario {where}: unknown key {k!r} in {key} (known: {', '.join(known)})")
         try:
             sc = cls(name=str(doc.get("name", path.stem if path else "scenario")), duration_s=float(doc.get("duration_s", 25.0)),
-                     reference=ReferenceParams(**doc.get("reference", {})), faults=list(doc.get("faults") or []),
+                     reference=ReferenceParams(**(doc.get("reference") or {})), faults=list(doc.get("faults") or []),
                      sensor_noise=dict(doc.get("sensor_noise") or {}),
                      plant_overrides=dict(doc.get("plant_overrides") or {}),
                      estimator=dict(doc.get("estimator") or {}),
@@ -82,8 +95,11 @@ class Scenario:
             raise ConfigError(f"scenario {where}: {exc}") from None
         if not (math.isfinite(sc.duration_s) and 0 < sc.duration_s <= 3600):
             raise ConfigError(f"scenario {where}: duration_s must be in (0, 3600], got {sc.duration_s}")
-        FaultSet.from_specs(sc.faults)        # validate now, with a clear message
-        SensorSuite.from_dict(sc.sensor_noise)
+        try:
+            FaultSet.from_specs(sc.faults)        # validate now, with a clear message
+            SensorSuite.from_dict(sc.sensor_noise)
+        except ConfigError as exc:
+            raise ConfigError(f"scenario {where}: {exc}") from None
         return sc
 
 

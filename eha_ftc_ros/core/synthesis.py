@@ -501,8 +501,10 @@ def check_gains(sec: dict, design: Design, where: str = "gains") -> dict:
             f"{where}: gains were made for another plant/estimator configuration (hash "
             f"{str(cert.get('config_hash'))[:12]}... != {want_hash[:12]}...); run synthesize_gains again")
     nb, p = design.aug.Cbar.shape[1], design.aug.Cbar.shape[0]
-    if (rows, cols) != (nb, p) or K.size != rows * cols:
-        raise GainsError(f"{where}: gain K has shape ({rows}, {cols}) with {K.size} values, expected ({nb}, {p})")
+    if (rows, cols) != (nb, p):
+        raise GainsError(f"{where}: gain K is {rows} x {cols} (K_rows, K_cols), expected {nb} x {p}")
+    if K.size != rows * cols:
+        raise GainsError(f"{where}: gain K has {K.size} values, expected {rows * cols} ({rows} x {cols})")
     if not np.all(np.isfinite(K)):
         raise GainsError(f"{where}: gain K contains NaN or inf")
     K = K.reshape(rows, cols)
