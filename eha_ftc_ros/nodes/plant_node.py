@@ -210,7 +210,14 @@ class PlantNode(Node):
             runtime.save_npz(self.p["log_path"], **{k: np.array(v) for k, v in self.S.items()})
             return
         wall = time.monotonic() - self.t_start if self.started else float("nan")
-        self.get_logger().info(f"{self.k + 1} samples in {wall:.3f} s: {(self.k + 1) / wall:.0f} steps/s")
+        if not self.started:  # no rate to report (it would be nan)
+            self.get_logger().info("no sample was completed: the loop never started (its readers or "
+                                   "wait_for_subscribers were never all matched)")
+        elif self.k == 0:
+            self.get_logger().info(f"no sample was completed in {wall:.3f} s (sample 0 was published, "
+                                   "its command never came)")
+        else:
+            self.get_logger().info(f"{self.k + 1} samples in {wall:.3f} s: {(self.k + 1) / wall:.0f} steps/s")
         runtime.save_npz(self.p["log_path"], t=np.arange(self.n) * self.st.T, x=self.L_x, u_applied=self.L_u,
                    samples=np.array(self.k + 1), wall_s=np.array(wall))
 
