@@ -144,6 +144,9 @@ class LiveView:
 
 def main(args: Optional[List[str]] = None) -> int:
     """Console script ``live_view``: serve until SIGINT/SIGTERM."""
+    from eha_ftc_ros.nodes.runtime import help_requested
+    if help_requested(args, "live_view", __doc__):
+        return 0
     from eha_ftc_ros.bag.record_node import _make_executor
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}

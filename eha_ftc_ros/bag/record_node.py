@@ -757,6 +757,9 @@ def finish(recorder: "Recorder", spin, abort=lambda: False,
 
 def main(args: Optional[List[str]] = None) -> int:
     """Console script ``record``: record until SIGINT/SIGTERM, then close the bag."""
+    from eha_ftc_ros.nodes.runtime import help_requested
+    if help_requested(args, "record", __doc__):
+        return 0
     stop = threading.Event()
     signals = []
 

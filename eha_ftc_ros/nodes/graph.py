@@ -133,6 +133,8 @@ def factories(nodes, actuators, overrides, context=None, bus=None) -> list:
 def main(args=None) -> int:
     from . import runtime
     argv = sys.argv[1:] if args is None else list(args)
+    if runtime.help_requested(argv, "graph", __doc__):
+        return 0
     try:
         runtime.init(argv)
     except runtime.StartupError as exc:

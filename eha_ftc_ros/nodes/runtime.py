@@ -16,6 +16,21 @@ class StartupError(RuntimeError):
     """A node cannot start (params file, parameters, gains): reported as one line, exit 1."""
 
 
+def help_requested(args, prog: str, doc: str | None) -> bool:
+    """``-h`` / ``--help`` among the arguments before ``--ros-args``: print ``prog``'s usage and
+    ``doc`` (its module docstring: what it does, its parameters) to stdout and return True, so
+    main() exits 0 before anything starts (rclpy would ignore the flag and run the node)."""
+    argv = list(sys.argv[1:] if args is None else args)
+    if "--ros-args" in argv:
+        argv = argv[:argv.index("--ros-args")]
+    if not any(a in ("-h", "--help") for a in argv):
+        return False
+    print(f"usage: {prog} [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r FROM:=TO ...]]\n\n"
+          f"{(doc or '').strip()}\n\n"
+          f"Parameters of a running node: ros2 param list / ros2 param describe (see docs/interfaces.md).")
+    return True
+
+
 def make_executor(context=None):
     """EventsExecutor (fast) if available, else SingleThreadedExecutor; spin with spin_once loops."""
     try:
@@ -193,12 +208,14 @@ def attach_bus(bus, nodes) -> None:
                 ent.callback = bus.wrap(ent.callback)
 
 
-def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None) -> int:
+def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, doc=None) -> int:
     """Build nodes with ``factories`` (callables -> Node) after init, spin them on one executor
     until done or Ctrl-C.  ``bus``: the nodes.bus.LocalBus the factories gave the nodes.
-    Start-up errors: one line on stderr, exit 1."""
+    Start-up errors: one line on stderr, exit 1.  ``--help``: ``doc`` (see help_requested), exit 0."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    if not initialised and help_requested(args, prog, doc):
+        return 0
     if not initialised:
         try:
             init(args)
@@ -233,4 +250,4 @@ def run_node(cls, args=None) -> int:
     """main() of a single-node executable (errors are prefixed with its name: PlantNode -> plant)."""
     import re
     prog = re.sub(r"(?<!^)(?=[A-Z])", "_", cls.__name__.removesuffix("Node")).lower()
-    return run_nodes([cls], args, prog=prog)
+    return run_nodes([cls], args, prog=prog, doc=sys.modules[cls.__module__].__doc__)
