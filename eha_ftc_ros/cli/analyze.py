@@ -68,6 +68,18 @@ def staging_dir(out: Path, tool: str) -> Path:
                          f"{err.strerror or err}") from None
 
 
+def prepare_out_dir(out, tool: str) -> Path:
+    """``out`` created (with its parents) for a tool that writes into it directly; checked first
+    as :func:`staging_dir` checks it, so a bad ``--out`` is one line (ValueError) before any work."""
+    out = Path(out)
+    staging_dir(out, tool).rmdir()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out {str(out)!r}: cannot be created: {err.strerror or err}") from None
+    return out
+
+
 def write_error(out: Path, err: OSError) -> ValueError:
     """The one-line error for a failed write into the staging directory of ``out``."""
     return ValueError(f"--out {str(out)!r}: writing failed: {err.strerror or err} "

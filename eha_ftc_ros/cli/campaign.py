@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..core.analysis import IllPosedError
 from ..core.params import ConfigError
+from . import options as opts
 
 
 def _fail(msg: str) -> int:
@@ -30,28 +31,26 @@ def main_run(argv) -> int:
     ap.add_argument("--out", required=True, help="results directory (runs.parquet, report.md, figures/, worst/)")
     ap.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:8786) "
                     "or its scheduler file (.json); default: a LocalCluster on this machine")
-    ap.add_argument("--scheduler-timeout", type=float, default=10.0, help="seconds to wait for the scheduler (default 10)")
-    ap.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
+    ap.add_argument("--scheduler-timeout", type=opts.positive_float, default=10.0, help="seconds to wait for the scheduler (default 10)")
+    ap.add_argument("--workers", type=opts.positive_int, default=None, help="LocalCluster worker processes (default: one per core)")
     ap.add_argument("--resume", action="store_true", help="skip the runs already recorded in --out")
-    ap.add_argument("--batch-size", type=int, default=None, help="runs per Dask task (default: from the spec or automatic)")
+    ap.add_argument("--batch-size", type=opts.positive_int, default=None, help="runs per Dask task (default: from the spec or automatic)")
     ap.add_argument("--config-dir", default=None, help="directory with eha_params.yaml, estimator.yaml, ... "
                     "(default: the package's config/)")
     ap.add_argument("--no-report", action="store_true", help="write the table only")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
-    if args.workers is not None and args.workers < 1:
-        return _fail("--workers must be >= 1")
-    if args.batch_size is not None and args.batch_size < 1:
-        return _fail("--batch-size must be >= 1")
     if args.scheduler and args.workers:
         return _fail("--workers is for the LocalCluster; with --scheduler the cluster has its own workers")
     from ..core.campaign.execute import run_campaign
     from ..core.campaign.spec import CampaignSpec
+    from .analyze import prepare_out_dir
     try:
         spec = CampaignSpec.from_yaml(args.spec, args.config_dir)
+        prepare_out_dir(args.out, "campaign")
         st = run_campaign(spec, args.out, args.scheduler, args.workers, args.resume, args.batch_size,
                           progress=not args.no_progress, scheduler_timeout_s=args.scheduler_timeout)
-    except (ConfigError, IllPosedError) as exc:
+    except (ConfigError, IllPosedError, ValueError) as exc:
         return _fail(exc)
     except KeyboardInterrupt:
         print("campaign: interrupted; finished batches are kept, continue with --resume", file=sys.stderr)
@@ -81,7 +80,7 @@ def main_report(argv) -> int:
 def main_rerun(argv) -> int:
     ap = argparse.ArgumentParser(prog="campaign rerun", description="re-run one run alone and compare with its row")
     ap.add_argument("dir", help="campaign results directory")
-    ap.add_argument("index", type=int, help="run index")
+    ap.add_argument("index", type=opts.nonneg_int, help="run index")
     ap.add_argument("--config-dir", default=None)
     args = ap.parse_args(argv)
     from ..core.campaign.run import run_one

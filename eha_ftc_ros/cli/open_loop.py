@@ -193,7 +193,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
 
     Starts ``python -m eha_ftc_ros.nodes.estimator_node`` (lockstep, use_sim_time, the bag's
     scenario and config, the gains as ``--params-file``) on ``domain_id`` (default: random in
-    100-230), publishes the recorded estimator inputs sample by sample (k's /eha/sensors/all,
+    1-101, see options.random_domain_id), publishes the recorded estimator inputs sample by sample (k's /eha/sensors/all,
     wait for its /eha/estimate/alpha of k, k's /eha/pump/command, ...), and reads back the
     estimates the node logs to its ``log_path`` .npz when it exits after the last sample.
 
@@ -203,7 +203,6 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
 
     Returns (report dict, recorded RunLog, new estimates dict), like :func:`open_loop`.
     """
-    import random
     import yaml
 
     import rclpy
@@ -217,6 +216,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
     from ..core.params import ConfigError
     from ..core.simulate import gains_file_for, gate_params_from
     from ..nodes import common as c
+    from .options import random_domain_id
     from .processes import start_node, stop_process
 
     work = Path(tempfile.mkdtemp(prefix="eha_open_loop_node_"))
@@ -250,7 +250,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
             params_file = gains_file_for(setup.scenario, config_dir).resolve()
         sensors, commands, source = estimator_inputs(reader, log, T_ns)
 
-        domain = int(domain_id) if domain_id is not None else random.randint(100, 230)
+        domain = int(domain_id) if domain_id is not None else random_domain_id()
         npz = work / "estimator.npz"
         params = {"mode": "lockstep", "use_sim_time": True, "exit_at_end": True,
                   "scenario": str(scenario_path), "log_path": str(npz),
@@ -419,6 +419,9 @@ def run_open_loop(args) -> int:
     from .analyze import publish_outputs, staging_dir, write_error
     out = Path(args.out)
     staging_dir(out, "replay").rmdir()  # fail on an unwritable --out before the work
+    if args.gains:  # and on an unreadable gains file before the bag is read
+        from ..core.params import read_ros_params
+        read_ros_params(args.gains, "estimator")
     if args.node:
         rep, log, new = open_loop_node(args.bag, args.gains, args.scenario, args.config_dir,
                                        args.domain_id, args.wait_timeout)

@@ -33,7 +33,7 @@ Open-loop through a fresh estimator node (the ROS node, not just its core)::
 
 starts ``python -m eha_ftc_ros.nodes.estimator_node`` (lockstep, use_sim_time, the bag's
 attached scenario and config, the gains as ``--params-file``) on its own ROS domain (default
-random in 100-230), publishes the recorded /eha/sensors/all (built from the per-sensor
+random in 1-101), publishes the recorded /eha/sensors/all (built from the per-sensor
 /eha/sensors/* when the bag lacks it) and /eha/pump/command sample by sample -- k's reading,
 then wait for the node's /eha/estimate/alpha of k, then k's command -- so nothing is dropped,
 and compares the estimates the node logs at its end with the recorded ones (same outputs as
@@ -48,8 +48,9 @@ and moved into place only when complete.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
+
+from . import options as opts
 
 # the tools live in their own modules; these names stay importable from here
 from .open_loop import open_loop, open_loop_node, run_open_loop  # noqa: F401
@@ -65,28 +66,28 @@ def main(argv=None) -> int:
     ap.add_argument("--node", action="store_true",
                     help="open loop: feed the recorded inputs to a fresh estimator node process instead of "
                          "the offline core estimator")
-    ap.add_argument("--domain-id", type=int, default=None,
-                    help="open loop --node: ROS_DOMAIN_ID of the estimator node (default: random in 100-230)")
+    ap.add_argument("--domain-id", type=opts.domain_id, default=None,
+                    help="open loop --node: ROS_DOMAIN_ID of the estimator node (default: random in 1-101)")
     ap.add_argument("--gains", default=None, help="open loop: gains YAML (synthesize_gains output)")
     ap.add_argument("--scenario", default=None, help="open loop: scenario YAML (default: attached to the bag)")
     ap.add_argument("--config-dir", default=None, help="open loop: config dir (default: attached to the bag)")
     ap.add_argument("--out", default=None, help="open loop: output directory")
     ap.add_argument("--no-figures", action="store_true")
-    ap.add_argument("--rate", type=float, default=1.0, help="playback rate factor (default 1)")
+    ap.add_argument("--rate", type=opts.positive_float, default=1.0, help="playback rate factor (default 1)")
     ap.add_argument("--fast", action="store_true", help="as fast as possible, in log-time order, lockstep-safe")
     ap.add_argument("--topics", nargs="+", default=None, help="only these topics")
     ap.add_argument("--remap", nargs="+", default=None, metavar="OLD:=NEW", help="publish OLD on NEW")
-    ap.add_argument("--start-offset", type=float, default=0.0, help="skip the first S seconds of the bag")
+    ap.add_argument("--start-offset", type=opts.nonneg_float, default=0.0, help="skip the first S seconds of the bag")
     ap.add_argument("--loop", action="store_true", help="play again and again (until Ctrl-C)")
-    ap.add_argument("--loop-count", type=int, default=0, help="with --loop: stop after N passes (0 = never)")
+    ap.add_argument("--loop-count", type=opts.nonneg_int, default=0, help="with --loop: stop after N passes (0 = never)")
     ap.add_argument("--clock", action="store_true", help="publish /clock from the log time")
     ap.add_argument("--wait-for", nargs="+", default=None, metavar="TOPIC[:N]",
                     help="wait for N matched subscribers on these topics before playing")
-    ap.add_argument("--wait-timeout", type=float, default=30.0,
+    ap.add_argument("--wait-timeout", type=opts.positive_float, default=30.0,
                     help="seconds to wait for subscribers (open loop --node: for the node's start-up and each sample)")
     ap.add_argument("--pace-topic", default=None, help="--fast: consumer topic whose stamps pace the replay")
-    ap.add_argument("--window", type=int, default=100, help="--pace-topic: max samples ahead (default 100)")
-    ap.add_argument("--ack-every", type=int, default=200,
+    ap.add_argument("--window", type=opts.positive_int, default=100, help="--pace-topic: max samples ahead (default 100)")
+    ap.add_argument("--ack-every", type=opts.nonneg_int, default=200,
                     help="--fast: wait for all readers' acks every N log times (0 = never)")
     ap.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None)
     args = ap.parse_args(argv)
@@ -94,19 +95,10 @@ def main(argv=None) -> int:
     from ..core.params import ConfigError
     if args.ros_args is not None:
         args.ros_args = ["--ros-args"] + args.ros_args
-    if not (args.rate > 0 and math.isfinite(args.rate)):
-        print(f"replay: error: --rate must be > 0, got {args.rate}", file=sys.stderr)
-        return 2
-    if args.start_offset < 0:
-        print(f"replay: error: --start-offset must be >= 0, got {args.start_offset}", file=sys.stderr)
-        return 2
     try:
         if args.open_loop:
             if not args.out:
                 print("replay: error: --open-loop needs --out DIR", file=sys.stderr)
-                return 2
-            if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-                print(f"replay: error: --domain-id must be in 0..232, got {args.domain_id}", file=sys.stderr)
                 return 2
             return run_open_loop(args)
         return run_publish(args)

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import shutil
 import signal
 import subprocess
@@ -35,6 +34,7 @@ import numpy as np
 
 from ..bag.errors import BagError
 from ..interfaces import topics as TP
+from . import options as opts
 
 NODES = ("plant", "fault_injector", "estimator", "controller")
 RECORDER = "recorder"
@@ -367,7 +367,8 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
             if mon.stalled_for() > limit:
                 where = mon.laggard() if k >= 0 else "the graph never reported sample 0"
                 stalled = (f"no sample progress for {mon.stalled_for():.0f} s (stall timeout {limit:g} s): "
-                           f"stopped at {where}; still running: {', '.join(running)}")
+                           f"stopped at {where}; still running: {', '.join(running)} "
+                           f"(ROS_DOMAIN_ID={domain_id}: inspect with `ROS_DOMAIN_ID={domain_id} ros2 node list`)")
                 break
             if timeout_s and time.monotonic() - t0 > timeout_s:
                 stalled = f"run took longer than --timeout {timeout_s:g} s (at sample {k})"
@@ -414,7 +415,8 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scenario", nargs="?", default=str(package_config_dir() / "scenarios" / "paper.yaml"))
     ap.add_argument("--out", default="results/graph", help="output directory")
-    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random in 100-230)")
+    ap.add_argument("--domain-id", type=opts.domain_id, default=None,
+                    help=f"ROS_DOMAIN_ID, 0-{opts.DOMAIN_ID_MAX} (default: random in 1-101, not the environment's)")
     ap.add_argument("--config-dir", default=None, help="config directory (default: the package's config/)")
     ap.add_argument("--console-scripts", action="store_true",
                     help="start the nodes as console scripts (plant, ...) instead of python -m")
@@ -424,9 +426,9 @@ def main(argv=None) -> int:
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                     help="lockstep (default: every sample waits for its command, results equal simulate) or "
                          "realtime (the plant's 1/T wall timer; results from the recorded bags)")
-    ap.add_argument("--stall-timeout", type=float, default=30.0,
+    ap.add_argument("--stall-timeout", type=opts.positive_float, default=30.0,
                     help="seconds without sample progress before a run is stopped as stalled (default 30)")
-    ap.add_argument("--timeout", type=float, default=None, help="optional hard limit in seconds per run")
+    ap.add_argument("--timeout", type=opts.positive_float, default=None, help="optional hard limit in seconds per run")
     ap.add_argument("--no-record", action="store_true",
                     help="do not record the runs (default: DIR/bags/no_ftc and DIR/bags/ftc)")
     ap.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
@@ -442,6 +444,12 @@ def main(argv=None) -> int:
         sc = Scenario.from_yaml(args.scenario)
         setup = load_setup(sc, args.config_dir)
     except Exception as exc:  # noqa: BLE001
+        print(f"run_scenario: error: {exc}", file=sys.stderr)
+        return 2
+    from .analyze import prepare_out_dir
+    try:
+        out = prepare_out_dir(args.out, "run_scenario")
+    except ValueError as exc:
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 2
     topics = None
@@ -461,9 +469,7 @@ def main(argv=None) -> int:
         if lacking:
             print(f"note: `analyze` cannot rebuild these runs from their bags: {len(lacking)} topic(s) it needs "
                   f"are not recorded ({' '.join(lacking)})")
-    domain = args.domain_id if args.domain_id is not None else random.randint(100, 230)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    domain = args.domain_id if args.domain_id is not None else opts.random_domain_id()
 
     def on_term(signum, frame):
         raise KeyboardInterrupt

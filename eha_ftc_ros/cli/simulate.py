@@ -27,8 +27,12 @@ def main(argv=None) -> int:
     except (ConfigError, IllPosedError) as exc:
         print(f"simulate: error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from .analyze import prepare_out_dir
+    try:
+        out = prepare_out_dir(args.out, "simulate")
+    except ValueError as exc:
+        print(f"simulate: error: {exc}", file=sys.stderr)
+        return 2
     no_ftc = run(setup, ftc=False)
     ftc = run(setup, ftc=True)
     res = results_for(setup, no_ftc, ftc)

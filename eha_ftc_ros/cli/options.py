@@ -1,0 +1,80 @@
+"""Command-line value checks shared by the CLIs: argparse ``type=`` functions that reject a bad
+value when it is given (argparse then prints ``prog: error: argument --x: ...`` and exits 2),
+and the ROS domain id a run picks when none is given.
+
+ROS domain ids: Fast DDS computes its ports as 7400 + 250 x domain + ..., so 232 is the largest
+id it accepts. On Linux, ids above 101 can put those ports into the ephemeral port range
+(32768-60999), where another socket may already hold them and discovery can fail silently
+(ROS 2 docs, "The ROS_DOMAIN_ID"); the random default therefore stays in 1-101.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import random
+
+#: the largest ROS domain id Fast DDS accepts (its port formula overflows above it)
+DOMAIN_ID_MAX = 232
+#: random default domain ids: 1..101 (0 is everyone's default; above 101 Linux's ephemeral ports)
+DEFAULT_DOMAIN_RANGE = (1, 101)
+
+
+def _number(text: str, cast):
+    try:
+        return cast(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected {'an integer' if cast is int else 'a number'}, got {text!r}") from None
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (rates, durations, timeouts)."""
+    v = _number(text, float)
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    """A finite number >= 0 (offsets)."""
+    v = _number(text, float)
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (counts, windows)."""
+    v = _number(text, int)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return v
+
+
+def nonneg_int(text: str) -> int:
+    """An integer >= 0 (counts where 0 means never / unlimited)."""
+    v = _number(text, int)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return v
+
+
+def domain_id(text: str) -> int:
+    """A ROS domain id Fast DDS can open: 0..DOMAIN_ID_MAX."""
+    v = _number(text, int)
+    if not 0 <= v <= DOMAIN_ID_MAX:
+        raise argparse.ArgumentTypeError(
+            f"valid ROS domain ids are 0-{DOMAIN_ID_MAX} (Fast DDS limit), got {text!r}")
+    return v
+
+
+def random_domain_id(rng=random) -> int:
+    """An isolated ROS domain id for a run: random in DEFAULT_DOMAIN_RANGE (1-101), never the
+    ROS_DOMAIN_ID of the environment (the user's own graph)."""
+    lo, hi = DEFAULT_DOMAIN_RANGE
+    mine = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    while True:
+        d = rng.randint(lo, hi)
+        if str(d) != mine:
+            return d
