@@ -2,7 +2,6 @@
 from 0.7 s) run once per session through run_scenario (which records both runs) and through
 simulate, so test_bag_run.py and test_open_loop_node.py use the same recorded bags."""
 import os
-import random
 import shutil
 import sys
 import tempfile
@@ -13,6 +12,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_"))
 
 DURATION = 1.2
@@ -36,7 +36,7 @@ def run(work):
     from eha_ftc_ros.cli import run_scenario, simulate
     out = work / "graph"
     code = run_scenario.main([str(work / "scenario.yaml"), "--out", str(out), "--no-figures",
-                              "--domain-id", str(random.randint(100, 230))])
+                              "--domain-id", str(random_domain_id())])
     assert code == 0
     assert simulate.main([str(work / "scenario.yaml"), "--out", str(work / "sim"), "--no-figures"]) == 0
     return out

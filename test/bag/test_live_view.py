@@ -4,7 +4,6 @@ and decodes the binary message frames to the values that were published."""
 import asyncio
 import json
 import os
-import random
 import re
 import struct
 import subprocess
@@ -18,6 +17,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_"))
 
 websockets = pytest.importorskip("websockets")
@@ -124,7 +124,7 @@ async def _client(port, wanted, n_each, timeout_s):
 
 
 def test_live_view_serves_the_graph(tmp_path):
-    domain = random.randint(100, 230)
+    domain = random_domain_id()
     env = os.environ.copy()
     env["ROS_DOMAIN_ID"] = str(domain)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])

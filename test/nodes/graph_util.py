@@ -13,12 +13,17 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 SCEN = REPO / "config" / "scenarios"
-_dom = itertools.count(random.randint(0, 40))
+_dom = itertools.count(random.randint(0, 20))
 
 
 def next_domain() -> int:
-    """Distinct ROS_DOMAIN_ID per test (pid-based block so parallel sessions do not collide)."""
-    return 1 + (os.getpid() % 5) * 40 + next(_dom) % 40
+    """Distinct ROS_DOMAIN_ID per test (pid-based block so parallel sessions do not collide):
+    1-100, the range of eha_ftc_ros.cli.options.random_domain_id (above 101 Fast DDS ports can
+    fall into Linux's ephemeral port range), never the environment's ROS_DOMAIN_ID."""
+    while True:
+        d = 1 + (os.getpid() % 5) * 20 + next(_dom) % 20
+        if str(d) != os.environ.get("ROS_DOMAIN_ID", "").strip():
+            return d
 
 
 def temp_scenario(tmp: Path, base="paper.yaml", duration_s=2.0, **over) -> Path:
