@@ -16,6 +16,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_"))
 
 from eha_ftc_ros.bag.errors import BagError  # noqa: E402
@@ -78,7 +79,7 @@ def test_writer_bad_output_one_line_nothing_left(tmp_path, tmpfs):
 
 
 def test_record_bad_output_one_line_exit_nonzero(tmp_path, tmpfs):
-    domain = random.randint(100, 230)
+    domain = random_domain_id()
     for path, cause in _bad_output_cases(tmp_path, tmpfs):
         proc = _record(path, domain)
         out, _ = proc.communicate(timeout=60)
@@ -102,7 +103,7 @@ def test_record_full_disk_closes_a_readable_bag(tmp_path, tmpfs):
 
     disk = tmpfs("3m")
     out = disk / "full_bag"
-    domain = random.randint(100, 230)
+    domain = random_domain_id()
     proc = _record(out, domain, "-p", "topics:=['/eha/big']", "-p", "discovery_period_s:=0.1",
                    "-p", "flush_period_s:=0.2")
     ctx = Context()
@@ -198,3 +199,19 @@ def test_analyze_full_disk_one_line_nothing_left(run, tmpfs):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "No space left on device" in lines[0] and str(out) in lines[0], r.stderr
     assert list(disk.iterdir()) == []
+
+
+def test_record_help_prints_parameters_and_records_nothing(tmp_path):
+    """`record --help` / `-h`: the usage and the parameters of its docstring on stdout, exit 0,
+    and no recording (it used to start recording into ./bags)."""
+    for flag in ("--help", "-h"):
+        r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.bag.record_node", flag], cwd=str(tmp_path),
+                           env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                               [str(REPO)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])},
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert r.stdout.startswith("usage: record [--ros-args"), r.stdout
+        for param in ("topics", "output", "log_time", "expect_topics", "expect_samples", "stop_timeout_s"):
+            assert f"``{param}``" in r.stdout, param
+        assert "recording" not in r.stderr and r.stderr == "", r.stderr
+        assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())

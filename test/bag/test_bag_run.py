@@ -6,7 +6,6 @@ The short lockstep run they use is the session fixture of conftest.py.
 """
 import json
 import os
-import random
 import subprocess
 import sys
 import tempfile
@@ -18,6 +17,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_run_"))
 
 from eha_ftc_ros.bag.reader import BagReader  # noqa: E402
@@ -43,7 +43,7 @@ def env_for(domain):
 
 def run_cli(module, args, domain=None, timeout=120):
     return subprocess.run([sys.executable, "-m", module] + [str(a) for a in args], cwd=str(REPO),
-                          env=env_for(domain or random.randint(100, 230)), capture_output=True, text=True,
+                          env=env_for(domain or random_domain_id()), capture_output=True, text=True,
                           timeout=timeout)
 
 
@@ -209,6 +209,44 @@ def test_bad_input_exit_2_and_nothing_written(run, tmp_path):
             assert "nosuch_pkg/msg/Thing" in r.stderr
 
 
+def test_replay_and_analyze_bad_options_and_files_before_the_bag(tmp_path, capsys):
+    """replay / analyze: a truncated --gains file is one line with its line and column, a --out
+    that cannot be written is one line, numeric options that make no sense are argparse errors;
+    all exit 2 before the bag is touched (the bag here does not even exist)."""
+    import pytest
+
+    from eha_ftc_ros.cli import analyze, replay
+    truncated = tmp_path / "gains.yaml"
+    truncated.write_text((REPO / "config" / "uio_gains.yaml").read_text()[:700])
+    afile = tmp_path / "a_file"
+    afile.write_text("x\n")
+    bag = tmp_path / "no_bag"
+    out = tmp_path / "out"
+    for tool, argv, needle in (
+            (replay, ["--open-loop", bag, "--gains", truncated, "--out", out],
+             f"{truncated}: not valid YAML: line 15, column 4: "),
+            (replay, ["--open-loop", bag, "--gains", tmp_path, "--out", out], f"{tmp_path}: is a directory"),
+            (replay, ["--open-loop", bag, "--out", afile], "exists and is not a directory"),
+            (replay, ["--open-loop", bag, "--out", "/proc/rs"], "--out '/proc/rs': cannot write in '/proc'"),
+            (analyze, [bag, "--out", "/proc/rs"], "--out '/proc/rs': cannot write in '/proc'")):
+        code = tool.main([str(a) for a in argv])
+        err = capsys.readouterr().err.strip().splitlines()
+        prog = tool.__name__.rsplit(".", 1)[1]
+        assert code == 2 and len(err) == 1 and err[0].startswith(f"{prog}: error: ") and needle in err[0], (argv, err)
+        assert not out.exists()
+    for opt, val, needle in (("--rate", "nan", "must be a finite number > 0"), ("--rate", "0", "> 0"),
+                             ("--start-offset", "-1", "must be a finite number >= 0"),
+                             ("--wait-timeout", "inf", "must be a finite number > 0"),
+                             ("--window", "0", "must be an integer >= 1"),
+                             ("--ack-every", "-3", "must be an integer >= 0"),
+                             ("--loop-count", "1.5", "expected an integer"),
+                             ("--domain-id", "233", "valid ROS domain ids are 0-232 (Fast DDS limit)")):
+        with pytest.raises(SystemExit) as exc:
+            replay.main([str(bag), opt, val])
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert exc.value.code == 2 and last.startswith(f"replay: error: argument {opt}: ") and needle in last, last
+
+
 # ------------------------------------------------------------------------------ replay onto the graph
 def test_replay_fast_remap_clock_offset_rate(run, n_samples):
     import rclpy
@@ -220,7 +258,7 @@ def test_replay_fast_remap_clock_offset_rate(run, n_samples):
     bag = run / "bags" / "ftc"
     recorded = [m.velocity[0] for _, _, m in BagReader(bag).decoded("/eha/pump/command")]
     rod = [m.fluid_pressure for _, _, m in BagReader(bag).decoded("/eha/sensors/rod_pressure")]
-    domain = random.randint(100, 230)
+    domain = random_domain_id()
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     ex = SingleThreadedExecutor(context=ctx)

@@ -160,3 +160,20 @@ def test_uncertainty_and_envelope_files_of_the_config_dir(tmp_path, capsys):
     (cdir / "uncertainty.yaml").unlink()
     with pytest.raises(ConfigError, match="does not exist"):
         CampaignSpec(spec(uncertainty="config"), config_dir=cdir)
+
+
+def test_bad_out_and_numeric_options_are_refused_before_the_run(tmp_path, capsys):
+    """--out that cannot be a results directory (a file, /proc): one line, exit 2, nothing runs;
+    --workers / --batch-size / --scheduler-timeout that make no sense: argparse errors, exit 2."""
+    afile = tmp_path / "a_file"
+    afile.write_text("x\n")
+    for out, needle in ((afile, "exists and is not a directory"), ("/proc/rs", "cannot write in '/proc'")):
+        assert main([str(SMOKE), "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("campaign: error: --out") and needle in err[0], err
+    for opt, val in (("--workers", "0"), ("--batch-size", "-1"), ("--scheduler-timeout", "nan")):
+        with pytest.raises(SystemExit) as exc:
+            main([str(SMOKE), "--out", str(tmp_path / "o"), opt, val])
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert exc.value.code == 2 and last.startswith(f"campaign: error: argument {opt}: "), last
+    assert not (tmp_path / "o").exists()

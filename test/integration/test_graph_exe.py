@@ -164,3 +164,48 @@ def test_node_executable_params_file_errors_are_one_line(tmp_path):
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 1 and len(lines) == 1 and str(f) in lines[0], r.stderr
         print(f"\n{lines[0]}")
+
+
+NODE_MODULES = {"plant": "eha_ftc_ros.nodes.plant_node", "fault_injector": "eha_ftc_ros.nodes.fault_injector_node",
+                "estimator": "eha_ftc_ros.nodes.estimator_node", "controller": "eha_ftc_ros.nodes.controller_node",
+                "graph": "eha_ftc_ros.nodes.graph", "live_view": "eha_ftc_ros.bag.live_view"}
+
+
+def test_node_executables_help_prints_usage_and_starts_nothing(tmp_path):
+    """`plant --help` (and -h, and every other node executable): the usage and the module's
+    description on stdout, exit 0, at once -- rclpy ignores the flag, so the node used to start
+    (the plant waiting for its readers, the graph running a whole lockstep run)."""
+    env = node_env(next_domain())
+    for name, module in NODE_MODULES.items():
+        for flag in ("--help", "-h"):
+            t0 = time.monotonic()
+            r = subprocess.run([sys.executable, "-m", module, flag], cwd=str(tmp_path), env=env,
+                               capture_output=True, text=True, timeout=60)
+            assert r.returncode == 0, (name, r.stdout, r.stderr)
+            assert r.stdout.startswith(f"usage: {name} [--ros-args"), (name, r.stdout)
+            assert "ready" not in r.stdout + r.stderr and r.stderr == "", (name, r.stderr)
+            assert time.monotonic() - t0 < 30
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plant_that_never_ran_reports_no_nan_rate(tmp_path):
+    """A plant stopped before its loop started (no readers: what a stalled run leaves) says that no
+    sample was completed, instead of "1 samples in nan s: nan steps/s"."""
+    env = node_env(next_domain())
+    log = tmp_path / "plant.log"
+    with open(log, "w") as out:
+        p = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.nodes.plant_node", "--ros-args",
+                              "-p", f"log_path:={tmp_path / 'plant.npz'}"], env=env, stdout=out,
+                             stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        t_end = time.monotonic() + 60
+        while "ready" not in log.read_text() and time.monotonic() < t_end and p.poll() is None:
+            time.sleep(0.2)
+        time.sleep(0.5)
+        os.killpg(p.pid, signal.SIGINT)
+        p.wait(30)
+    finally:
+        stop(p)
+    text = log.read_text()
+    assert "no sample was completed" in text, text
+    assert "nan" not in text, text

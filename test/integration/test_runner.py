@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from eha_ftc_ros.cli.progress import Progress
 from graph_util import next_domain, temp_scenario
 
@@ -45,8 +47,9 @@ def test_stall_detection_names_the_stop(tmp_path):
     sc = temp_scenario(tmp_path, duration_s=120.0)
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    domain = next_domain()
     r = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(tmp_path / "g"),
-                          "--domain-id", str(next_domain()), "--no-figures", "--no-record", "--stall-timeout", "4"],
+                          "--domain-id", str(domain), "--no-figures", "--no-record", "--stall-timeout", "4"],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     frozen = None
     try:
@@ -75,6 +78,7 @@ def test_stall_detection_names_the_stop(tmp_path):
     print(f"\nstall reported after {waited:.1f} s: {err.strip().splitlines()[0]}")
     assert r.returncode == 1, (out, err)
     assert "no sample progress" in err and "stopped at" in err and "graph" in err, err
+    assert f"ROS_DOMAIN_ID={domain}" in err.splitlines()[0], err  # the user can look: ros2 node list
     assert waited < 30
 
 
@@ -126,3 +130,97 @@ def test_run_scenario_records_only_the_topics_asked_for(tmp_path):
                   for t in info["rosbag2_bagfile_information"]["topics_with_message_count"]}
         assert set(counts) == {"/eha/sensors/all", "/eha/pump/command", "/diagnostics"}, counts
         assert counts["/eha/sensors/all"] == counts["/eha/pump/command"] == 1001
+
+
+# ------------------------------------------------------------------------------ bad input (simulate, run_scenario)
+def _bad_inputs(tmp_path):
+    """name -> (argv after the tool's name, text of the one-line error)."""
+    import yaml
+    afile = tmp_path / "a_file"
+    afile.write_text("x\n")
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("name: [unclosed\n")
+    good = temp_scenario(tmp_path, duration_s=0.5)
+    doc = yaml.safe_load(good.read_text())
+
+    def scenario(name, **over):
+        p = tmp_path / f"{name}.yaml"
+        p.write_text(yaml.safe_dump({**doc, **over}))
+        return str(p)
+    onset = tmp_path / "onset.yaml"  # written by hand: safe_dump would write a float as 1.0e+308
+    onset.write_text(good.read_text().split("faults:")[0] + "faults:\n  - {kind: bias, sensor: rod_pressure, "
+                     "onset_s: 1.0e308, magnitude: 100.0}\n")
+    cfg = tmp_path / "cfg"
+    cfg.mkdir()
+    for f in (REPO / "config").glob("*.yaml"):
+        (cfg / f.name).write_text(f.read_text())
+    gains = yaml.safe_load((cfg / "uio_gains.yaml").read_text())
+    gains["estimator"]["ros__parameters"]["gains"]["K"].pop()
+    (cfg / "uio_gains.yaml").write_text(yaml.safe_dump(gains))
+    return {
+        "out_is_a_file": ([str(good), "--out", str(afile)], f"--out {str(afile)!r}: exists and is not a directory"),
+        "out_in_proc": ([str(good), "--out", "/proc/rs"], "--out '/proc/rs': cannot write in '/proc'"),
+        "scenario_is_a_dir": ([str(tmp_path), "--out", str(tmp_path / "o")], f"scenario {tmp_path}: is a directory"),
+        "malformed_yaml": ([str(broken), "--out", str(tmp_path / "o")],
+                           f"scenario {broken}: not valid YAML: line 2, column 1: "),
+        "unknown_reference_key": ([scenario("ref", reference={"amplitude_m": 0.02, "wat": 1}), "--out", str(tmp_path / "o")],
+                                  "unknown key 'wat' in reference (known: amplitude_m, frequency_rad_s, offset_m)"),
+        "unsigned_exponent": ([str(onset), "--out", str(tmp_path / "o")],
+                              "YAML 1.1 reads 1.0e308 as a string: a float needs a signed exponent, write 1.0e+308"),
+        "scenario_estimator_key": ([scenario("est", estimator={"gains_file": "x.yaml"}), "--out", str(tmp_path / "o")],
+                                   "est.yaml: unknown key 'gains_file' in estimator (known: file, gains, "),
+        "gains_k_short": ([str(good), "--config-dir", str(cfg), "--out", str(tmp_path / "o")],
+                          "uio_gains.yaml: gain K has 9 values, expected 10 (5 x 2)"),
+    }
+
+
+BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_yaml", "unknown_reference_key",
+              "unsigned_exponent", "scenario_estimator_key", "gains_k_short")
+
+
+@pytest.mark.parametrize("name", BAD_INPUTS)
+def test_cli_bad_input_one_line_exit_2_nothing_started(tmp_path, capsys, name):
+    """simulate and run_scenario: a bad --out (a file, /proc), a directory or malformed YAML as the
+    scenario, scenario and gains mistakes: one line naming the problem, exit 2, before any run
+    (nothing written, no node started, no traceback)."""
+    from eha_ftc_ros.cli import run_scenario, simulate
+    argv, needle = _bad_inputs(tmp_path)[name]
+    for tool in (simulate, run_scenario):
+        code = tool.main(argv + ["--no-figures"])
+        err = capsys.readouterr().err.strip().splitlines()
+        prog = tool.__name__.rsplit(".", 1)[1]
+        assert code == 2, (name, prog, err)
+        assert len(err) == 1 and err[0].startswith(f"{prog}: error: ") and needle in err[0], (name, prog, err)
+        assert not (tmp_path / "o").exists(), (name, prog)
+
+
+def test_cli_numeric_options_are_checked_when_given(tmp_path, capsys):
+    """run_scenario: a domain id Fast DDS cannot open and non-finite / non-positive durations are
+    argparse errors (exit 2, naming the option) -- not a Fast DDS port error, not stall
+    detection silently off, not a run that aborts later."""
+    from eha_ftc_ros.cli import run_scenario
+    cases = {("--domain-id", "999"): "valid ROS domain ids are 0-232 (Fast DDS limit), got '999'",
+             ("--domain-id", "-1"): "valid ROS domain ids are 0-232",
+             ("--stall-timeout", "nan"): "must be a finite number > 0, got 'nan'",
+             ("--stall-timeout", "0"): "must be a finite number > 0",
+             ("--timeout", "-5"): "must be a finite number > 0, got '-5'",
+             ("--timeout", "inf"): "must be a finite number > 0, got 'inf'"}
+    base = [str(temp_scenario(tmp_path, duration_s=0.2)), "--out", str(tmp_path / "o"), "--no-record", "--no-figures"]
+    for (opt, val), needle in cases.items():
+        with pytest.raises(SystemExit) as exc:
+            run_scenario.main(base + [opt, val])
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert exc.value.code == 2 and last.startswith(f"run_scenario: error: argument {opt}: ") and needle in last, last
+
+
+def test_random_domain_stays_below_the_ephemeral_ports(monkeypatch):
+    """The default domain of run_scenario / replay --node: 1-101 (Fast DDS ports of higher ids can
+    fall into Linux's ephemeral range), never the environment's ROS_DOMAIN_ID."""
+    import random
+
+    from eha_ftc_ros.cli.options import random_domain_id
+    monkeypatch.setenv("ROS_DOMAIN_ID", "42")
+    rng = random.Random(0)
+    seen = {random_domain_id(rng) for _ in range(5000)}
+    assert seen == set(range(1, 102)) - {42}
+    assert 1 <= next_domain() <= 101
