@@ -19,10 +19,19 @@
   <arg name="live_view" default="false" description="serve the graph to Foxglove on ws://localhost:8765"/>
   <arg name="use_sim_time" default="false" description="the nodes' ROS clock follows the plant's /clock (tools only: every time the nodes use comes from the sample stamps; costs one /clock callback per node per sample)"/>
 
-  <node pkg="eha_ftc_ros" exec="plant" name="plant" output="screen">
+  <node pkg="eha_ftc_ros" exec="plant" name="plant" output="screen" unless="$(var record)">
     <param name="mode" value="$(var mode)"/>
     <param name="scenario" value="$(var scenario)"/>
     <param name="rate_hz" value="$(var rate_hz)"/>
+  </node>
+  <!-- record:=true: the same plant, but in lockstep it starts sample 0 only once the recorder has
+       matched every topic of the graph and subscribed its ready topic (as run_scenario does), so
+       the bag holds every sample; realtime ignores wait_for_subscribers -->
+  <node pkg="eha_ftc_ros" exec="plant" name="plant" output="screen" if="$(var record)">
+    <param name="mode" value="$(var mode)"/>
+    <param name="scenario" value="$(var scenario)"/>
+    <param name="rate_hz" value="$(var rate_hz)"/>
+    <param name="wait_for_subscribers" value="['/eha_ftc_ros/recorder_ready:1']"/>
   </node>
   <node pkg="eha_ftc_ros" exec="fault_injector" name="fault_injector" output="screen">
     <param name="mode" value="$(var mode)"/>
@@ -41,8 +50,13 @@
     <param name="ftc_enabled" value="$(var ftc)"/>
     <param name="use_sim_time" value="$(var use_sim_time)"/>
   </node>
+  <!-- expect_topics: every topic the lockstep graph publishes with the default gains (faulty
+       sensor rod_pressure: /eha/estimate/fault/rod_pressure); /diagnostics from the four nodes and
+       the recorder. Gains for another faulty sensor need that sensor's estimate/fault topic here. -->
   <node pkg="eha_ftc_ros" exec="record" name="recorder" output="screen" if="$(var record)">
     <param name="output" value="$(var bag)"/>
+    <param name="ready_topic" value="/eha_ftc_ros/recorder_ready"/>
+    <param name="expect_topics" value="[/clock, /eha/sensors/raw/all, /eha/sensors/raw/position, /eha/sensors/raw/head_pressure, /eha/sensors/raw/rod_pressure, /eha/truth/joint_state, /eha/truth/head_pressure, /eha/truth/rod_pressure, /eha/sensors/all, /eha/sensors/position, /eha/sensors/head_pressure, /eha/sensors/rod_pressure, /eha/fault/injected/position, /eha/fault/injected/head_pressure, /eha/fault/injected/rod_pressure, /eha/estimate/alpha, /eha/estimate/joint_state, /eha/estimate/head_pressure, /eha/estimate/rod_pressure, /eha/estimate/residual, /eha/estimate/fault/rod_pressure, /eha/pump/command, /eha/reference, '/diagnostics:5']"/>
   </node>
   <node pkg="eha_ftc_ros" exec="live_view" name="live_view" output="screen" if="$(var live_view)"/>
 </launch>

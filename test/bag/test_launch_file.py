@@ -82,3 +82,25 @@ def test_launch_file_names_only_what_the_install_has(install):
     for name, default in args.items():
         if default.startswith("$(find-pkg-share"):
             assert Path(substitute(default, share, args)).is_file(), (name, default)
+
+
+def test_launch_file_records_a_lockstep_run_whole():
+    """record:=true gives the plant the recorder's ready gate (as run_scenario does: the plant starts
+    sample 0 once the recorder has matched every topic), and the recorder expects exactly the
+    topics run_scenario expects for the default scenario and gains."""
+    from eha_ftc_ros.cli.run_scenario import READY_TOPIC, expected_topics
+    from eha_ftc_ros.core.simulate import Scenario, load_setup
+    root = ET.parse(LAUNCH).getroot()
+    plants = [n for n in root.findall("node") if n.get("exec") == "plant"]
+    assert {(n.get("if"), n.get("unless")) for n in plants} == {(None, "$(var record)"), ("$(var record)", None)}
+    gated = next(n for n in plants if n.get("if"))
+    gated = {p.get("name"): p.get("value") for p in gated.findall("param")}
+    plain = next(n for n in plants if n.get("unless"))
+    plain = {p.get("name"): p.get("value") for p in plain.findall("param")}
+    assert yaml.safe_load(gated.pop("wait_for_subscribers")) == [f"{READY_TOPIC}:1"]
+    assert gated == plain
+    rec = next(n for n in root.findall("node") if n.get("exec") == "record")
+    rec = {p.get("name"): p.get("value") for p in rec.findall("param")}
+    assert rec["ready_topic"] == READY_TOPIC
+    setup = load_setup(Scenario.from_yaml(REPO / "config" / "scenarios" / "paper.yaml"))
+    assert yaml.safe_load(rec["expect_topics"]) == expected_topics(setup)
