@@ -153,7 +153,7 @@ def format_single(res: dict) -> str:
     lines = [f"scenario: {res['scenario']}  run: {res['run']}  (T = {res['sample_period_s']} s)",
              f"{'window [s]':>13} | {'max |e| [mm]':>12}", "-" * 30]
     for (lo, hi), e in zip(res["windows_s"], m["e_max_mm"]):
-        lines.append(f"{f'{lo:g}-{hi:g}':>13} | {e:12.5f}")
+        lines.append(f"{f'{lo:g}-{hi:g}':>13} | {'n/a' if e is None else f'{e:.5f}':>12}")  # None: window past the run
     lines.append("-" * 30)
     lines.append(f"mean |e| [mm]: {m['mean_abs_error_mm']:.5f}   rmse [mm]: {m['rmse_mm']:.5f}")
     fe = m.get("fault_estimate_max_error_pa")
