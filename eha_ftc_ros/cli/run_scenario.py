@@ -50,6 +50,29 @@ RECORDER_STOP_TIMEOUT_S = 20.0
 EXIT_INCOMPLETE = 3
 
 
+def clear_previous_run(out: Path) -> list:
+    """Remove what an earlier run_scenario wrote into ``out`` (results.json, its bags, its
+    figures' PNGs, its node logs), so a run that records or plots nothing does not leave the
+    old bags or figures beside its new results.  Nothing else is touched.  Returns what went."""
+    out = Path(out)
+    gone = []
+    if (out / "results.json").is_file():
+        (out / "results.json").unlink()
+        gone.append("results.json")
+    for sub in ("bags", "logs"):
+        for tag in ("no_ftc", "ftc"):
+            d = out / sub / tag
+            if d.is_dir() and (sub == "logs" or (d / "metadata.yaml").exists() or not any(d.iterdir())):
+                shutil.rmtree(d)
+                gone.append(f"{sub}/{tag}")
+    pngs = sorted((out / "figures").glob("*.png")) if (out / "figures").is_dir() else []
+    for f in pngs:
+        f.unlink()
+    if pngs:
+        gone.append(f"{len(pngs)} figures")
+    return gone
+
+
 def graph_record_topics(setup) -> list:
     """(fully qualified name, role) of every topic the lockstep graph publishes (what a run records)."""
     return [(TP.resolve(t.name), t.role) for t in TP.graph_topics(setup.design.est.faulty_sensors)
@@ -452,6 +475,9 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 2
+    removed = clear_previous_run(out)
+    if removed:
+        print(f"replacing the previous run in {out} ({', '.join(removed)})")
     topics = None
     if args.topics is not None:
         if args.no_record:

@@ -224,3 +224,20 @@ def test_random_domain_stays_below_the_ephemeral_ports(monkeypatch):
     seen = {random_domain_id(rng) for _ in range(5000)}
     assert seen == set(range(1, 102)) - {42}
     assert 1 <= next_domain() <= 101
+
+
+def test_a_rerun_replaces_the_previous_runs_products_and_nothing_else(tmp_path):
+    """Re-running into the same --out with --no-record / --no-figures used to leave the old
+    bags and figures beside the new results.json, without a word."""
+    from eha_ftc_ros.cli.run_scenario import clear_previous_run
+    out = tmp_path / "paper"
+    for d in ("bags/no_ftc", "bags/ftc", "logs/no_ftc", "logs/ftc", "figures", "bags/mine", "notes"):
+        (out / d).mkdir(parents=True)
+    for f in ("bags/no_ftc/metadata.yaml", "bags/ftc/metadata.yaml", "logs/ftc/plant.npz", "results.json",
+              "figures/position.png", "figures/readme.txt", "bags/mine/metadata.yaml", "notes/todo.md"):
+        (out / f).write_text("x")
+    gone = clear_previous_run(out)
+    assert gone == ["results.json", "bags/no_ftc", "bags/ftc", "logs/no_ftc", "logs/ftc", "1 figures"]
+    left = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert left == ["bags/mine/metadata.yaml", "figures/readme.txt", "notes/todo.md"]
+    assert clear_previous_run(out) == []
