@@ -20,6 +20,7 @@ TESTS = ["test/integration/test_multiprocess.py::test_realtime_watchdog",
          "test/integration/test_multiprocess.py::test_run_scenario_realtime_is_recorded_whole_and_controls_like_lockstep",
          "test/nodes/test_bus.py",
          "test/nodes/test_bad_inputs.py::test_realtime_nan_reading_keeps_loop_running",
+         "test/nodes/test_bad_inputs.py::test_realtime_flood_of_bad_commands_does_not_push_out_the_real_ones",
          "test/nodes/test_liveness.py", "test/nodes/test_dynamic_params.py"]
 
 

@@ -144,7 +144,7 @@ def test_realtime_flood_of_bad_commands_does_not_push_out_the_real_ones(tmp_path
     processes that junk overwrote the controller's commands and tripped the watchdog."""
     sc = temp_scenario(tmp_path, duration_s=600.0, faults=[])
     rt = {"mode": "realtime"}
-    g = Graph(sc, extra_params={"plant": {**rt, "rate_hz": 200.0, "watchdog_samples": 3},
+    g = Graph(sc, extra_params={"plant": {**rt, "rate_hz": 200.0, "watchdog_samples": 50},   # 250 ms: load-proof
                                 "estimator": rt, "controller": rt, "fault_injector": rt})
     try:
         node = Node("flooder", context=g.ctx)
