@@ -2,7 +2,7 @@
 
 Run::
 
-    record --ros-args -p output:=bags/run1 -p "topics:=['/eha/state', '/diagnostics']"
+    record --ros-args -p output:=bags/run1 -p "topics:=['/eha/sensors/all', '/eha/pump/command', '/diagnostics']"
     python -m eha_ftc_ros.bag.record_node --ros-args -p output:=bags/run1
 
 Parameters (node ``recorder``):
