@@ -95,15 +95,19 @@ class SampleJoiner:
         if self.lockstep:
             return max(self.newest, self.next_k)
         if self.timed and self.newest >= 0:
-            return max(self.newest, math.floor((self.clock() - self._c) / self.period_s))
+            return self._now_at(self.clock())
         return self.newest
+
+    def _now_at(self, t: float) -> int:
+        """Realtime with a clock: now() at clock time ``t``."""
+        return max(self.newest, math.floor((t - self._c) / self.period_s))
 
     def _check_timed(self, name: str, k: int) -> None:
         """Realtime with a clock: refuse (StampAhead) an unconfirmed jump of more than ``jump``
         samples ahead of now(); on acceptance, tighten the arrival-time bound."""
         t = self.clock()
         if self.newest >= 0:
-            ref = self.now()
+            ref = self._now_at(t)
             if k > ref + self.jump:
                 c = self._cand.get(name)
                 if not (c is not None and c[0] < k <= c[0] + math.floor((t - c[1]) / self.period_s) + self.jump):
@@ -130,10 +134,11 @@ class SampleJoiner:
         d = self.offsets[name]
         if d is None:
             ahead = self.jump if self.timed else self.max_ahead
-            if stamp_k > self.now() + ahead and self.newest >= 0:
+            ref = self.now()
+            if stamp_k > ref + ahead and self.newest >= 0:
                 self.rejected_ahead += 1
                 raise StampAhead(f"stamp of sample {stamp_k} is more than {ahead} samples ahead "
-                                 f"of the newest sample {self.now()}")
+                                 f"of the newest sample {ref}")
             if stamp_k >= self.held_k[name]:
                 self.held[name], self.held_k[name] = value, stamp_k
             return []

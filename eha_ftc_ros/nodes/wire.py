@@ -89,7 +89,7 @@ class Stamper:
         """k of a received stamp; BadInput unless it is t_k = k T (within GRID_TOL_NS) with k >= 0."""
         if ns < 0:
             raise BadInput(f"negative sample stamp {ns / 1e9:.9f} s")
-        k = (ns + self.half) // self.T_ns
+        k = self.k_of_ns(ns)
         off = ns - k * self.T_ns
         if abs(off) > GRID_TOL_NS:
             raise BadInput(f"stamp {ns / 1e9:.9f} s is off the sample grid by {off / 1e3:+.1f} us "
