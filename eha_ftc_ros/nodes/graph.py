@@ -54,20 +54,21 @@ def node_overrides(argv, actuators=()) -> dict:
         if a not in ("-p", "--param"):
             continue
         name, sep, val = argv[i + 1].partition(":=")
-        node, dot, param = name.partition(".")
-        key = node = "record" if node == "recorder" else node
-        if node not in NODE_CLASSES:
-            act, _, rest = name.partition(".")
-            node, dot, param = rest.partition(".")
-            node = "record" if node == "recorder" else node
-            if not (sep and dot and param and node in NODE_CLASSES):
-                continue
-            if act not in acts:
-                raise ValueError(f"parameter {name}: {act!r} is not one of the actuators "
-                                 f"{sorted(acts) or '(none: set -p actuators:=[...])'}")
-            key = (act, node)
-        if not (sep and dot and param) or (node == "plant" and _is_physical(param)):
+        parts = name.split(".")
+        as_node = ["record" if x == "recorder" else x for x in parts[:2]]
+        if as_node[0] in NODE_CLASSES:                            # NODE.param
+            key = node = as_node[0]
+            param = ".".join(parts[1:])
+        elif len(parts) >= 3 and as_node[1] in NODE_CLASSES:      # ACTUATOR.NODE.param
+            node, param = as_node[1], ".".join(parts[2:])
+            key = (parts[0], node)
+        else:
             continue
+        if not (sep and param) or (node == "plant" and _is_physical(param)):
+            continue
+        if isinstance(key, tuple) and key[0] not in acts:
+            raise ValueError(f"parameter {name}: {key[0]!r} is not one of the actuators "
+                             f"{sorted(acts) or '(none: set -p actuators:=[...])'}")
         out.setdefault(key, {})[param] = yaml.safe_load(val) if val else ""
     return out
 
@@ -160,6 +161,7 @@ def main(args=None) -> int:
         return 1
     try:
         nodes, actuators, intra = read_graph_params()
+        over = node_overrides(argv, actuators)
     except Exception as exc:  # noqa: BLE001
         print(f"graph: {' '.join(str(exc).split())}", file=sys.stderr)
         import rclpy
@@ -167,13 +169,6 @@ def main(args=None) -> int:
         return 1
     from .bus import LocalBus
     bus = LocalBus() if intra else None
-    try:
-        over = node_overrides(argv, actuators)
-    except ValueError as exc:
-        print(f"graph: {exc}", file=sys.stderr)
-        import rclpy
-        rclpy.try_shutdown()
-        return 1
     return runtime.run_nodes(factories(nodes, actuators, over, bus=bus), None, prog="graph",
                              initialised=True, bus=bus)
 
