@@ -15,9 +15,9 @@ from ..core.calibration import CalibrationError, calibrate, load_envelope, load_
 from ..core.controller import load_controller_config
 from ..core.params import ConfigError, load_plant_config, read_ros_params
 from ..core.simulate import package_config_dir
-from . import options as opts
 from ..core.synthesis import (GainsError, SynthesisError, build_design, gains_to_params, load_estimator_config,
                               solve_lmi, steady_fault_noise_gain, write_gains)
+from . import options as opts
 
 CAL_KEYS = ("runs", "duration_s", "threshold_margin", "threshold_floor_pa", "threshold_high_ratio", "noise_multiplier", "false_alarm_target",
             "filter_time_constant_s", "release_time_constant_s", "arm_after_s", "baseline_window_s",

@@ -158,8 +158,8 @@ def name_clash(nodes) -> list:
         me = (n.get_name(), n.get_namespace())
         fq = (me[1].rstrip("/") + "/" + me[0])
         clash = names.count(me) > 1
-        guard = getattr(n, "guard", None)
-        was = getattr(guard, "name_clash", "") if guard is not None else getattr(n, "_name_clash", "")
+        holder = getattr(n, "guard", n)  # the Guard folds it into the diagnostics; a node without one keeps it itself
+        was = getattr(holder, "name_clash", "")
         msg = ""
         if clash:
             out.append(fq)
@@ -170,10 +170,7 @@ def name_clash(nodes) -> list:
                 n.get_logger().error(msg)
         elif was:
             n.get_logger().info(f"the other node named {fq} is gone")
-        if guard is not None:
-            guard.name_clash = msg
-        else:
-            n._name_clash = msg
+        holder.name_clash = msg
     return out
 
 
