@@ -475,9 +475,6 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 2
-    removed = clear_previous_run(out)
-    if removed:
-        print(f"replacing the previous run in {out} ({', '.join(removed)})")
     topics = None
     if args.topics is not None:
         if args.no_record:
@@ -495,6 +492,9 @@ def main(argv=None) -> int:
         if lacking:
             print(f"note: `analyze` cannot rebuild these runs from their bags: {len(lacking)} topic(s) it needs "
                   f"are not recorded ({' '.join(lacking)})")
+    removed = clear_previous_run(out)  # every option checked: a refused run changes nothing
+    if removed:
+        print(f"replacing the previous run in {out} ({', '.join(removed)})")
     domain = args.domain_id if args.domain_id is not None else opts.random_domain_id()
 
     def on_term(signum, frame):

@@ -241,3 +241,11 @@ def test_a_rerun_replaces_the_previous_runs_products_and_nothing_else(tmp_path):
     left = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     assert left == ["bags/mine/metadata.yaml", "figures/readme.txt", "notes/todo.md"]
     assert clear_previous_run(out) == []
+    # a rerun refused for a bad option changes nothing (it used to delete the previous run first)
+    from eha_ftc_ros.cli import run_scenario
+    (out / "results.json").write_text("{}")
+    (out / "bags" / "ftc").mkdir()
+    (out / "bags" / "ftc" / "metadata.yaml").write_text("x")
+    code = run_scenario.main([str(REPO / "config" / "scenarios" / "paper.yaml"), "--out", str(out),
+                              "--topics", "/eha/nope"])
+    assert code == 2 and (out / "results.json").read_text() == "{}" and (out / "bags" / "ftc" / "metadata.yaml").exists()
