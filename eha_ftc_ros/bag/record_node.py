@@ -757,9 +757,10 @@ def finish(recorder: "Recorder", spin, abort=lambda: False,
 
 def main(args: Optional[List[str]] = None) -> int:
     """Console script ``record``: record until SIGINT/SIGTERM, then close the bag."""
-    from eha_ftc_ros.nodes.runtime import help_requested
+    from eha_ftc_ros.nodes.runtime import apply_dds_profile, help_requested
     if help_requested(args, "record", __doc__):
         return 0
+    apply_dds_profile()  # its writers (ready gate, diagnostics) heartbeat like the nodes'
     stop = threading.Event()
     signals = []
 

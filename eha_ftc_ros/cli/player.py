@@ -52,7 +52,8 @@ FASTDDS_FAST_REPLAY_XML = """<?xml version="1.0" encoding="UTF-8" ?>
 
 def _use_fast_heartbeat() -> None:
     """Point Fast DDS at FASTDDS_FAST_REPLAY_XML unless the user chose a profile file."""
-    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+    from ..nodes.runtime import user_chose_dds_profile
+    if user_chose_dds_profile(os.environ):
         return
     fd, path = tempfile.mkstemp(prefix="eha_replay_fastdds_", suffix=".xml")
     with os.fdopen(fd, "w") as f:
@@ -167,6 +168,9 @@ def run_publish(args) -> int:
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_replay_"))
     if args.fast:
         _use_fast_heartbeat()  # before rclpy.init creates the DDS participant
+    else:
+        from ..nodes.runtime import apply_dds_profile
+        apply_dds_profile()  # the nodes' profile: the final wait for acknowledgements is short
     stop = {"flag": False}
 
     def on_signal(_s, _f):

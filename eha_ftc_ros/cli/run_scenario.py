@@ -138,6 +138,8 @@ def node_env(domain_id: int) -> dict:
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_run_scenario_"))
     env["PYTHONUNBUFFERED"] = "1"
+    from ..nodes.runtime import apply_dds_profile
+    apply_dds_profile(env)  # the nodes' and the recorder's Fast DDS profile (config/fastdds_profiles.xml)
     if (REPO_ROOT / "eha_ftc_ros").is_dir():  # running from the source tree: children import it too
         env["PYTHONPATH"] = os.pathsep.join([str(REPO_ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     return env

@@ -62,6 +62,47 @@ def check_params_files(args) -> None:
                 raise StartupError(f"params file {path}: expected 'node_name: {{ros__parameters: ...}}' sections")
 
 
+#: the package's Fast DDS profile (config/fastdds_profiles.xml says why and what it sets)
+DDS_PROFILE = "fastdds_profiles.xml"
+#: environment variables with which a user chooses a Fast DDS profile file themselves
+DDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def user_chose_dds_profile(env) -> bool:
+    """The user chose Fast DDS's profile (or none) in ``env``: a profiles-file variable set,
+    SKIP_DEFAULT_XML=1, or a DEFAULT_FASTRTPS_PROFILES.xml in the working directory (Fast DDS
+    loads that one by itself)."""
+    return any(env.get(k) for k in DDS_PROFILE_VARS) or env.get("SKIP_DEFAULT_XML") == "1" \
+        or Path("DEFAULT_FASTRTPS_PROFILES.xml").is_file()
+
+
+def dds_profile_path():
+    """config/fastdds_profiles.xml of the source tree, else of the install (share/eha_ftc_ros/config);
+    None when neither has it (a plain wheel install without the ament index)."""
+    here = Path(__file__).resolve().parents[2] / "config" / DDS_PROFILE
+    if here.is_file():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        p = Path(get_package_share_directory("eha_ftc_ros")) / "config" / DDS_PROFILE
+        return p if p.is_file() else None
+    except Exception:  # noqa: BLE001 - no ament index, or the package is not in it
+        return None
+
+
+def apply_dds_profile(env=None):
+    """Point Fast DDS at the package's profile in ``env`` (default os.environ: call it before the
+    process's first rclpy.init, when Fast DDS reads its profiles), unless the user chose one
+    (user_chose_dds_profile).  Returns the profile's path, or None when nothing was set."""
+    env = os.environ if env is None else env
+    if user_chose_dds_profile(env):
+        return None
+    path = dds_profile_path()
+    if path is not None:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
+    return path
+
+
 #: set by SIGINT / SIGTERM (see init): the spin loop ends, nodes finish, the recorder closes its bag
 STOP = threading.Event()
 
@@ -71,7 +112,8 @@ def _on_signal(signum, frame) -> None:
 
 
 def init(args=None, context=None):
-    """rclpy.init with the params files checked first and rcl errors as one line.
+    """rclpy.init with the params files checked first, the package's Fast DDS profile applied
+    (apply_dds_profile) and rcl errors as one line.
 
     SIGINT / SIGTERM set STOP instead of raising KeyboardInterrupt (rclpy's handler, installed
     on top, still shuts the context down and chains to this one): an exception raised at an
@@ -79,6 +121,7 @@ def init(args=None, context=None):
     import rclpy
     os.environ.setdefault("ROS_LOG_DIR", os.path.join(os.environ.get("HOME") or "/tmp", ".ros", "log"))
     check_params_files(args)
+    apply_dds_profile()
     if context is None and threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, _on_signal)
