@@ -100,6 +100,15 @@ class Scenario:
             SensorSuite.from_dict(sc.sensor_noise)
         except ConfigError as exc:
             raise ConfigError(f"scenario {where}: {exc}") from None
+        try:
+            sc.windows_s = metrics.check_windows(sc.windows_s)
+        except ConfigError as exc:
+            raise ConfigError(f"scenario {where}: windows_s: {exc}") from None
+        for i, (lo, hi) in enumerate(sc.windows_s):  # a window past the run would be n/a or cut short
+            if not (0.0 <= lo and hi <= sc.duration_s * (1 + 1e-12)):
+                raise ConfigError(f"scenario {where}: windows_s[{i}] = [{lo:g}, {hi:g}] is not inside the run "
+                                  f"[0, duration_s = {sc.duration_s:g}]"
+                                  + ("" if "windows_s" in doc else " (the default paper windows; set windows_s)"))
         return sc
 
 

@@ -104,7 +104,7 @@ def _assert_same(a, b, path="results"):
         assert a == b, (path, a, b)
 
 
-def test_analyze_agrees_with_simulate(run, work):
+def test_analyze_agrees_with_simulate(run, work, capsys):
     from eha_ftc_ros.cli import analyze
     out = work / "analyzed"
     assert analyze.main([str(run / "bags"), "--out", str(out)]) == 0
@@ -129,15 +129,17 @@ def test_analyze_agrees_with_simulate(run, work):
     ref = S.run_summary(S.run(setup, True), setup.scenario.windows_s, setup.gate_params.arm_after_s)
     assert single["run"] == "ftc"
     _assert_same(single["metrics"], json.loads(json.dumps(S.metrics.to_json_types(ref))))
-    # a scenario window past the run's end: n/a in the table, as simulate prints (it was a TypeError)
+    # a scenario window past the run's end (it was a TypeError, then an n/a row): refused, one line, exit 2
     doc = yaml.safe_load((work / "scenario.yaml").read_text())
     doc["windows_s"] = [[0.0, doc["duration_s"]], [doc["duration_s"] + 1.0, doc["duration_s"] + 2.0]]
     late = work / "scenario_late_window.yaml"
     late.write_text(yaml.safe_dump(doc))
     out4 = work / "analyzed_late_window"
-    assert analyze.main([str(run / "bags" / "ftc"), "--out", str(out4), "--no-figures", "--scenario", str(late)]) == 0
-    rows = [ln for ln in (out4 / "table.txt").read_text().splitlines() if " | " in ln and "window" not in ln]
-    assert len(rows) == 2 and rows[1].split("|")[1].strip() == "n/a" and float(rows[0].split("|")[1]) > 0
+    capsys.readouterr()
+    assert analyze.main([str(run / "bags" / "ftc"), "--out", str(out4), "--no-figures", "--scenario", str(late)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "windows_s[1] = [2.2, 3.2] is not inside the run [0, duration_s = 1.2]" in err[0], err
+    assert not out4.exists()
 
 
 # ------------------------------------------------------------------------------ open loop

@@ -145,7 +145,7 @@ def _bad_inputs(tmp_path):
 
     def scenario(name, **over):
         p = tmp_path / f"{name}.yaml"
-        p.write_text(yaml.safe_dump({**doc, **over}))
+        p.write_text(yaml.safe_dump({k: v for k, v in {**doc, **over}.items() if v is not None}))  # None: key left out
         return str(p)
     onset = tmp_path / "onset.yaml"  # written by hand: safe_dump would write a float as 1.0e+308
     onset.write_text(good.read_text().split("faults:")[0] + "faults:\n  - {kind: bias, sensor: rod_pressure, "
@@ -171,11 +171,21 @@ def _bad_inputs(tmp_path):
                                    "est.yaml: unknown key 'gains_file' in estimator (known: file, gains, "),
         "gains_k_short": ([str(good), "--config-dir", str(cfg), "--out", str(tmp_path / "o")],
                           "uio_gains.yaml: gain K has 9 values, expected 10 (5 x 2)"),
+        # windows: checked with the scenario, not after both runs (a traceback), and none past the run's
+        # end (its row was n/a, or the window was cut short at the end without a word)
+        "window_reversed": ([scenario("wrev", windows_s=[[0.4, 0.1]]), "--out", str(tmp_path / "o")],
+                            "wrev.yaml: windows_s: windows[0] must have lo < hi, got (0.4, 0.1)"),
+        "window_past_the_end": ([scenario("wlate", windows_s=[[0.0, 0.2], [0.2, 3.0]]), "--out", str(tmp_path / "o")],
+                                "wlate.yaml: windows_s[1] = [0.2, 3] is not inside the run [0, duration_s = 0.5]"),
+        "default_windows_short_run": ([scenario("wdef", windows_s=None), "--out", str(tmp_path / "o")],
+                                      "windows_s[0] = [0, 6] is not inside the run [0, duration_s = 0.5] "
+                                      "(the default paper windows; set windows_s)"),
     }
 
 
 BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_yaml", "unknown_reference_key",
-              "unsigned_exponent", "scenario_estimator_key", "gains_k_short")
+              "unsigned_exponent", "scenario_estimator_key", "gains_k_short", "window_reversed",
+              "window_past_the_end", "default_windows_short_run")
 
 
 @pytest.mark.parametrize("name", BAD_INPUTS)
