@@ -51,7 +51,10 @@ def publish_outputs(tmp: Path, out: Path) -> None:
 def staging_dir(out: Path, tool: str) -> Path:
     """A new temporary directory beside ``out`` for outputs that :func:`publish_outputs` moves
     into place when complete. ValueError with one line naming the path and the cause if
-    ``out`` cannot be written (a regular file in the way, read-only, /proc, ...)."""
+    ``out`` cannot be written (a regular file in the way, read-only, /proc, ...) or is empty
+    (``--out ""``, an unset shell variable: Path("") is the current directory)."""
+    if not str(out).strip():
+        raise ValueError(f"--out {str(out)!r}: is empty, give the output directory")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r}: exists and is not a directory")
@@ -71,8 +74,8 @@ def staging_dir(out: Path, tool: str) -> Path:
 def prepare_out_dir(out, tool: str) -> Path:
     """``out`` created (with its parents) for a tool that writes into it directly; checked first
     as :func:`staging_dir` checks it, so a bad ``--out`` is one line (ValueError) before any work."""
-    out = Path(out)
     staging_dir(out, tool).rmdir()
+    out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -92,8 +95,8 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
     from ..core import metrics
     from ..core.simulate import results_for, run_summary
     inputs = _resolve_inputs(paths)
+    tmp = staging_dir(out, "analyze")  # before Path(): Path("") would be the current directory
     out = Path(out)
-    tmp = staging_dir(out, "analyze")
     try:
         logs, setup, sc = {}, None, None
         readers = [(tag, open_bag(p)) for tag, p in inputs]  # all bags checked before any work

@@ -204,6 +204,27 @@ def test_cli_bad_input_one_line_exit_2_nothing_started(tmp_path, capsys, name):
         assert not (tmp_path / "o").exists(), (name, prog)
 
 
+def test_cli_empty_out_is_refused_not_the_current_directory(tmp_path, capsys, monkeypatch):
+    """--out "" (an unset shell variable) was Path("") = the current directory: simulate wrote its
+    results.json there, run_scenario cleared a previous run's bags and results.json there, analyze
+    and campaign published into it. Now one line, exit 2, and the current directory stays empty."""
+    from eha_ftc_ros.cli import analyze, campaign, run_scenario, simulate
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    sc = str(temp_scenario(tmp_path, duration_s=0.2))
+    calls = {"simulate": lambda: simulate.main([sc, "--out", "", "--no-figures"]),
+             "run_scenario": lambda: run_scenario.main([sc, "--out", "", "--no-record", "--no-figures"]),
+             "analyze": lambda: analyze.main([str(tmp_path / "no_bag"), "--out", "", "--no-figures"]),
+             "campaign": lambda: campaign.main([str(REPO / "config" / "campaigns" / "smoke.yaml"), "--out", "",
+                                                "--scheduler", "tcp://127.0.0.1:1", "--scheduler-timeout", "0.5"])}
+    for prog, call in calls.items():
+        assert call() == 2, prog
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"{prog}: error: --out '': is empty, give the output directory"], (prog, err)
+        assert list(cwd.iterdir()) == [], prog
+
+
 def test_cli_numeric_options_are_checked_when_given(tmp_path, capsys):
     """run_scenario: a domain id Fast DDS cannot open and non-finite / non-positive durations are
     argparse errors (exit 2, naming the option) -- not a Fast DDS port error, not stall
