@@ -103,7 +103,12 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
         for tag, reader in readers:
             if setup is None:
                 setup, sc = setup_from_bag(reader, scenario, config_dir, workdir=tmp / ".setup")
-            ftc = bag_is_ftc(reader) if tag is None else tag == "ftc"
+            recorded = bag_is_ftc(reader)
+            if tag is not None and recorded is not None and recorded != (tag == "ftc"):
+                given = "the FTC run" if tag == "ftc" else "the no-FTC run"
+                raise ValueError(f"bag {str(reader.path)!r} is the {'FTC' if recorded else 'no-FTC'} run, given as "
+                                 f"{given} (give two bags in the order no FTC, FTC)")
+            ftc = recorded if tag is None else tag == "ftc"
             if tag is None:
                 tag = "ftc" if ftc else "no_ftc"
             realtime = bag_custom_data(reader).get("mode") == "realtime"  # re-sent samples, runs past the end

@@ -120,6 +120,14 @@ def test_analyze_agrees_with_simulate(run, work, capsys):
     assert analyze.main([str(run / "bags" / "no_ftc"), str(run / "bags" / "ftc"), "--out", str(out2),
                          "--no-figures"]) == 0
     assert json.loads((out2 / "results.json").read_text()) == sim
+    # two bags in the wrong order (or the FTC bag twice) compared FTC with FTC, exit 0: refused, one line
+    for a, b in (("ftc", "no_ftc"), ("ftc", "ftc")):
+        bad = work / f"analyzed_{a}_{b}"
+        capsys.readouterr()
+        assert analyze.main([str(run / "bags" / a), str(run / "bags" / b), "--out", str(bad), "--no-figures"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is the FTC run, given as the no-FTC run" in err[0], err
+        assert not bad.exists()
     # one bag: that run's metrics, equal to simulate.run_summary
     from eha_ftc_ros.core import simulate as S
     out3 = work / "analyzed_single"
