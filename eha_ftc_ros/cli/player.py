@@ -179,6 +179,16 @@ def run_publish(args) -> int:
     ex.add_node(node)
     try:
         player = Player(reader, node, args.topics, remap, args.clock, lossless=args.fast)
+        start_ns = None
+        if args.start_offset:
+            meta = reader.metadata or {}
+            t0 = (meta.get("starting_time") or {}).get("nanoseconds_since_epoch")
+            if t0 is None:
+                t0 = next(iter(reader.messages(player.topics)))[2]
+            start_ns = int(t0) + int(round(args.start_offset * 1e9))
+            if next(iter(reader.messages(player.topics, start_ns)), None) is None:  # it published nothing, exit 0
+                raise ValueError(f"--start-offset {args.start_offset:g} s is past the end of the bag "
+                                 f"(no message of the replayed topics at or after it)")
 
         def spin(t):
             ex.spin_once(timeout_sec=t)
@@ -209,13 +219,6 @@ def run_publish(args) -> int:
             if unknown:
                 raise ValueError(f"--wait-for topic(s) {unknown} are not replayed")
             player.wait_matched(wait_for, spin, args.wait_timeout)
-        start_ns = None
-        if args.start_offset:
-            meta = reader.metadata or {}
-            t0 = (meta.get("starting_time") or {}).get("nanoseconds_since_epoch")
-            if t0 is None:
-                t0 = next(iter(reader.messages(player.topics)))[2]
-            start_ns = int(t0) + int(round(args.start_offset * 1e9))
         loops = 0
         t_begin = time.monotonic()
         while True:

@@ -91,6 +91,15 @@ def main(argv=None) -> int:
                     help="--fast: wait for all readers' acks every N log times (0 = never)")
     ap.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None)
     args = ap.parse_args(argv)
+    # options of the other mode were ignored without a word (replay BAG --node --gains G published the bag)
+    open_loop_only = [o for o, v in (("--node", args.node), ("--gains", args.gains), ("--scenario", args.scenario),
+                                     ("--config-dir", args.config_dir), ("--out", args.out)) if v]
+    if open_loop_only and not args.open_loop:
+        ap.error(f"{', '.join(open_loop_only)}: only with --open-loop")
+    if args.domain_id is not None and not args.node:
+        ap.error("--domain-id: only with --open-loop --node (replay BAG publishes on ROS_DOMAIN_ID)")
+    if args.loop_count and not args.loop:
+        ap.error("--loop-count: only with --loop")
     from ..bag.errors import BagError
     from ..core.params import ConfigError
     if args.ros_args is not None:

@@ -266,6 +266,32 @@ def test_replay_and_analyze_bad_options_and_files_before_the_bag(tmp_path, capsy
         assert exc.value.code == 2 and last.startswith(f"replay: error: argument {opt}: ") and needle in last, last
 
 
+def test_replay_refuses_options_of_the_other_mode_and_an_offset_past_the_end(run, tmp_path, capsys):
+    """replay BAG --node --gains G (no --open-loop) published the whole bag, --loop-count without
+    --loop played once, --domain-id without --node was ignored, and a --start-offset past the end
+    published nothing with exit 0. Now: exit 2 and one line naming the option."""
+    import pytest
+
+    from eha_ftc_ros.cli import replay
+    bag = str(run / "bags" / "ftc")
+    for argv, needle in (([bag, "--node"], "--node: only with --open-loop"),
+                         ([bag, "--gains", "g.yaml", "--out", str(tmp_path / "o")], "--gains, --out: only with --open-loop"),
+                         ([bag, "--loop-count", "2"], "--loop-count: only with --loop"),
+                         ([bag, "--open-loop", "--out", str(tmp_path / "o"), "--domain-id", "5"],
+                          "--domain-id: only with --open-loop --node")):
+        with pytest.raises(SystemExit) as exc:
+            replay.main(argv)
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert exc.value.code == 2 and last.startswith("replay: error: ") and needle in last, (argv, last)
+    assert not (tmp_path / "o").exists()
+    code = replay.main([bag, "--fast", "--topics", "/eha/pump/command", "--wait-for", "/eha/pump/command:0",
+                        "--start-offset", "100"])
+    out = capsys.readouterr()
+    assert code == 2 and "published" not in out.out, out
+    assert out.err.strip().splitlines() == ["replay: error: --start-offset 100 s is past the end of the bag "
+                                            "(no message of the replayed topics at or after it)"], out.err
+
+
 # ------------------------------------------------------------------------------ replay onto the graph
 def test_replay_fast_remap_clock_offset_rate(run, n_samples):
     import rclpy
