@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
+from pathlib import Path
 from typing import Dict, Optional, Sequence, Union
 
 from .errors import BagError
@@ -48,8 +50,12 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     files = mcap_files(src)
     for f in files:
         _check_mcap_file(f)  # raises BagError if it is not MCAP at all
-    writer = BagWriter(dst, compression=compression, chunk_size=chunk_size)
+    made = Path(os.path.abspath(dst))  # the first directory of dst that does not exist yet: what we create
+    while not made.parent.exists():
+        made = made.parent
+    writer = BagWriter(dst, compression=compression, chunk_size=chunk_size)  # refuses an existing dst
     report = {"messages": 0, "complete_chunks": 0, "stopped": [], "path": str(writer.path)}
+    ok = False
     try:
         for f in files:
             scanned = _scan_complete(f)
@@ -69,8 +75,14 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
                     continue
                 writer.write(channel.topic, msg.data, msg.log_time, msg.publish_time,
                              msg.sequence)
+        if writer.message_count == 0:  # an empty bag would look like a recovered one
+            raise BagError(f"nothing to recover from {str(src)!r}: no complete chunk with messages "
+                           f"({'; '.join(report['stopped'])}); no bag written")
+        ok = True
     finally:
         writer.close()
+        if not ok:  # dst did not exist before (BagWriter refuses it): leave nothing half-written
+            shutil.rmtree(made, ignore_errors=True)
     report["messages"] = writer.message_count
     report["counts"] = dict(writer.counts)
     return report
@@ -98,9 +110,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   f"{report['complete_chunks']} complete chunks into {report['path']}")
             for topic, n in sorted(report["counts"].items()):
                 print(f"  {topic}: {n}")
-    except BagError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
+    except BagError as err:  # bad input (missing, empty, truncated, foreign bag; dst in the way): 2
+        print(f"bag: error: {err}", file=sys.stderr)
+        return 2
     except BrokenPipeError:  # `bag info BAG | head`
         sys.stderr.close()
         return 0

@@ -189,6 +189,43 @@ def test_unfinalised_bag_points_to_recover(tmp_path):
     assert [m.msg.fluid_pressure for m in reader.decoded()] == [float(i) for i in range(30)]
 
 
+def test_recover_with_nothing_to_recover_writes_nothing(tmp_path):
+    """bag recover of a recording killed before its first chunk wrote an empty bag and exit 0
+    ("recovered 0 messages"); of another project's MCAP (no ROS 2 types) it stopped with an error
+    but left a half-written bag behind. Now: exit 2 (bad input, as analyze and replay), one line,
+    and neither dst nor the parents it would have created exist. bag info: exit 2 too."""
+    import shutil
+    from mcap.writer import Writer
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import FluidPressure
+    w = BagWriter(tmp_path / "live")
+    w.add_topic("/eha/pressure", "sensor_msgs/msg/FluidPressure")
+    w.write("/eha/pressure", serialize_message(FluidPressure(fluid_pressure=1.0)), 1000)
+    killed = tmp_path / "killed"
+    shutil.copytree(tmp_path / "live", killed)  # killed before the first chunk reached the file
+    (killed / ".space_reserve").unlink()
+    w.close()
+    foreign = tmp_path / "foreign.mcap"
+    with open(foreign, "wb") as f:
+        fw = Writer(f)
+        fw.start(profile="", library="other")
+        sid = fw.register_schema(name="Thing", encoding="jsonschema", data=b"{}")
+        cid = fw.register_channel(topic="/thing", message_encoding="json", schema_id=sid)
+        fw.add_message(channel_id=cid, log_time=1, publish_time=1, data=b"{}")
+        fw.finish()
+    for src, needle in ((killed, f"nothing to recover from {str(killed)!r}"),
+                        (foreign, "message type name 'Thing' is not of the form 'pkg/msg/Type'")):
+        dst = tmp_path / "new" / "recovered"
+        r = _run("eha_ftc_ros.bag.recover", "recover", src, dst)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("bag: error: ") and needle in lines[0], \
+            (src, r.stdout, r.stderr)
+        assert not (tmp_path / "new").exists(), src
+    r = _run("eha_ftc_ros.bag.recover", "info", tmp_path / "no_bag")
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        f"bag: error: no bag at {str(tmp_path / 'no_bag')!r}: path does not exist"], r.stderr
+
+
 def test_analyze_full_disk_one_line_nothing_left(run, tmpfs):
     """analyze --out on a disk that fills up while it writes the figures: one line naming --out
     and the cause, exit 2, and the staging directory is gone (nothing looks valid)."""
