@@ -78,6 +78,54 @@ def test_cli_rerun_reports_equality(smoke_result, capsys):
     assert json.loads(capsys.readouterr().out)["equal"] is True
 
 
+def test_damaged_results_and_an_all_failed_table_are_one_line_or_a_report(smoke_result, tmp_path, capsys):
+    """campaign report / rerun on a damaged runs.parquet or spec.yaml were pyarrow / YAML tracebacks;
+    a table whose every run failed made the report crash in matplotlib (an empty box plot)."""
+    import shutil
+
+    import pyarrow as pa
+
+    from eha_ftc_ros.cli.campaign import main
+    from eha_ftc_ros.core.campaign.report import write_report
+    out, _ = smoke_result
+    for name, text, needle in (("runs.parquet", "not parquet\n", "runs.parquet: not a readable campaign table"),
+                               ("spec.yaml", "name: [unclosed\n", "spec.yaml: not valid YAML: line 2, column 1")):
+        d = tmp_path / name
+        shutil.copytree(out, d)
+        (d / name).write_text(text)
+        for argv in (["report", str(d)], ["rerun", str(d), "0"]):
+            assert main(argv) == 2, argv
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and err[0].startswith("campaign: error: ") and needle in err[0], (argv, err)
+    failed = tmp_path / "all_failed"
+    shutil.copytree(out, failed)
+    tab = pq.read_table(failed / "runs.parquet")
+    i = tab.schema.get_field_index("status")
+    pq.write_table(tab.set_column(i, "status", pa.array(["error"] * tab.num_rows)), failed / "runs.parquet")
+    text = write_report(failed).read_text()
+    assert f"{tab.num_rows} runs" in text and "0 ok" in text
+    assert (failed / "figures" / "ftc_improvement_per_kind.png").stat().st_size > 0
+
+
+def test_gains_of_another_configuration_are_refused_before_any_run(tmp_path, capsys):
+    """--config-dir whose uio_gains.yaml belongs to another estimator configuration: every run was
+    an error row (exit 1 after the whole campaign, and then the report crashed); now one line and
+    exit 2 before anything runs or is written."""
+    import shutil
+
+    from eha_ftc_ros.cli.campaign import main
+    cfg = tmp_path / "cfg"
+    shutil.copytree(ROOT / "config", cfg)
+    shutil.copy(cfg / "uio_gains_head.yaml", cfg / "uio_gains.yaml")
+    out = tmp_path / "out"
+    rc = main([str(SMOKE), "--out", str(out), "--config-dir", str(cfg), "--workers", "1", "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1, err
+    assert err[0].startswith(f"campaign: error: {cfg / 'uio_gains.yaml'}: gains were made for another "
+                             "plant/estimator configuration"), err
+    assert not out.exists() or list(out.iterdir()) == []
+
+
 def test_resume_after_a_kill_gives_the_uninterrupted_table(smoke_result, tmp_path):
     out_full, _ = smoke_result
     out = tmp_path / "killed"

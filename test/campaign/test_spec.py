@@ -111,7 +111,8 @@ def test_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
                "--scheduler-timeout", "2", "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "cannot reach the Dask scheduler" in err[0], err
-    assert not (tmp_path / "o" / "runs.parquet").exists()
+    # nothing claimed: spec.yaml + campaign.json made a later campaign there "another campaign spec"
+    assert list((tmp_path / "o").iterdir()) == []
 
 
 def test_shipped_campaigns_are_valid():

@@ -89,7 +89,12 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
     """Run every run of ``spec`` not yet in ``out`` and write the table; returns the statistics.
     ``max_runs``: stop after that many new runs (the table is still consolidated)."""
     rd = ResultDir(out)
-    rd.start(spec, resume)
+    rd.check(spec, resume)
+    # the setup every run shares (the spec's estimator and controller mode): gains that do not belong to
+    # the configuration are refused once, here, instead of as an error row for every run
+    from ..simulate import Scenario
+    from .run import setup_for
+    setup_for(Scenario.from_dict(spec.scenario_doc(0)), spec.config_dir)
     done = rd.done_indices()
     todo = [i for i in range(spec.runs) if i not in done]
     if max_runs is not None:
@@ -98,6 +103,7 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
     t0 = time.perf_counter()
     failures, run_sum, n_run = 0, 0.0, 0
     with dask_client(scheduler, workers, scheduler_timeout_s) as client:
+        rd.start(spec, resume)  # claimed only once the cluster is there (an unreachable scheduler left the claim)
         t_up = time.perf_counter()
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
         bs = batch_size or spec.batch_size or default_batch_size(len(todo), n_workers)

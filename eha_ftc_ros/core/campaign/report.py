@@ -16,6 +16,7 @@ import numpy as np
 import pyarrow as pa
 import yaml
 
+from ..params import ConfigError, load_yaml
 from .spec import KINDS_WITHOUT_MAGNITUDE, NO_FAULT, axis_kind
 from .store import ResultDir, atomic_write_bytes
 
@@ -272,7 +273,10 @@ def fig_improvement_per_kind(t: Table, path: Path) -> Path:
     imp = t.num("rmse_improvement_percent")
     ks = sorted(set(kinds[ok].tolist()))
     data = [imp[ok & (kinds == k) & np.isfinite(imp)] for k in ks]
-    ax.boxplot(data, tick_labels=ks, showfliers=True, flierprops={"markersize": 3})
+    if ks:
+        ax.boxplot(data, tick_labels=ks, showfliers=True, flierprops={"markersize": 3})
+    else:  # every run failed (matplotlib refuses an empty box plot): say so on the figure
+        ax.text(0.5, 0.5, "no run finished ok", ha="center", va="center", transform=ax.transAxes)
     ax.axhline(0.0, color="r", ls="--", label="no improvement (FTC = no FTC)")
     ax.set_xlabel("fault kind")
     ax.set_ylabel("RMSE improvement by FTC [%]")
@@ -426,7 +430,9 @@ def write_report(out: str | Path) -> Path:
     """Write DIR/report.md, DIR/figures/*.png and DIR/worst/*.yaml from DIR's table; returns report.md."""
     rd = ResultDir(out)
     t = Table(rd.read())
-    spec_doc = yaml.safe_load((rd.path / "spec.yaml").read_text()) if (rd.path / "spec.yaml").exists() else {}
+    spec_doc = load_yaml(rd.path / "spec.yaml") if (rd.path / "spec.yaml").exists() else {}
+    if not isinstance(spec_doc, dict):
+        raise ConfigError(f"{rd.path / 'spec.yaml'}: expected the campaign spec (a mapping)")
     figs = rd.path / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     st = statistics(t)

@@ -20,7 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import yaml
 
-from ..params import ConfigError
+from ..params import ConfigError, load_yaml
 from .run import columns
 from .spec import CampaignSpec
 
@@ -80,9 +80,9 @@ class ResultDir:
     def has_results(self) -> bool:
         return self.table_path.exists() or any((self.path / PARTS).glob("*.parquet"))
 
-    def start(self, spec: CampaignSpec, resume: bool) -> None:
-        """Claim the directory for ``spec``: refuse one that holds another campaign, or results
-        without ``resume``."""
+    def check(self, spec: CampaignSpec, resume: bool) -> None:
+        """Refuse (ConfigError) a directory that holds another campaign, or results without
+        ``resume``; writes nothing (see :meth:`start`)."""
         meta = self.path / "campaign.json"
         if meta.exists():
             try:
@@ -93,6 +93,11 @@ class ResultDir:
                 raise ConfigError(f"{self.path} holds the results of another campaign spec (use another --out)")
         if self.has_results() and not resume:
             raise ConfigError(f"{self.path} already holds results: pass --resume to continue, or use another --out")
+
+    def start(self, spec: CampaignSpec, resume: bool) -> None:
+        """Claim the directory for ``spec`` (after :meth:`check`): spec.yaml and campaign.json."""
+        self.check(spec, resume)
+        meta = self.path / "campaign.json"
         self.path.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(self.path / "spec.yaml", yaml.safe_dump(spec.doc, sort_keys=False).encode())
         atomic_write_bytes(meta, (json.dumps({"campaign": spec.name, "spec_sha256": spec.hash(),
@@ -106,10 +111,12 @@ class ResultDir:
         return p
 
     def _tables(self) -> Iterable[pa.Table]:
-        if self.table_path.exists():
-            yield pq.read_table(self.table_path)
-        for p in sorted((self.path / PARTS).glob("*.parquet")):
-            yield pq.read_table(p)
+        paths = ([self.table_path] if self.table_path.exists() else []) + sorted((self.path / PARTS).glob("*.parquet"))
+        for p in paths:
+            try:
+                yield pq.read_table(p)
+            except (pa.ArrowException, OSError) as exc:  # damaged or not Parquet: one line, not a traceback
+                raise ConfigError(f"{p}: not a readable campaign table ({' '.join(str(exc).split())[:200]})") from None
 
     def read(self) -> pa.Table:
         """Every run recorded so far (table + parts), one row per index (the last written wins)."""
@@ -123,10 +130,9 @@ class ResultDir:
         return t.take(keep)
 
     def done_indices(self) -> set:
-        try:
-            return set(self.read().column("index").to_pylist())
-        except ConfigError:
+        if not self.has_results():
             return set()
+        return set(self.read().column("index").to_pylist())  # a damaged table: ConfigError, not "nothing done"
 
     def consolidate(self, spec: CampaignSpec | None = None) -> pa.Table:
         """Merge the parts into runs.parquet (atomically), then remove the parts."""
@@ -143,4 +149,4 @@ class ResultDir:
         p = self.path / "spec.yaml"
         if not p.exists():
             raise ConfigError(f"{self.path}: no spec.yaml (not a campaign directory)")
-        return CampaignSpec(yaml.safe_load(p.read_text()), str(p), None, config_dir)
+        return CampaignSpec(load_yaml(p), str(p), None, config_dir)
