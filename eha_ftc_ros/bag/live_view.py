@@ -22,6 +22,7 @@ receive times on the node clock (ns). SIGINT/SIGTERM stops the server.
 
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import threading
@@ -29,6 +30,7 @@ from typing import Dict, List, Optional
 
 import rclpy
 import rclpy.context
+import rclpy.exceptions
 import rclpy.signals
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -58,7 +60,10 @@ class LiveView:
 
         def declare(name, value, ptype, text):
             if not node.has_parameter(name):
-                node.declare_parameter(name, value, ParameterDescriptor(type=ptype, description=text))
+                try:
+                    node.declare_parameter(name, value, ParameterDescriptor(type=ptype, description=text))
+                except rclpy.exceptions.InvalidParameterTypeException as err:  # -p port:=abc: one line
+                    raise BagError(f"live_view: parameter {name!r}: {' '.join(str(err).split())}") from None
             try:
                 return node.get_parameter(name).value
             except Exception:  # declared by type only, unset
@@ -70,6 +75,9 @@ class LiveView:
                            "topics to serve; empty = /eha/* and /diagnostics")
         p_disc = declare("discovery_period_s", 0.5, ParameterType.PARAMETER_DOUBLE,
                          "period of the topic discovery")
+        period = float(discovery_period_s or p_disc)
+        if not (math.isfinite(period) and period > 0):  # 0 spins a busy timer, < 0 / NaN were tracebacks
+            raise BagError(f"live_view: parameter 'discovery_period_s' must be a finite number > 0, got {period!r}")
         self.topics_filter = list(topics if topics is not None else (p_topics or []))
         self.context = foxglove.Context()
         try:
@@ -83,7 +91,7 @@ class LiveView:
         self._subs: Dict[str, object] = {}
         self._skipped: Dict[str, str] = {}
         self._lock = threading.Lock()
-        self._timer = node.create_timer(float(discovery_period_s or p_disc), self.discover)
+        self._timer = node.create_timer(period, self.discover)
         node.get_logger().info(f"Foxglove WebSocket server on ws://{host or p_host}:{self.port}")
         self.discover()
 

@@ -175,3 +175,24 @@ def test_live_view_serves_the_graph(tmp_path):
             idx = [int(m.status[0].message.split("=")[1]) for m in decoded]
         assert decoded == [pub.message(topic, i) for i in idx]
         assert idx == sorted(idx) and len(set(idx)) == len(idx)
+
+
+@pytest.mark.parametrize("param, needle", [
+    ("port:=abc", "parameter 'port': Trying to set parameter 'port' to 'abc' of type 'STRING', expecting type 'INTEGER'"),
+    ("topics:=abc", "parameter 'topics': Trying to set parameter 'topics' to 'abc'"),
+    ("discovery_period_s:=-1.0", "parameter 'discovery_period_s' must be a finite number > 0, got -1.0"),
+    ("discovery_period_s:=0.0", "parameter 'discovery_period_s' must be a finite number > 0, got 0.0"),
+    ("discovery_period_s:=.nan", "parameter 'discovery_period_s' must be a finite number > 0, got nan")])
+def test_live_view_bad_parameter_is_one_line_exit_2(param, needle):
+    """A parameter of the wrong type or a discovery period <= 0 / NaN was a traceback (or, 0.0, a busy
+    timer that served forever): one ERROR line and exit 2 before the server listens."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    env["ROS_DOMAIN_ID"] = str(random_domain_id())
+    try:
+        any_port = [] if param.startswith("port") else ["-p", "port:=0"]  # should it listen: a free port
+        r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.bag.live_view", "--ros-args", "-p", param] + any_port,
+                           cwd=str(REPO), env=env, capture_output=True, text=True, timeout=30)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"live_view -p {param} was still serving after 30 s")
+    lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and "[ERROR]" in lines[0] and needle in lines[0], (r.returncode, lines)
