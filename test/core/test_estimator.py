@@ -14,8 +14,10 @@ CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 def _setup(**doc):
     base = {"name": "t", "duration_s": 2.0, "reference": {"amplitude_m": 0.02, "frequency_rad_s": 1.25},
-            "faults": [], "windows_s": [[0.0, 2.0]]}
-    return load_setup(Scenario.from_dict({**base, **doc}))
+            "faults": []}
+    d = {**base, **doc}
+    d.setdefault("windows_s", [[0.0, d["duration_s"]]])  # a window past the run's end is refused
+    return load_setup(Scenario.from_dict(d))
 
 
 def test_start_up_in_fast_motion_is_consistent():
