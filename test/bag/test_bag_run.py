@@ -104,7 +104,7 @@ def _assert_same(a, b, path="results"):
         assert a == b, (path, a, b)
 
 
-def test_analyze_agrees_with_simulate(run, work):
+def test_analyze_agrees_with_simulate(run, work, capsys):
     from eha_ftc_ros.cli import analyze
     out = work / "analyzed"
     assert analyze.main([str(run / "bags"), "--out", str(out)]) == 0
@@ -120,6 +120,14 @@ def test_analyze_agrees_with_simulate(run, work):
     assert analyze.main([str(run / "bags" / "no_ftc"), str(run / "bags" / "ftc"), "--out", str(out2),
                          "--no-figures"]) == 0
     assert json.loads((out2 / "results.json").read_text()) == sim
+    # two bags in the wrong order (or the FTC bag twice) compared FTC with FTC, exit 0: refused, one line
+    for a, b in (("ftc", "no_ftc"), ("ftc", "ftc")):
+        bad = work / f"analyzed_{a}_{b}"
+        capsys.readouterr()
+        assert analyze.main([str(run / "bags" / a), str(run / "bags" / b), "--out", str(bad), "--no-figures"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is the FTC run, given as the no-FTC run" in err[0], err
+        assert not bad.exists()
     # one bag: that run's metrics, equal to simulate.run_summary
     from eha_ftc_ros.core import simulate as S
     out3 = work / "analyzed_single"
@@ -129,15 +137,17 @@ def test_analyze_agrees_with_simulate(run, work):
     ref = S.run_summary(S.run(setup, True), setup.scenario.windows_s, setup.gate_params.arm_after_s)
     assert single["run"] == "ftc"
     _assert_same(single["metrics"], json.loads(json.dumps(S.metrics.to_json_types(ref))))
-    # a scenario window past the run's end: n/a in the table, as simulate prints (it was a TypeError)
+    # a scenario window past the run's end (it was a TypeError, then an n/a row): refused, one line, exit 2
     doc = yaml.safe_load((work / "scenario.yaml").read_text())
     doc["windows_s"] = [[0.0, doc["duration_s"]], [doc["duration_s"] + 1.0, doc["duration_s"] + 2.0]]
     late = work / "scenario_late_window.yaml"
     late.write_text(yaml.safe_dump(doc))
     out4 = work / "analyzed_late_window"
-    assert analyze.main([str(run / "bags" / "ftc"), "--out", str(out4), "--no-figures", "--scenario", str(late)]) == 0
-    rows = [ln for ln in (out4 / "table.txt").read_text().splitlines() if " | " in ln and "window" not in ln]
-    assert len(rows) == 2 and rows[1].split("|")[1].strip() == "n/a" and float(rows[0].split("|")[1]) > 0
+    capsys.readouterr()
+    assert analyze.main([str(run / "bags" / "ftc"), "--out", str(out4), "--no-figures", "--scenario", str(late)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "windows_s[1] = [2.2, 3.2] is not inside the run [0, duration_s = 1.2]" in err[0], err
+    assert not out4.exists()
 
 
 # ------------------------------------------------------------------------------ open loop
@@ -254,6 +264,32 @@ def test_replay_and_analyze_bad_options_and_files_before_the_bag(tmp_path, capsy
             replay.main([str(bag), opt, val])
         last = capsys.readouterr().err.strip().splitlines()[-1]
         assert exc.value.code == 2 and last.startswith(f"replay: error: argument {opt}: ") and needle in last, last
+
+
+def test_replay_refuses_options_of_the_other_mode_and_an_offset_past_the_end(run, tmp_path, capsys):
+    """replay BAG --node --gains G (no --open-loop) published the whole bag, --loop-count without
+    --loop played once, --domain-id without --node was ignored, and a --start-offset past the end
+    published nothing with exit 0. Now: exit 2 and one line naming the option."""
+    import pytest
+
+    from eha_ftc_ros.cli import replay
+    bag = str(run / "bags" / "ftc")
+    for argv, needle in (([bag, "--node"], "--node: only with --open-loop"),
+                         ([bag, "--gains", "g.yaml", "--out", str(tmp_path / "o")], "--gains, --out: only with --open-loop"),
+                         ([bag, "--loop-count", "2"], "--loop-count: only with --loop"),
+                         ([bag, "--open-loop", "--out", str(tmp_path / "o"), "--domain-id", "5"],
+                          "--domain-id: only with --open-loop --node")):
+        with pytest.raises(SystemExit) as exc:
+            replay.main(argv)
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert exc.value.code == 2 and last.startswith("replay: error: ") and needle in last, (argv, last)
+    assert not (tmp_path / "o").exists()
+    code = replay.main([bag, "--fast", "--topics", "/eha/pump/command", "--wait-for", "/eha/pump/command:0",
+                        "--start-offset", "100"])
+    out = capsys.readouterr()
+    assert code == 2 and "published" not in out.out, out
+    assert out.err.strip().splitlines() == ["replay: error: --start-offset 100 s is past the end of the bag "
+                                            "(no message of the replayed topics at or after it)"], out.err
 
 
 # ------------------------------------------------------------------------------ replay onto the graph

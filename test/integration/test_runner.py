@@ -145,7 +145,7 @@ def _bad_inputs(tmp_path):
 
     def scenario(name, **over):
         p = tmp_path / f"{name}.yaml"
-        p.write_text(yaml.safe_dump({**doc, **over}))
+        p.write_text(yaml.safe_dump({k: v for k, v in {**doc, **over}.items() if v is not None}))  # None: key left out
         return str(p)
     onset = tmp_path / "onset.yaml"  # written by hand: safe_dump would write a float as 1.0e+308
     onset.write_text(good.read_text().split("faults:")[0] + "faults:\n  - {kind: bias, sensor: rod_pressure, "
@@ -171,11 +171,21 @@ def _bad_inputs(tmp_path):
                                    "est.yaml: unknown key 'gains_file' in estimator (known: file, gains, "),
         "gains_k_short": ([str(good), "--config-dir", str(cfg), "--out", str(tmp_path / "o")],
                           "uio_gains.yaml: gain K has 9 values, expected 10 (5 x 2)"),
+        # windows: checked with the scenario, not after both runs (a traceback), and none past the run's
+        # end (its row was n/a, or the window was cut short at the end without a word)
+        "window_reversed": ([scenario("wrev", windows_s=[[0.4, 0.1]]), "--out", str(tmp_path / "o")],
+                            "wrev.yaml: windows_s: windows[0] must have lo < hi, got (0.4, 0.1)"),
+        "window_past_the_end": ([scenario("wlate", windows_s=[[0.0, 0.2], [0.2, 3.0]]), "--out", str(tmp_path / "o")],
+                                "wlate.yaml: windows_s[1] = [0.2, 3] is not inside the run [0, duration_s = 0.5]"),
+        "default_windows_short_run": ([scenario("wdef", windows_s=None), "--out", str(tmp_path / "o")],
+                                      "windows_s[0] = [0, 6] is not inside the run [0, duration_s = 0.5] "
+                                      "(the default paper windows; set windows_s)"),
     }
 
 
 BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_yaml", "unknown_reference_key",
-              "unsigned_exponent", "scenario_estimator_key", "gains_k_short")
+              "unsigned_exponent", "scenario_estimator_key", "gains_k_short", "window_reversed",
+              "window_past_the_end", "default_windows_short_run")
 
 
 @pytest.mark.parametrize("name", BAD_INPUTS)
@@ -192,6 +202,27 @@ def test_cli_bad_input_one_line_exit_2_nothing_started(tmp_path, capsys, name):
         assert code == 2, (name, prog, err)
         assert len(err) == 1 and err[0].startswith(f"{prog}: error: ") and needle in err[0], (name, prog, err)
         assert not (tmp_path / "o").exists(), (name, prog)
+
+
+def test_cli_empty_out_is_refused_not_the_current_directory(tmp_path, capsys, monkeypatch):
+    """--out "" (an unset shell variable) was Path("") = the current directory: simulate wrote its
+    results.json there, run_scenario cleared a previous run's bags and results.json there, analyze
+    and campaign published into it. Now one line, exit 2, and the current directory stays empty."""
+    from eha_ftc_ros.cli import analyze, campaign, run_scenario, simulate
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    sc = str(temp_scenario(tmp_path, duration_s=0.2))
+    calls = {"simulate": lambda: simulate.main([sc, "--out", "", "--no-figures"]),
+             "run_scenario": lambda: run_scenario.main([sc, "--out", "", "--no-record", "--no-figures"]),
+             "analyze": lambda: analyze.main([str(tmp_path / "no_bag"), "--out", "", "--no-figures"]),
+             "campaign": lambda: campaign.main([str(REPO / "config" / "campaigns" / "smoke.yaml"), "--out", "",
+                                                "--scheduler", "tcp://127.0.0.1:1", "--scheduler-timeout", "0.5"])}
+    for prog, call in calls.items():
+        assert call() == 2, prog
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"{prog}: error: --out '': is empty, give the output directory"], (prog, err)
+        assert list(cwd.iterdir()) == [], prog
 
 
 def test_cli_numeric_options_are_checked_when_given(tmp_path, capsys):
