@@ -30,6 +30,7 @@ SCENARIO_KEYS = {"name", "description", "duration_s", "reference", "faults", "se
 #: keys of a scenario's ``reference:`` (ReferenceParams) and ``estimator:`` (the estimator file and
 #: gains file under the config dir, plus EstimatorConfig overrides)
 REFERENCE_KEYS = tuple(f.name for f in dataclasses.fields(ReferenceParams))
+PLANT_FIELDS = {f.name for f in dataclasses.fields(PlantParams)}
 ESTIMATOR_OVERRIDE_KEYS = ("file", "gains") + tuple(f.name for f in dataclasses.fields(EstimatorConfig))
 
 
@@ -73,6 +74,21 @@ class Scenario:
         unknown = sorted(set(doc) - SCENARIO_KEYS)
         if unknown:
             raise ConfigError(f"scenario {where}: unknown key(s) {unknown}")
+        for key, kind in (("faults", list), ("sensor_noise", dict), ("plant_overrides", dict), ("estimator", dict),
+                          ("reference", dict), ("windows_s", list)):
+            v = doc.get(key)  # the wrong type was "'int' object is not iterable" and the like
+            if (v is not None or key == "windows_s" and key in doc) and not isinstance(v, kind):
+                raise ConfigError(f"scenario {where}: {key} must be a {'list' if kind is list else 'mapping'}"
+                                  f"{' of [start_s, end_s] pairs' if key == 'windows_s' else ''}, got {v!r}")
+        w = doc.get("windows_s")
+        if isinstance(w, list):
+            for i, x in enumerate(w):
+                if not isinstance(x, (list, tuple)):
+                    raise ConfigError(f"scenario {where}: windows_s[{i}] must be a [start_s, end_s] pair, got {x!r}")
+        unknown = sorted(set(doc.get("plant_overrides") or {}) - PLANT_FIELDS)
+        if unknown:  # was the dataclass's TypeError, or an AttributeError traceback for {scale: s}
+            raise ConfigError(f"scenario {where}: unknown plant parameter(s) {unknown} in plant_overrides "
+                              "(the names are those of config/eha_params.yaml)")
         for key, known in (("reference", REFERENCE_KEYS), ("estimator", ESTIMATOR_OVERRIDE_KEYS)):
             sec = doc.get(key)
             if sec is None:
@@ -83,7 +99,8 @@ class Scenario:
                 if k not in known:
                     raise ConfigError(f"scenario {where}: unknown key {k!r} in {key} (known: {', '.join(known)})")
         try:
-            sc = cls(name=str(doc.get("name", path.stem if path else "scenario")), duration_s=float(doc.get("duration_s", 25.0)),
+            name = doc.get("name")  # name: with no value is YAML null ("None" as a name before)
+            sc = cls(name=str(name if name is not None else (path.stem if path else "scenario")), duration_s=float(doc.get("duration_s", 25.0)),
                      reference=ReferenceParams(**(doc.get("reference") or {})), faults=list(doc.get("faults") or []),
                      sensor_noise=dict(doc.get("sensor_noise") or {}),
                      plant_overrides=dict(doc.get("plant_overrides") or {}),
@@ -185,7 +202,10 @@ def scenario_overrides(p: PlantParams, over: dict) -> dict:
     out = {}
     for k, v in over.items():
         if isinstance(v, dict) and set(v) == {"scale"}:
-            out[k] = getattr(p, k) * float(v["scale"])
+            scale = float(v["scale"])
+            if not math.isfinite(scale):
+                raise ValueError(f"{k}: scale must be a finite number, got {v['scale']!r}")
+            out[k] = getattr(p, k) * scale
         else:
             out[k] = v
     return out

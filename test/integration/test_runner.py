@@ -150,6 +150,8 @@ def _bad_inputs(tmp_path):
     onset = tmp_path / "onset.yaml"  # written by hand: safe_dump would write a float as 1.0e+308
     onset.write_text(good.read_text().split("faults:")[0] + "faults:\n  - {kind: bias, sensor: rod_pressure, "
                      "onset_s: 1.0e308, magnitude: 100.0}\n")
+    wnull = tmp_path / "wnull.yaml"  # windows_s: with no value (safe_dump of None would leave the key out here)
+    wnull.write_text(yaml.safe_dump({k: v for k, v in doc.items() if k != "windows_s"}) + "windows_s:\n")
     cfg = tmp_path / "cfg"
     cfg.mkdir()
     for f in (REPO / "config").glob("*.yaml"):
@@ -180,12 +182,24 @@ def _bad_inputs(tmp_path):
         "default_windows_short_run": ([scenario("wdef", windows_s=None), "--out", str(tmp_path / "o")],
                                       "windows_s[0] = [0, 6] is not inside the run [0, duration_s = 0.5] "
                                       "(the default paper windows; set windows_s)"),
+        # the wrong type of a section was "'int' object is not iterable" and the like
+        "faults_not_a_list": ([scenario("fnl", faults=3), "--out", str(tmp_path / "o")],
+                              "fnl.yaml: faults must be a list, got 3"),
+        "windows_null": ([str(wnull), "--out", str(tmp_path / "o")],
+                         "wnull.yaml: windows_s must be a list of [start_s, end_s] pairs, got None"),
+        # an unknown plant parameter was the dataclass's TypeError, with {scale: s} an AttributeError traceback
+        "plant_override_unknown": ([scenario("pou", plant_overrides={"wat": {"scale": 2.0}}), "--out", str(tmp_path / "o")],
+                                   "pou.yaml: unknown plant parameter(s) ['wat'] in plant_overrides"),
+        "plant_override_nan_scale": ([scenario("pon", plant_overrides={"pump_displacement_m3_per_rad": {"scale": float("nan")}}),
+                                      "--out", str(tmp_path / "o")],
+                                     "plant_overrides: pump_displacement_m3_per_rad: scale must be a finite number, got nan"),
     }
 
 
 BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_yaml", "unknown_reference_key",
               "unsigned_exponent", "scenario_estimator_key", "gains_k_short", "window_reversed",
-              "window_past_the_end", "default_windows_short_run")
+              "window_past_the_end", "default_windows_short_run", "faults_not_a_list", "windows_null",
+              "plant_override_unknown", "plant_override_nan_scale")
 
 
 @pytest.mark.parametrize("name", BAD_INPUTS)
@@ -202,6 +216,14 @@ def test_cli_bad_input_one_line_exit_2_nothing_started(tmp_path, capsys, name):
         assert code == 2, (name, prog, err)
         assert len(err) == 1 and err[0].startswith(f"{prog}: error: ") and needle in err[0], (name, prog, err)
         assert not (tmp_path / "o").exists(), (name, prog)
+
+
+def test_scenario_without_a_name_value_is_named_after_its_file(tmp_path):
+    """``name:`` with no value is YAML null: the scenario was named "None"."""
+    from eha_ftc_ros.core.simulate import Scenario
+    p = temp_scenario(tmp_path, duration_s=0.5)
+    p.write_text("\n".join(ln for ln in p.read_text().splitlines() if not ln.startswith("name:")) + "\nname:\n")
+    assert Scenario.from_yaml(p).name == p.stem
 
 
 def test_cli_empty_out_is_refused_not_the_current_directory(tmp_path, capsys, monkeypatch):
