@@ -169,14 +169,37 @@ def yaml_problem(exc: yaml.YAMLError) -> str:
     return where + what
 
 
+class UniqueKeyLoader(yaml.SafeLoader):
+    """yaml.SafeLoader that refuses a key given twice in one mapping: PyYAML keeps the last one
+    without a word (a scenario with two ``faults:`` ran only the second list)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            first = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":  # "<<: *base" may be overridden: allowed
+                    continue
+                key = self.construct_object(key_node, deep=deep)
+                try:
+                    seen = key in first
+                except TypeError:  # unhashable: the base class says so
+                    continue
+                if seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"key {key!r} given twice in one mapping (first on line {first[key] + 1})",
+                        key_node.start_mark)
+                first[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep)
+
+
 def load_yaml(path: str | Path, label: str | None = None):
     """The parsed YAML document of ``path``; one-line ConfigError "<label>: file not found" /
-    "is a directory, not a file" / "not valid YAML: line L, column C: ..." otherwise
-    (``label`` defaults to the path)."""
+    "is a directory, not a file" / "not valid YAML: line L, column C: ..." (also for a key given
+    twice in one mapping) otherwise (``label`` defaults to the path)."""
     path = Path(path)
     label = str(path) if label is None else label
     try:
-        return yaml.safe_load(path.read_text())
+        return yaml.load(path.read_text(), Loader=UniqueKeyLoader)  # noqa: S506 - a SafeLoader
     except FileNotFoundError:
         raise ConfigError(f"{label}: file not found") from None
     except IsADirectoryError:

@@ -152,6 +152,10 @@ def _bad_inputs(tmp_path):
                      "onset_s: 1.0e308, magnitude: 100.0}\n")
     wnull = tmp_path / "wnull.yaml"  # windows_s: with no value (safe_dump of None would leave the key out here)
     wnull.write_text(yaml.safe_dump({k: v for k, v in doc.items() if k != "windows_s"}) + "windows_s:\n")
+    dup = tmp_path / "dup.yaml"  # PyYAML keeps the last of two keys without a word: only the second fault ran
+    dup.write_text(yaml.safe_dump({k: v for k, v in doc.items() if k != "faults"})
+                   + "faults: [{kind: bias, sensor: rod_pressure, onset_s: 0.1, magnitude: 100.0}]\n"
+                   + "faults: [{kind: bias, sensor: head_pressure, onset_s: 0.2, magnitude: 100.0}]\n")
     cfg = tmp_path / "cfg"
     cfg.mkdir()
     for f in (REPO / "config").glob("*.yaml"):
@@ -190,6 +194,7 @@ def _bad_inputs(tmp_path):
         # an unknown plant parameter was the dataclass's TypeError, with {scale: s} an AttributeError traceback
         "plant_override_unknown": ([scenario("pou", plant_overrides={"wat": {"scale": 2.0}}), "--out", str(tmp_path / "o")],
                                    "pou.yaml: unknown plant parameter(s) ['wat'] in plant_overrides"),
+        "duplicate_key": ([str(dup), "--out", str(tmp_path / "o")], "key 'faults' given twice in one mapping (first on line "),
         "plant_override_nan_scale": ([scenario("pon", plant_overrides={"pump_displacement_m3_per_rad": {"scale": float("nan")}}),
                                       "--out", str(tmp_path / "o")],
                                      "plant_overrides: pump_displacement_m3_per_rad: scale must be a finite number, got nan"),
@@ -199,7 +204,7 @@ def _bad_inputs(tmp_path):
 BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_yaml", "unknown_reference_key",
               "unsigned_exponent", "scenario_estimator_key", "gains_k_short", "window_reversed",
               "window_past_the_end", "default_windows_short_run", "faults_not_a_list", "windows_null",
-              "plant_override_unknown", "plant_override_nan_scale")
+              "plant_override_unknown", "plant_override_nan_scale", "duplicate_key")
 
 
 @pytest.mark.parametrize("name", BAD_INPUTS)

@@ -310,7 +310,7 @@ class CampaignSpec:
             p = next((c for c in cands if c.is_file()), None)
             if p is None:
                 raise _err(f"{where}: base_scenario {bs!r} not found")
-            base = yaml.safe_load(p.read_text())
+            base = load_yaml(p, f"{where}: base_scenario {p}")  # one line, also for a key given twice
         else:
             base = doc.get("base", {})
         if not isinstance(base, Mapping):
