@@ -384,6 +384,18 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> 
     return out
 
 
+def warm_up(setup: Setup) -> None:
+    """Compile, or load from numba's cache, every kernel the plant and the estimator of ``setup``
+    call, by running the closed loop on a copy of it just past the gate's arming (the gate's
+    kernel is first called there).  numba compiles a kernel at its first call: a realtime node
+    that does not warm up stalls its first samples (1.5 s on the first run after an install, while
+    it compiles) and again at arming.  Fault-free, FTC on; changes nothing of ``setup``."""
+    T = setup.plant_cfg.sample_period_s
+    end = setup.gate_params.arm_after_s + 5 * T
+    sc = dataclasses.replace(setup.scenario, duration_s=end, faults=[], windows_s=[[0.0, end]])
+    run(dataclasses.replace(setup, scenario=sc), ftc=True)
+
+
 def results_for(setup: Setup, no_ftc: RunLog, ftc: RunLog) -> dict:
     sc = setup.scenario
     a = run_summary(no_ftc, sc.windows_s, setup.gate_params.arm_after_s, sc.faults)

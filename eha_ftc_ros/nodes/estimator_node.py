@@ -18,6 +18,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from ..core.faults import SENSOR_NAMES
 from ..core.joiner import SampleJoiner
+from ..core.simulate import warm_up
 from ..core.watchdog import Watchdog
 from ..interfaces import topics as TP
 from . import params as c
@@ -50,6 +51,8 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         self.n = c.n_samples(s)
         self.fe = s.fault_estimator()   # observer, baseline, gate, divergence monitor (core)
         self.lockstep = self.p["mode"] == "lockstep"
+        if not self.lockstep:
+            warm_up(s)  # numba compiles at first call: not in the loop's first samples, nor at arming
         self.guard = Guard(self, lambda: self.publish_diag(self.k))
         self.done = self.logged = False
         self.k = 0                 # next sample to correct

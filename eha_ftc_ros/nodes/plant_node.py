@@ -22,7 +22,7 @@ from ..core.joiner import SampleJoiner
 from ..core.params import ConfigError
 from ..core.plant import Plant
 from ..core.sensors import SensorSuite
-from ..core.simulate import initial_state
+from ..core.simulate import initial_state, warm_up
 from ..core.watchdog import Watchdog
 from ..interfaces import cdr
 from ..interfaces import topics as TP
@@ -58,6 +58,8 @@ class PlantNode(Node):
         self.sensors = SensorSuite.from_dict(s.scenario.sensor_noise)
         self.n = c.n_samples(s)
         self.lockstep = self.p["mode"] == "lockstep"
+        if not self.lockstep:
+            warm_up(s)  # numba compiles at first call: not in the loop's first samples
         self.guard = Guard(self, self.publish_diag)
         self.done = self.started = self.logged = False
         self.k = 0
