@@ -16,7 +16,6 @@ one chunk, or one ``flush_chunk()`` period of the recorder) are lost.
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import sys
@@ -26,6 +25,7 @@ from typing import Dict, Optional, Sequence, Union
 from .errors import BagError
 from .reader import BagReader, _check_mcap_file, _scan_complete, mcap_files
 from .writer import DEFAULT_CHUNK_SIZE, BagWriter
+from ..cli.options import Parser
 
 __all__ = ["main", "recover"]
 
@@ -89,7 +89,7 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = argparse.ArgumentParser(prog="bag",
+    parser = Parser(prog="bag",
                                      description="Inspect or recover rosbag2 MCAP bags.")
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_info = sub.add_parser("info", help="topics, types and message counts of a bag")

@@ -1,5 +1,5 @@
 """Command-line value checks shared by the CLIs: argparse ``type=`` functions that reject a bad
-value when it is given (argparse then prints ``prog: error: argument --x: ...`` and exits 2),
+value when it is given (Parser then prints ``prog: error: argument --x: ...`` and exits 2),
 and the ROS domain id a run picks when none is given.
 
 ROS domain ids: Fast DDS computes its ports as 7400 + 250 x domain + ..., so 232 is the largest
@@ -13,6 +13,14 @@ import argparse
 import math
 import os
 import random
+
+class Parser(argparse.ArgumentParser):
+    """argparse.ArgumentParser whose usage errors are one line: ``prog: error: ... (see prog
+    --help)`` on stderr, exit 2 (argparse prints its whole usage above the error)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())} (see {self.prog} --help)\n")
+
 
 #: the largest ROS domain id Fast DDS accepts (its port formula overflows above it)
 DOMAIN_ID_MAX = 232

@@ -2,7 +2,6 @@
 write results.json and the figures."""
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -10,10 +9,11 @@ from ..core import metrics
 from ..core.analysis import IllPosedError
 from ..core.params import ConfigError
 from ..core.simulate import Scenario, load_setup, package_config_dir, results_for, run
+from .options import Parser
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="simulate", description=__doc__)
+    ap = Parser(prog="simulate", description=__doc__)
     ap.add_argument("scenario", nargs="?", default=str(package_config_dir() / "scenarios" / "paper.yaml"),
                     help="scenario YAML (default: the paper scenario)")
     ap.add_argument("--out", default="results/paper", help="output directory")

@@ -307,3 +307,24 @@ def test_a_rerun_replaces_the_previous_runs_products_and_nothing_else(tmp_path):
     code = run_scenario.main([str(REPO / "config" / "scenarios" / "paper.yaml"), "--out", str(out),
                               "--topics", "/eha/nope"])
     assert code == 2 and (out / "results.json").read_text() == "{}" and (out / "bags" / "ftc" / "metadata.yaml").exists()
+
+
+@pytest.mark.parametrize("module, argv, prog, needle", [
+    ("eha_ftc_ros.cli.simulate", ["--bogus"], "simulate", "unrecognized arguments: --bogus"),
+    ("eha_ftc_ros.cli.run_scenario", ["paper.yaml", "--mode", "fast"], "run_scenario", "argument --mode: invalid choice: 'fast'"),
+    ("eha_ftc_ros.cli.analyze", [], "analyze", "the following arguments are required: bags, --out"),
+    ("eha_ftc_ros.cli.replay", ["bag", "--loop-count", "2"], "replay", "--loop-count: only with --loop"),
+    ("eha_ftc_ros.cli.synthesize_gains", ["--workers", "0"], "synthesize_gains", "argument --workers"),
+    ("eha_ftc_ros.cli.campaign", ["report"], "campaign report", "the following arguments are required: dir"),
+    ("eha_ftc_ros.bag.recover", ["wat"], "bag", "argument cmd: invalid choice: 'wat'"),
+    ("eha_ftc_ros.bag.recover", ["info"], "bag info", "the following arguments are required: path")])
+def test_cli_usage_error_is_one_line(capsys, module, argv, prog, needle):
+    """A usage error is one line, exit 2; argparse printed its whole usage above it."""
+    import importlib
+    main = importlib.import_module(module).main
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exc.value.code == 2, err
+    assert err == [err[0]] and err[0].startswith(f"{prog}: error: ") and needle in err[0] \
+        and err[0].endswith(f"(see {prog} --help)"), err
