@@ -90,12 +90,7 @@ class Scenario:
             raise ConfigError(f"scenario {where}: unknown plant parameter(s) {unknown} in plant_overrides "
                               "(the names are those of config/eha_params.yaml)")
         for key, known in (("reference", REFERENCE_KEYS), ("estimator", ESTIMATOR_OVERRIDE_KEYS)):
-            sec = doc.get(key)
-            if sec is None:
-                continue
-            if not isinstance(sec, dict):
-                raise ConfigError(f"scenario {where}: {key} must be a mapping, got {sec!r}")
-            for k in sec:
+            for k in doc.get(key) or {}:  # a mapping (checked above) or absent
                 if k not in known:
                     raise ConfigError(f"scenario {where}: unknown key {k!r} in {key} (known: {', '.join(known)})")
         try:
