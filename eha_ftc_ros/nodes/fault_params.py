@@ -141,9 +141,10 @@ def parse_request(params: Iterable[tuple[str, Any, bool]], enabled: bool, declar
     for name, value, unset in params:
         if name.startswith(BAD_TYPE):
             raw, (name, _, tname) = name, name[len(BAD_TYPE):].rpartition(".")
-            if _field_of(name) is None:
+            sf = _field_of(name)
+            if sf is None:
                 raise ConfigError(f"unknown parameter {raw!r}")
-            sensor, field = _field_of(name)
+            sensor, field = sf
             raise ConfigError(f"{name} = {_show(value)}: expected a {FIELD_TYPES[field].lower().replace('_', ' ')}, "
                               f"got a {tname.lower().replace('_', ' ')}{_nan_hint(value)}; "
                               f"range: {F.field_range_text(sensor, field)}")
