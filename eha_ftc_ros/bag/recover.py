@@ -90,7 +90,7 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = Parser(prog="bag",
-                                     description="Inspect or recover rosbag2 MCAP bags.")
+                    description="Inspect or recover rosbag2 MCAP bags.")
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_info = sub.add_parser("info", help="topics, types and message counts of a bag")
     p_info.add_argument("path")

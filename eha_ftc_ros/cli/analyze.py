@@ -20,6 +20,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
 from .options import Parser
 
 
@@ -174,7 +175,7 @@ def format_single(res: dict) -> str:
 
 def main(argv=None) -> int:
     ap = Parser(prog="analyze", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bags", nargs="+", help="bag directory/.mcap (one run), two bags (no FTC, FTC), "
                     "or run_scenario's DIR/bags")
     ap.add_argument("--out", required=True, help="output directory")

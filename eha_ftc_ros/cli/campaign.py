@@ -18,7 +18,6 @@ from pathlib import Path
 from ..core.analysis import IllPosedError
 from ..core.params import ConfigError
 from . import options as opts
-from .options import Parser
 
 
 def _fail(msg: str) -> int:
@@ -27,7 +26,7 @@ def _fail(msg: str) -> int:
 
 
 def main_run(argv) -> int:
-    ap = Parser(prog="campaign", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = opts.Parser(prog="campaign", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("spec", help="campaign spec YAML (docs/campaign.md; examples in config/campaigns/)")
     ap.add_argument("--out", required=True, help="results directory (runs.parquet, report.md, figures/, worst/)")
     ap.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:8786) "
@@ -67,7 +66,7 @@ def main_run(argv) -> int:
 
 
 def main_report(argv) -> int:
-    ap = Parser(prog="campaign report", description="report of an existing campaign result")
+    ap = opts.Parser(prog="campaign report", description="report of an existing campaign result")
     ap.add_argument("dir", help="campaign results directory")
     args = ap.parse_args(argv)
     from ..core.campaign.report import write_report
@@ -79,7 +78,7 @@ def main_report(argv) -> int:
 
 
 def main_rerun(argv) -> int:
-    ap = Parser(prog="campaign rerun", description="re-run one run alone and compare with its row")
+    ap = opts.Parser(prog="campaign rerun", description="re-run one run alone and compare with its row")
     ap.add_argument("dir", help="campaign results directory")
     ap.add_argument("index", type=opts.nonneg_int, help="run index")
     ap.add_argument("--config-dir", default=None)

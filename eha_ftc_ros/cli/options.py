@@ -14,6 +14,7 @@ import math
 import os
 import random
 
+
 class Parser(argparse.ArgumentParser):
     """argparse.ArgumentParser whose usage errors are one line: ``prog: error: ... (see prog
     --help)`` on stderr, exit 2 (argparse prints its whole usage above the error)."""

@@ -55,12 +55,11 @@ from . import options as opts
 # the tools live in their own modules; these names stay importable from here
 from .open_loop import open_loop, open_loop_node, run_open_loop  # noqa: F401
 from .player import Player, run_publish  # noqa: F401
-from .options import Parser
 
 
 def main(argv=None) -> int:
-    ap = Parser(prog="replay", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = opts.Parser(prog="replay", description=__doc__,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bag", help="bag directory or .mcap file")
     ap.add_argument("--open-loop", action="store_true",
                     help="offline: re-run the estimator on the recorded readings and compare (needs --out)")

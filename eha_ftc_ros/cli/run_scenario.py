@@ -35,7 +35,6 @@ import numpy as np
 from ..bag.errors import BagError
 from ..interfaces import topics as TP
 from . import options as opts
-from .options import Parser
 
 NODES = ("plant", "fault_injector", "estimator", "controller")
 RECORDER = "recorder"
@@ -437,8 +436,8 @@ def realtime_timing_of(work: Path, setup) -> dict:
 def main(argv=None) -> int:
     from ..core import metrics
     from ..core.simulate import Scenario, load_setup, package_config_dir, results_for
-    ap = Parser(prog="run_scenario", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = opts.Parser(prog="run_scenario", description=__doc__,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scenario", nargs="?", default=str(package_config_dir() / "scenarios" / "paper.yaml"))
     ap.add_argument("--out", default="results/graph", help="output directory")
     ap.add_argument("--domain-id", type=opts.domain_id, default=None,

@@ -17,7 +17,6 @@ from ..core.simulate import package_config_dir
 from ..core.synthesis import (GainsError, SynthesisError, build_design, gains_to_params, load_estimator_config,
                               solve_lmi, steady_fault_noise_gain, write_gains)
 from . import options as opts
-from .options import Parser
 
 CAL_KEYS = ("runs", "duration_s", "threshold_margin", "threshold_floor_pa", "threshold_high_ratio", "noise_multiplier", "false_alarm_target",
             "filter_time_constant_s", "release_time_constant_s", "arm_after_s", "baseline_window_s",
@@ -64,7 +63,7 @@ def check_out_file(path) -> None:
 
 def main(argv=None) -> int:
     cdir = package_config_dir()
-    ap = Parser(prog="synthesize_gains", description=__doc__)
+    ap = opts.Parser(prog="synthesize_gains", description=__doc__)
     ap.add_argument("--plant", default=str(cdir / "eha_params.yaml"), help="plant parameter file")
     ap.add_argument("--estimator", default=str(cdir / "estimator.yaml"), help="estimator design file")
     ap.add_argument("--controller", default=str(cdir / "controller.yaml"), help="controller file (calibration runs)")
