@@ -384,11 +384,21 @@ def warm_up(setup: Setup) -> None:
     call, by running the closed loop on a copy of it just past the gate's arming (the gate's
     kernel is first called there).  numba compiles a kernel at its first call: a realtime node
     that does not warm up stalls its first samples (1.5 s on the first run after an install, while
-    it compiles) and again at arming.  Fault-free, FTC on; changes nothing of ``setup``."""
+    it compiles) and again at arming.  Fault-free, FTC on; changes nothing of ``setup``.  Once a
+    process: numba compiles per argument types, which every setup shares (a graph's plant and
+    estimator ran it twice)."""
+    global _WARM
+    if _WARM:
+        return
     T = setup.plant_cfg.sample_period_s
     end = setup.gate_params.arm_after_s + 5 * T
     sc = dataclasses.replace(setup.scenario, duration_s=end, faults=[], windows_s=[[0.0, end]])
     run(dataclasses.replace(setup, scenario=sc), ftc=True)
+    _WARM = True
+
+
+#: warm_up has run in this process
+_WARM = False
 
 
 def results_for(setup: Setup, no_ftc: RunLog, ftc: RunLog) -> dict:
