@@ -81,11 +81,16 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         self.S = {"k": [], "alpha": [], "fhat": [], "caught_up": []}  # realtime log (log_path)
         if not self.lockstep:
             import time
-            self.clock, self.t_input = time.monotonic, time.monotonic()
+            # None until the loop runs: the nodes built after this one (a graph's) used to count as
+            # silence ("inputs silent: no new reading for 270 samples" at every loaded start-up)
+            self.clock, self.t_input = time.monotonic, None
             self.watch_timer = self.create_timer(0.05, self.watch_inputs)
 
     def watch_inputs(self):
-        """Realtime liveness of the readings (wall time since the newest one, in sample periods)."""
+        """Realtime liveness of the readings (wall time since the newest one, or since the loop's
+        first watch, in sample periods)."""
+        if self.t_input is None:
+            self.t_input = self.clock()
         age = int((self.clock() - self.t_input) / self.st.T)
         if self.silent.check_age(age):
             if self.silent.tripped:

@@ -8,7 +8,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
 from eha_ftc_ros.nodes import common as c
-from graph_util import Graph, temp_scenario
+from graph_util import Graph, next_domain, temp_scenario
 from test_bad_inputs import joint, vec
 
 FAR = 2_000_000_000_000  # sample index of a stamp ~ year 2033 at 1 ms (sec = 2e9)
@@ -81,3 +81,37 @@ def test_silent_estimator_falls_back_and_recovers(tmp_path):
         assert not ctrl.silent.tripped and ctrl.silent.trips == 1
     finally:
         g.close()
+
+
+def test_estimator_counts_silence_from_the_loop_not_from_its_construction(tmp_path):
+    """The estimator's input watch (input_timeout_samples, 250 ms here) started at its
+    construction, so the nodes a graph builds after it counted as silence: under load every realtime
+    start-up logged "inputs silent: no new reading for 270 samples".  Built, then 0.4 s before
+    the loop: not silent in its first 0.12 s; still silent a while later (no reading comes)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from eha_ftc_ros.nodes.estimator_node import EstimatorNode
+    sc = temp_scenario(tmp_path, duration_s=600.0, faults=[])
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    try:
+        est = EstimatorNode(context=ctx, parameter_overrides=[Parameter("scenario", value=str(sc)),
+                                                               Parameter("mode", value="realtime")])
+        ex = c.make_executor(ctx)
+        ex.add_node(est)
+        time.sleep(0.4)                       # the other nodes of a graph being built
+
+        def spin(seconds):
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                ex.spin_once(timeout_sec=0.01)
+        spin(0.12)
+        assert not est.silent.tripped, est.silent.since
+        spin(0.6)
+        assert est.silent.tripped             # a silence that is one is still reported
+        est.destroy_node()
+        ex.shutdown()
+    finally:
+        rclpy.try_shutdown(context=ctx)
