@@ -10,7 +10,7 @@ import signal
 import tempfile
 import time
 
-__all__ = ["FASTDDS_FAST_REPLAY_XML", "LOSSLESS_DEPTH", "Player", "parse_remaps", "remap_back",
+__all__ = ["LOSSLESS_DEPTH", "Player", "parse_remaps", "remap_back",
            "run_publish"]
 
 
@@ -37,29 +37,6 @@ def parse_remaps(items):
 
 #: --fast publisher history: deeper than the --ack-every window, so nothing unacknowledged is dropped
 LOSSLESS_DEPTH = 1000
-
-#: --fast: Fast DDS writers heartbeat every 5 ms instead of the default 3 s, so the periodic
-#: wait_for_all_acked returns as soon as the readers have the data (measured: 1201 samples of a
-#: 3-topic replay in 1.1 s, against 16 s with the default heartbeat period).
-FASTDDS_FAST_REPLAY_XML = """<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <data_writer profile_name="eha_replay_writer" is_default_profile="true">
-    <times><heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod></times>
-  </data_writer>
-</profiles>
-"""
-
-
-def _use_fast_heartbeat() -> None:
-    """Point Fast DDS at FASTDDS_FAST_REPLAY_XML unless the user chose a profile file."""
-    from ..nodes.runtime import user_chose_dds_profile
-    if user_chose_dds_profile(os.environ):
-        return
-    fd, path = tempfile.mkstemp(prefix="eha_replay_fastdds_", suffix=".xml")
-    with os.fdopen(fd, "w") as f:
-        f.write(FASTDDS_FAST_REPLAY_XML)
-    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = path
-
 
 class Player:
     """Publishes a bag's messages on a node (see the module docstring)."""
@@ -166,11 +143,10 @@ def run_publish(args) -> int:
     reader = BagReader(args.bag)
     remap = parse_remaps(args.remap)
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_replay_"))
-    if args.fast:
-        _use_fast_heartbeat()  # before rclpy.init creates the DDS participant
-    else:
-        from ..nodes.runtime import apply_dds_profile
-        apply_dds_profile()  # the nodes' profile: the final wait for acknowledgements is short
+    from ..nodes import runtime
+    # before rclpy.init creates the DDS participant.  --fast: a 5-ms heartbeat paces its waits for
+    # acknowledgements; otherwise the nodes' profile, so the final wait is short
+    runtime.apply_dds_profile(name=runtime.DDS_PROFILE_FAST_REPLAY if args.fast else runtime.DDS_PROFILE)
     stop = {"flag": False}
 
     def on_signal(_s, _f):

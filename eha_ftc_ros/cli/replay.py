@@ -16,7 +16,9 @@ from being overrun: every ``--ack-every`` distinct log times wait until all read
 acknowledged (reliable QoS), and with ``--pace-topic TOPIC`` stay at most ``--window``
 samples (header stamps) ahead of the newest stamp received on that topic (e.g. the fresh
 estimator's ``/eha/estimate/alpha``). ``--clock`` publishes ``/clock`` = log time before
-each new log time (the bag's own /clock is then not replayed).
+each new log time (the bag's own /clock is then not replayed).  Its writers heartbeat every
+5 ms (config/fastdds_replay_fast.xml; the nodes' profile otherwise), unless the user chose a
+Fast DDS profile: a reader acknowledges only in answer to a heartbeat, so that paces the waits.
 
 Open-loop estimator (offline, no ROS graph; the core UIO and ResidualGate the estimator
 node runs, on the recorded sensor readings and pump commands)::

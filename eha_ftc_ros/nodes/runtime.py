@@ -64,6 +64,8 @@ def check_params_files(args) -> None:
 
 #: the package's Fast DDS profile (config/fastdds_profiles.xml says why and what it sets)
 DDS_PROFILE = "fastdds_profiles.xml"
+#: replay's fast mode: a 5-ms heartbeat (config/fastdds_replay_fast.xml)
+DDS_PROFILE_FAST_REPLAY = "fastdds_replay_fast.xml"
 #: environment variables with which a user chooses a Fast DDS profile file themselves
 DDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
@@ -76,28 +78,28 @@ def user_chose_dds_profile(env) -> bool:
         or Path("DEFAULT_FASTRTPS_PROFILES.xml").is_file()
 
 
-def dds_profile_path():
-    """config/fastdds_profiles.xml of the source tree, else of the install (share/eha_ftc_ros/config);
+def dds_profile_path(name: str = DDS_PROFILE):
+    """config/``name`` of the source tree, else of the install (share/eha_ftc_ros/config);
     None when neither has it (a plain wheel install without the ament index)."""
-    here = Path(__file__).resolve().parents[2] / "config" / DDS_PROFILE
+    here = Path(__file__).resolve().parents[2] / "config" / name
     if here.is_file():
         return here
     try:
         from ament_index_python.packages import get_package_share_directory
-        p = Path(get_package_share_directory("eha_ftc_ros")) / "config" / DDS_PROFILE
+        p = Path(get_package_share_directory("eha_ftc_ros")) / "config" / name
         return p if p.is_file() else None
     except Exception:  # noqa: BLE001 - no ament index, or the package is not in it
         return None
 
 
-def apply_dds_profile(env=None):
-    """Point Fast DDS at the package's profile in ``env`` (default os.environ: call it before the
-    process's first rclpy.init, when Fast DDS reads its profiles), unless the user chose one
-    (user_chose_dds_profile).  Returns the profile's path, or None when nothing was set."""
+def apply_dds_profile(env=None, name: str = DDS_PROFILE):
+    """Point Fast DDS at the package's profile ``name`` (config/) in ``env`` (default os.environ:
+    call it before the process's first rclpy.init, when Fast DDS reads its profiles), unless the
+    user chose one (user_chose_dds_profile).  Returns the profile's path, or None when nothing was set."""
     env = os.environ if env is None else env
     if user_chose_dds_profile(env):
         return None
-    path = dds_profile_path()
+    path = dds_profile_path(name)
     if path is not None:
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
     return path

@@ -69,9 +69,31 @@ def test_applied_unless_the_user_chose_a_profile(tmp_path, monkeypatch):
                  ("SKIP_DEFAULT_XML", "1")):
         env = {k: v}
         assert runtime.apply_dds_profile(env) is None and env == {k: v}   # the user's choice stands
+    env = {}     # replay --fast: its own shipped profile (it used to write a temp file per call, never removed)
+    fast = runtime.apply_dds_profile(env, name=runtime.DDS_PROFILE_FAST_REPLAY)
+    assert fast == REPO / "config" / "fastdds_replay_fast.xml" and env == {"FASTRTPS_DEFAULT_PROFILES_FILE": str(fast)}
     (tmp_path / "DEFAULT_FASTRTPS_PROFILES.xml").write_text("<profiles/>")  # Fast DDS loads it by itself
     env = {}
     assert runtime.apply_dds_profile(env) is None and env == {}
+    assert runtime.apply_dds_profile(env, name=runtime.DDS_PROFILE_FAST_REPLAY) is None and env == {}
+
+
+def test_replay_fast_profile_parses(tmp_path, monkeypatch):
+    """Fast DDS reads config/fastdds_replay_fast.xml without a parser error (a malformed profile
+    is only an error line on stdout, and the participant falls back to the defaults)."""
+    _clean_env(monkeypatch, tmp_path)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random_domain_id()), PYTHONPATH=str(REPO),
+               FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds_replay_fast.xml"))
+    code = ("import rclpy; from std_msgs.msg import Int64; rclpy.init(); n = rclpy.create_node('p'); "
+            "n.create_publisher(Int64, 'probe', 10); n.destroy_node(); rclpy.shutdown(); print('ok')")
+    bad = tmp_path / "bad.xml"           # the check can fail: a broken profile is reported on stderr
+    bad.write_text((REPO / "config" / "fastdds_replay_fast.xml").read_text().replace("<sec>0</sec>", "<sec>z</sec>"))
+    outs = [subprocess.run([sys.executable, "-c", code], env=e, capture_output=True, text=True, timeout=60)
+            for e in (env, {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(bad)})]
+    good, broken = (o.stdout + o.stderr for o in outs)
+    assert outs[0].returncode == 0 and outs[0].stdout.strip() == "ok", good[-2000:]
+    assert "XMLPARSER" not in good, good[-2000:]
+    assert "XMLPARSER" in broken and "heartbeatPeriod" in broken, broken[-2000:]
 
 
 def test_a_writer_is_acknowledged_within_its_heartbeat_period(tmp_path, monkeypatch):
@@ -89,7 +111,8 @@ def test_a_writer_is_acknowledged_within_its_heartbeat_period(tmp_path, monkeypa
         reader.kill()
         reader.wait()
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "XMLPARSER" not in out.stderr and "Error" not in out.stderr, out.stderr[-2000:]  # the profile parses
+    # the profile parses (Fast DDS logs a parser error on stdout: checking stderr alone could not fail)
+    assert "XMLPARSER" not in out.stdout + out.stderr, (out.stdout + out.stderr)[-2000:]
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["profile"] == str(REPO / "config" / "fastdds_profiles.xml")
     waits = sorted(res["waits"])
