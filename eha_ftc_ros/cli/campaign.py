@@ -32,7 +32,7 @@ def main_run(argv) -> int:
     ap.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:8786) "
                     "or its scheduler file (.json); default: a LocalCluster on this machine")
     ap.add_argument("--scheduler-timeout", type=opts.positive_float, default=10.0, help="seconds to wait for the scheduler (default 10)")
-    ap.add_argument("--workers", type=opts.positive_int, default=None, help="LocalCluster worker processes (default: one per core)")
+    ap.add_argument("--workers", type=opts.local_workers, default=None, help="LocalCluster worker processes (default: one per core)")
     ap.add_argument("--resume", action="store_true", help="skip the runs already recorded in --out")
     ap.add_argument("--batch-size", type=opts.positive_int, default=None, help="runs per Dask task (default: from the spec or automatic)")
     ap.add_argument("--config-dir", default=None, help="directory with eha_params.yaml, estimator.yaml, ... "

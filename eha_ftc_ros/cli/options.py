@@ -61,6 +61,22 @@ def positive_int(text: str) -> int:
     return v
 
 
+#: local worker processes per core at most (--workers): more only thrash the machine
+WORKERS_PER_CORE = 8
+
+
+def local_workers(text: str) -> int:
+    """Local worker processes: an integer from 1 to WORKERS_PER_CORE x this machine's cores (each
+    is a Python process with its own copy of the model; a thousand of them exhausted the machine
+    before the first run ended)."""
+    v = positive_int(text)
+    cores = os.cpu_count() or 1
+    if v > WORKERS_PER_CORE * cores:
+        raise argparse.ArgumentTypeError(f"{v} worker processes on a {cores}-core machine: at most "
+                                         f"{WORKERS_PER_CORE * cores} ({WORKERS_PER_CORE} per core)")
+    return v
+
+
 def nonneg_int(text: str) -> int:
     """An integer >= 0 (counts where 0 means never / unlimited)."""
     v = _number(text, int)

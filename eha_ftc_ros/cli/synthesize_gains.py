@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     ap.add_argument("--fault-scale", type=opts.positive_float, help="override design.scaling.fault_pa")
     ap.add_argument("--bandwidth", type=opts.positive_float, help="override design.fault_bandwidth_hz")
     ap.add_argument("--runs", type=opts.positive_int, help="override calibration.runs (Monte Carlo size)")
-    ap.add_argument("--workers", type=opts.positive_int, default=2, help="processes for the calibration runs")
+    ap.add_argument("--workers", type=opts.local_workers, default=2, help="processes for the calibration runs")
     ap.add_argument("--analyze-only", action="store_true", help="print the analysis and stop")
     args = ap.parse_args(argv)
     try:

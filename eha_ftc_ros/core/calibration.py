@@ -194,7 +194,7 @@ def _map(jobs: list, workers: int, progress: Callable | None) -> list[dict]:
             if progress:
                 progress(i + 1, len(jobs))
         return out
-    with ProcessPoolExecutor(max_workers=workers) as ex:
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as ex:  # no idle processes
         for i, r in enumerate(ex.map(_run_one, jobs, chunksize=4)):
             out.append(r)
             if progress:

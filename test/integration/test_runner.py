@@ -315,6 +315,10 @@ def test_a_rerun_replaces_the_previous_runs_products_and_nothing_else(tmp_path):
     ("eha_ftc_ros.cli.analyze", [], "analyze", "the following arguments are required: bags, --out"),
     ("eha_ftc_ros.cli.replay", ["bag", "--loop-count", "2"], "replay", "--loop-count: only with --loop"),
     ("eha_ftc_ros.cli.synthesize_gains", ["--workers", "0"], "synthesize_gains", "argument --workers"),
+    ("eha_ftc_ros.cli.synthesize_gains", ["--workers", "100000"], "synthesize_gains",
+     "argument --workers: 100000 worker processes on a"),   # it started them all: the machine thrashed
+    ("eha_ftc_ros.cli.campaign", ["spec.yaml", "--out", "o", "--workers", "100000"], "campaign",
+     "argument --workers: 100000 worker processes on a"),
     ("eha_ftc_ros.cli.campaign", ["report"], "campaign report", "the following arguments are required: dir"),
     ("eha_ftc_ros.bag.recover", ["wat"], "bag", "argument cmd: invalid choice: 'wat'"),
     ("eha_ftc_ros.bag.recover", ["info"], "bag info", "the following arguments are required: path")])
