@@ -85,6 +85,26 @@ def prepare_out_dir(out, tool: str) -> Path:
     return out
 
 
+def missing_dirs(out) -> list:
+    """``out`` and those of its parents that do not exist yet, deepest first (what
+    :func:`prepare_out_dir` will create; :func:`remove_empty` takes them back)."""
+    made, p = [], Path(out).absolute()
+    while not p.exists() and p != p.parent:
+        made.append(p)
+        p = p.parent
+    return made
+
+
+def remove_empty(dirs) -> None:
+    """Remove the directories of :func:`missing_dirs` again, deepest first, as long as they are
+    empty: a refused run leaves no empty --out behind."""
+    for d in dirs:
+        try:
+            d.rmdir()
+        except OSError:  # not empty (something was written) or already gone
+            break
+
+
 def write_error(out: Path, err: OSError) -> ValueError:
     """The one-line error for a failed write into the staging directory of ``out``."""
     return ValueError(f"--out {str(out)!r}: writing failed: {err.strerror or err} "

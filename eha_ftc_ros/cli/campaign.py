@@ -44,13 +44,15 @@ def main_run(argv) -> int:
         return _fail("--workers is for the LocalCluster; with --scheduler the cluster has its own workers")
     from ..core.campaign.execute import run_campaign
     from ..core.campaign.spec import CampaignSpec
-    from .analyze import prepare_out_dir
+    from .analyze import missing_dirs, prepare_out_dir, remove_empty
+    made = missing_dirs(args.out) if args.out else []
     try:
         spec = CampaignSpec.from_yaml(args.spec, args.config_dir)
         prepare_out_dir(args.out, "campaign")
         st = run_campaign(spec, args.out, args.scheduler, args.workers, args.resume, args.batch_size,
                           progress=not args.no_progress, scheduler_timeout_s=args.scheduler_timeout)
     except (ConfigError, IllPosedError, ValueError) as exc:
+        remove_empty(made)  # refused (an unreachable scheduler, gains of another configuration): no empty --out
         return _fail(exc)
     except KeyboardInterrupt:
         print("campaign: interrupted; finished batches are kept, continue with --resume", file=sys.stderr)

@@ -471,12 +471,6 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 2
-    from .analyze import prepare_out_dir
-    try:
-        out = prepare_out_dir(args.out, "run_scenario")
-    except ValueError as exc:
-        print(f"run_scenario: error: {exc}", file=sys.stderr)
-        return 2
     topics = None
     if args.topics is not None:
         if args.no_record:
@@ -494,6 +488,12 @@ def main(argv=None) -> int:
         if lacking:
             print(f"note: `analyze` cannot rebuild these runs from their bags: {len(lacking)} topic(s) it needs "
                   f"are not recorded ({' '.join(lacking)})")
+    from .analyze import prepare_out_dir
+    try:
+        out = prepare_out_dir(args.out, "run_scenario")
+    except ValueError as exc:
+        print(f"run_scenario: error: {exc}", file=sys.stderr)
+        return 2
     removed = clear_previous_run(out)  # every option checked: a refused run changes nothing
     if removed:
         print(f"replacing the previous run in {out} ({', '.join(removed)})")

@@ -107,12 +107,15 @@ def test_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()   # nothing listens there now
-    rc = main([str(SMOKE), "--out", str(tmp_path / "o"), "--scheduler", f"tcp://127.0.0.1:{port}",
-               "--scheduler-timeout", "2", "--no-progress"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "cannot reach the Dask scheduler" in err[0], err
+    (tmp_path / "o").mkdir()
+    for out in (tmp_path / "o", tmp_path / "new" / "deeper"):
+        rc = main([str(SMOKE), "--out", str(out), "--scheduler", f"tcp://127.0.0.1:{port}",
+                   "--scheduler-timeout", "2", "--no-progress"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and "cannot reach the Dask scheduler" in err[0], err
     # nothing claimed: spec.yaml + campaign.json made a later campaign there "another campaign spec"
     assert list((tmp_path / "o").iterdir()) == []
+    assert not (tmp_path / "new").exists()   # the directories it created for the refused run are gone again
 
 
 def test_shipped_campaigns_are_valid():

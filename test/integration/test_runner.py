@@ -82,7 +82,7 @@ def test_stall_detection_names_the_stop(tmp_path):
     assert waited < 30
 
 
-def test_select_topics_names_checks_and_realtime_needs():
+def test_select_topics_names_checks_and_realtime_needs(tmp_path):
     from eha_ftc_ros.bag.runlog import RUNLOG_TOPICS
     from eha_ftc_ros.cli.run_scenario import select_topics
     from eha_ftc_ros.core.simulate import Scenario, load_setup, package_config_dir
@@ -91,6 +91,11 @@ def test_select_topics_names_checks_and_realtime_needs():
     assert got == ["/eha/sensors/all", "/diagnostics"] and added == []   # relative = absolute, once each
     got, added = select_topics(setup, ["/diagnostics"], mode="realtime")
     assert got[0] == "/diagnostics" and set(added) == set(RUNLOG_TOPICS) and set(got) == {"/diagnostics", *RUNLOG_TOPICS}
+    from eha_ftc_ros.cli import run_scenario
+    new = tmp_path / "new"
+    assert run_scenario.main([str(package_config_dir() / "scenarios" / "paper.yaml"), "--out", str(new / "o"),
+                              "--topics", "/eha/nope"]) == 2
+    assert not new.exists()           # refused before its --out was created (it was left empty)
     for bad in ("/eha/nope", "/eha/pump/applied", "sensors/all"):   # applied: realtime only, not a lockstep topic
         try:
             select_topics(setup, [bad])
