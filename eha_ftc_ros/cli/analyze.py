@@ -122,6 +122,8 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
     try:
         logs, setup, sc = {}, None, None
         readers = [(tag, open_bag(p)) for tag, p in inputs]  # all bags checked before any work
+        if len(readers) == 2 and (scenario is None or config_dir is None):
+            _same_run_setup(readers[0][1], readers[1][1], scenario is None, config_dir is None)
         for tag, reader in readers:
             if setup is None:
                 setup, sc = setup_from_bag(reader, scenario, config_dir, workdir=tmp / ".setup")
@@ -176,6 +178,23 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
     if not quiet:
         print(text)
     return res
+
+
+def _same_run_setup(a, b, scenario: bool, config: bool) -> None:
+    """Two bags to compare carry the same scenario and configuration (the attachments run_scenario
+    gives them), or ValueError naming what differs: the no-FTC bag's setup is the one both runs
+    are scored with, so a pair from two scenarios gave a table of one scenario's windows for another's
+    run.  ``scenario`` / ``config``: compare that part (the user did not give it)."""
+    att = [r.attachments() for r in (a, b)]
+
+    def wanted(name):
+        return (scenario and name == "scenario.yaml") or (config and name.startswith("config/"))
+    names = sorted({n for d in att for n in d if wanted(n)})
+    differ = [n for n in names if att[0].get(n) != att[1].get(n)]
+    if differ:
+        raise ValueError(f"bags {str(a.path)!r} and {str(b.path)!r} were recorded from different setups "
+                         f"({', '.join(differ)} differ{'s' if len(differ) == 1 else ''}): give the two runs "
+                         "of one run_scenario, or --scenario and --config-dir to score both with one setup")
 
 
 def format_single(res: dict) -> str:

@@ -151,6 +151,57 @@ def test_analyze_agrees_with_simulate(run, work, capsys):
 
 
 # ------------------------------------------------------------------------------ open loop
+def _copy_with_attachment(src: Path, dst: Path, name: str, edit) -> Path:
+    """A copy of bag directory ``src`` at ``dst`` whose attachment ``name`` is ``edit(data)``
+    (records, metadata and every other attachment copied as they are)."""
+    import shutil
+
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+    shutil.copytree(src, dst)
+    (f_in,) = sorted(src.glob("*.mcap"))
+    with open(f_in, "rb") as fi, open(dst / f_in.name, "wb") as fo:
+        r, w = make_reader(fi), Writer(fo)
+        header = r.get_header()
+        w.start(header.profile, header.library)
+        summary = r.get_summary()
+        sids = {sid: w.register_schema(sc.name, sc.encoding, sc.data) for sid, sc in summary.schemas.items()}
+        cids = {cid: w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0), ch.metadata)
+                for cid, ch in summary.channels.items()}
+        for _sc, ch, m in r.iter_messages(log_time_order=False):
+            w.add_message(cids[ch.id], m.log_time, m.data, m.publish_time, m.sequence)
+        for att in r.iter_attachments():
+            data = edit(bytes(att.data)) if att.name == name else bytes(att.data)
+            w.add_attachment(att.create_time, att.log_time, att.name, att.media_type, data)
+        for md in r.iter_metadata():
+            w.add_metadata(md.name, md.metadata)
+        w.finish()
+    return dst
+
+
+def test_analyze_refuses_two_bags_of_different_setups(run, work, capsys):
+    """analyze scored both bags with the first bag's scenario and configuration: an FTC bag of
+    another scenario (here: other windows) or other gains was compared against this one's no-FTC run
+    in a table that named only one.  Refused, one line, nothing written; --scenario and --config-dir
+    given explicitly still score both with that one setup."""
+    from eha_ftc_ros.cli import analyze
+    other_sc = _copy_with_attachment(run / "bags" / "ftc", work / "diff_setup" / "sc_ftc", "scenario.yaml",
+                                     lambda d: d + b"\nwindows_s: [[0.0, 1.0]]\n")
+    other_cfg = _copy_with_attachment(run / "bags" / "ftc", work / "diff_setup" / "cfg_ftc",
+                                      "config/uio_gains.yaml", lambda d: d + b"\n# another design\n")
+    for bag, what in ((other_sc, "scenario.yaml differs"), (other_cfg, "config/uio_gains.yaml differs")):
+        out = work / "diff_setup" / f"out_{bag.name}"
+        capsys.readouterr()
+        assert analyze.main([str(run / "bags" / "no_ftc"), str(bag), "--out", str(out), "--no-figures"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "recorded from different setups" in err[0] and what in err[0], err
+        assert not out.exists()
+    out = work / "diff_setup" / "explicit"      # the user's own setup for both: allowed
+    assert analyze.main([str(run / "bags" / "no_ftc"), str(other_cfg), "--out", str(out), "--no-figures",
+                         "--scenario", str(work / "scenario.yaml"), "--config-dir", str(REPO / "config")]) == 0
+    assert json.loads((out / "results.json").read_text()) == json.loads((work / "sim" / "results.json").read_text())
+
+
 def test_open_loop_same_gains_is_exactly_zero(run, work):
     from eha_ftc_ros.cli.open_loop import open_loop
     rep, log, new = open_loop(run / "bags" / "ftc")
