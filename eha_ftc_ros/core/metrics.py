@@ -383,4 +383,5 @@ def format_table(results: Mapping[str, Any]) -> str:
                  f"missed {'n/a (no fault)' if missed is None else missed}, false-alarm rate "
                  f"{_fmt(None if f.get('false_alarm_rate') is None else 100 * f['false_alarm_rate'], '.3f')} % "
                  f"of fault-free samples, observer resets {f.get('observer_resets', 'n/a')}")
+    lines += [f"WARNING {w}" for w in results.get("warnings") or []]
     return "\n".join(lines)

@@ -361,7 +361,12 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> 
     out = metrics.run_metrics(log.t, log.x[:, 0], log.x_ref, windows)
     s = log.t >= settle_s
     bp = fault_change_times(list(fault_specs))
-    ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j], breakpoints=bp)
+    # the changes of a piecewise-linear fault are found on the whole run, not on the scored part: a
+    # step at exactly settle_s is the part's first sample, with no sample before it to show the step,
+    # and its 50-ms transient was scored (5622 Pa for a 6000-Pa bias at arm_after_s, against 198)
+    ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j],
+                                             breakpoints=metrics.slope_change_times(log.t, log.f_true[:, j])
+                                             if bp is None else bp)
             for j in range(log.f_true.shape[1])]
     out["fault_estimate_max_error_pa"] = float(max(ferr)) if ferr else float("nan")
     err = log.fhat[s] - log.f_true[s]
@@ -401,12 +406,34 @@ def warm_up(setup: Setup) -> None:
 _WARM = False
 
 
+def baseline_warnings(setup: Setup) -> list[str]:
+    """One line per fault of the scenario that is active during the estimator's healthy-baseline
+    window [arm_after_s - baseline_window_s, arm_after_s): the estimator takes the mean fault
+    estimate there for model error and subtracts it (docs/method.md, "Healthy baseline"), so such a
+    fault is partly masked while it lasts and its end looks like a fault of the opposite sign.
+    Measured: a 6000-Pa bias from 0.3 s was estimated as 2297 Pa, and as -3703 Pa after it ended."""
+    gp = setup.gate_params
+    lo, hi = gp.arm_after_s - gp.baseline_window_s, gp.arm_after_s
+    out = []
+    for i, f in enumerate(setup.scenario.faults):
+        on = float(f.get("onset_s", 0.0))
+        dur = f.get("duration_s")
+        end = on + float(dur) if dur is not None else math.inf
+        if on < hi and end > lo:
+            out.append(f"fault {i + 1} ({f.get('kind')} on {f.get('sensor')}, from {on:g} s) is active during the "
+                       f"estimator's healthy-baseline window {lo:g}-{hi:g} s: it is taken for model error, so it is "
+                       f"partly masked and its end looks like a fault of the opposite sign (faults must start at or "
+                       f"after arm_after_s = {hi:g} s; docs/method.md, 'Healthy baseline')")
+    return out
+
+
 def results_for(setup: Setup, no_ftc: RunLog, ftc: RunLog) -> dict:
     sc = setup.scenario
     a = run_summary(no_ftc, sc.windows_s, setup.gate_params.arm_after_s, sc.faults)
     b = run_summary(ftc, sc.windows_s, setup.gate_params.arm_after_s, sc.faults)
     extra = {"faulty_sensors": list(ftc.faulty_sensors), "measured_outputs": list(ftc.measured),
              "controller_mode": sc.controller_mode, "duration_s": sc.duration_s,
+             "warnings": baseline_warnings(setup),
              "certificate": {k: v for k, v in setup.gains.get("certificate", {}).items()
                              if isinstance(v, (int, float, str))}}
     return metrics.build_results(sc.name, setup.plant_cfg.sample_period_s, sc.windows_s, a, b, extra)

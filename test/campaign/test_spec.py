@@ -181,3 +181,15 @@ def test_bad_out_and_numeric_options_are_refused_before_the_run(tmp_path, capsys
         last = capsys.readouterr().err.strip().splitlines()[-1]
         assert exc.value.code == 2 and last.startswith(f"campaign: error: argument {opt}: "), last
     assert not (tmp_path / "o").exists()
+
+
+def test_a_run_with_a_fault_in_the_healthy_baseline_window_says_so():
+    """A fault from 0.3 s is taken for model error (results.json `warnings`): the campaign row stays
+    ok, with its metrics, and its message says why its numbers are not the method's."""
+    from eha_ftc_ros.core.campaign.run import run_one
+    sp = CampaignSpec(spec(axes={"fault.onset_s": {"values": [0.3, 1.0]}}))
+    rows = {p["fault.onset_s"]: run_one(sp, i) for i, p in enumerate(sp.design())}
+    early, late = rows[0.3], rows[1.0]
+    assert early["status"] == "ok" and early["message"].startswith("warning: fault 1 (bias on rod_pressure, from 0.3 s)")
+    assert "healthy-baseline window 0.2-0.5 s" in early["message"] and early["ftc.e_max_mm.w0"] is not None
+    assert late["status"] == "ok" and late["message"] == ""

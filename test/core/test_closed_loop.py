@@ -71,3 +71,30 @@ def test_reference_and_controller_validation():
     with pytest.raises(ConfigError, match="mode"):
         ControllerParams(mode="velocity")
     assert ReferenceParams().at(0.0)[1] == 0.02 * 1.25
+
+
+def _bias_run(onset_s):
+    sc = Scenario.from_dict({"name": "early", "duration_s": 3.0, "windows_s": [[0.0, 3.0]],
+                             "reference": {"amplitude_m": 0.02, "frequency_rad_s": 1.25},
+                             "faults": [{"kind": "bias", "sensor": "rod_pressure", "onset_s": onset_s,
+                                         "duration_s": 1.0, "magnitude": 6000.0}]})
+    setup = load_setup(sc)
+    return setup, results_for(setup, run(setup, False), run(setup, True))
+
+
+def test_fault_during_the_healthy_baseline_is_flagged_and_a_step_at_arming_is_scored_like_any():
+    """A fault active in the baseline window (0.2-0.5 s) is taken for model error: a 6000-Pa bias
+    from 0.3 s is estimated as ~2300 Pa, and as ~-3700 Pa once it has ended (alpha > 0 for the rest of
+    the run).  results.json says so in `warnings` and the table prints it.  A step at exactly
+    arm_after_s (0.5 s) was the scored part's first sample, so its 50-ms onset transient was
+    scored: 5622 Pa, against ~200 Pa for the same step at 0.6 s."""
+    setup, early = _bias_run(0.3)
+    assert len(early["warnings"]) == 1 and "healthy-baseline window 0.2-0.5 s" in early["warnings"][0]
+    assert "WARNING fault 1 (bias on rod_pressure, from 0.3 s)" in metrics.format_table(early)
+    assert early["ftc"]["fault_estimate_max_error_pa"] > 3000          # masked: what the warning is about
+    assert early["ftc"]["false_alarm_rate"] > 0.5
+    at, late = _bias_run(0.5)[1], _bias_run(0.6)[1]
+    assert at["warnings"] == [] and late["warnings"] == []
+    fa, fl = at["ftc"]["fault_estimate_max_error_pa"], late["ftc"]["fault_estimate_max_error_pa"]
+    assert 100 < fa < 400 and abs(fa - fl) < 50, (fa, fl)
+    assert at["ftc"]["false_alarm_rate"] == 0.0

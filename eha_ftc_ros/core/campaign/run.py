@@ -170,6 +170,8 @@ def run_one(spec: CampaignSpec, index: int, point: Mapping | None = None) -> dic
         a, b = row["no_ftc.rmse_mm"], row["ftc.rmse_mm"]
         row["rmse_improvement_percent"] = (a - b) / a * 100.0 if a and b is not None else None
         row["standin_metrics"] = ",".join(sorted(standins))
+        if res.get("warnings") and not row.get("message"):  # status stays ok: the numbers are there, with a caveat
+            row["message"] = "warning: " + " | ".join(res["warnings"])[:500]
     except Exception as exc:  # noqa: BLE001 - a failing run is a result, never the end of the campaign
         # a core check that refuses non-finite numbers mid-run means the loop blew up: diverged
         text = str(exc).lower()
