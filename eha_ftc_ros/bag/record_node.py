@@ -95,6 +95,8 @@ STOP_TIMEOUT_S = 20.0
 #: ... which ends early once every short topic has lost its publishers and nothing has come for
 #: this long (what was not delivered is lost with them)
 STOP_QUIET_S = 2.0
+#: while expected topics are unmatched (ready_topic), say which every this many seconds
+READY_REPORT_S = 5.0
 #: ``record``'s exit code when the bag was closed short of ``expect_samples``
 EXIT_INCOMPLETE = 3
 
@@ -247,6 +249,8 @@ class Recorder:
         self.ready_grace_s = float(p_grace)
         self.ready = False
         self._ready_since: Optional[float] = None
+        self._waiting_since: Optional[float] = None
+        self._last_report = 0.0
         self._ready_sub = None
         if custom_data is None:
             custom_data = {}
@@ -362,22 +366,30 @@ class Recorder:
                     f"topic {topic} has several types {types}; recording {type_name}")
             self._subscribe(topic, type_name, infos)
 
+    def unmatched(self) -> list:
+        """(topic, publishers matched, publishers expected) of every expected topic not yet matched."""
+        return [(t, have, count) for t, count in self.expect.items() if (have := self.publisher_count(t)) < count]
+
     def check_ready(self) -> bool:
-        """Create the ``ready_topic`` subscription once every expected topic is matched."""
+        """Create the ``ready_topic`` subscription once every expected topic is matched; while
+        some are not, say which every READY_REPORT_S (a topic that never comes, e.g. the estimate
+        of another faulty sensor, held the lockstep plant at sample 0 without a word)."""
         if self.ready or self.closed:
             return self.ready
         self.discover()
-        for topic, count in self.expect.items():
-            if topic in self._tapped:
-                if len(self._bus.senders.get(topic, ())) < count:
-                    self._ready_since = None
-                    return False
-                continue
-            sub = self._subs.get(topic)
-            if sub is None or sub.get_publisher_count() < count:
-                self._ready_since = None
-                return False
         now = time.monotonic()
+        missing = self.unmatched()
+        if missing:
+            self._ready_since = None
+            if self._waiting_since is None:
+                self._waiting_since = self._last_report = now
+            elif now - self._last_report >= READY_REPORT_S:
+                self._last_report = now
+                shown = ", ".join(f"{t} ({have} of {count})" for t, have, count in missing[:5])
+                self.node.get_logger().info(
+                    f"not ready after {now - self._waiting_since:.0f} s: {len(missing)} expected topic(s) without "
+                    f"their publishers: {shown}{', ...' if len(missing) > 5 else ''}")
+            return False
         if self._ready_since is None:
             self._ready_since = now
         if now - self._ready_since < self.ready_grace_s:

@@ -389,3 +389,27 @@ def test_recorder_stop_short_bag_is_bounded_and_said(graph, tmp_path):
     assert short == {t: m for t in topics}
     assert STOP_QUIET_S <= took < STOP_QUIET_S + 3.0, took
     assert BagReader(rec.close()).counts() == {t: m for t in topics}
+
+
+def test_recorder_says_which_expected_topics_keep_it_from_ready(graph, tmp_path, monkeypatch, capfd):
+    """ready_topic waits until every expect_topics is matched.  A topic that never comes (the
+    launch file's /eha/estimate/fault/rod_pressure with head-side gains) held the lockstep plant at
+    sample 0 without a word; now the recorder names what it waits for, and is ready once it comes."""
+    from eha_ftc_ros.bag import record_node
+    monkeypatch.setattr(record_node, "READY_REPORT_S", 0.3)
+    a, never = "/eha/ready_test/a", "/eha/ready_test/never"
+    rec = Recorder(context=graph.context, output=str(tmp_path / "ready_bag"), topics=[a, never],
+                   discovery_period_s=0.1, expect_topics=[a, never], ready_topic="/eha_test/ready")
+    graph.add(rec.node)
+    pub_node = graph.node("ready_test_publisher")
+    pub_node.create_publisher(JointState, a, 10)
+    assert graph.spin_until(lambda: rec.unmatched() == [(never, 0, 1)], 20.0), rec.unmatched()
+    graph.spin_until(lambda: False, 1.0)
+    assert not rec.ready
+    err = capfd.readouterr().err
+    assert f"expected topic(s) without their publishers: {never} (0 of 1)" in err, err[-2000:]
+    assert f"{a} (" not in err
+    pub_node.create_publisher(JointState, never, 10)
+    assert graph.spin_until(lambda: rec.ready, 20.0), rec.unmatched()
+    assert rec.unmatched() == []
+    rec.close()

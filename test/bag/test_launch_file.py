@@ -102,5 +102,8 @@ def test_launch_file_records_a_lockstep_run_whole():
     rec = next(n for n in root.findall("node") if n.get("exec") == "record")
     rec = {p.get("name"): p.get("value") for p in rec.findall("param")}
     assert rec["ready_topic"] == READY_TOPIC
-    setup = load_setup(Scenario.from_yaml(REPO / "config" / "scenarios" / "paper.yaml"))
-    assert yaml.safe_load(rec["expect_topics"]) == expected_topics(setup)
+    args = {a.get("name"): a.get("default") for a in root.findall("arg")}
+    for sensor, scenario in (("rod_pressure", "paper.yaml"), ("head_pressure", "paper_head_fault.yaml")):
+        setup = load_setup(Scenario.from_yaml(REPO / "config" / "scenarios" / scenario))
+        got = re.sub(r"\$\(var (\w+)\)", lambda m: {**args, "faulty_sensor": sensor}[m.group(1)], rec["expect_topics"])
+        assert yaml.safe_load(got) == expected_topics(setup), sensor   # with scenario:= that scenario, gains:= its gains
