@@ -175,7 +175,35 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: 
         true_plant = plant_cfg.plant.replace(**scenario_overrides(plant_cfg.plant, scenario.plant_overrides))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
+    check_reference(scenario, true_plant)
     return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario, monitor)
+
+
+def pump_limited_speed_m_s(p: PlantParams) -> float:
+    """The fastest steady piston speed the pump can drive: its largest flow over the head area
+    (the head chamber's flow is the pump's in both directions)."""
+    return p.pump_displacement_m3_per_rad * p.pump_speed_limit_rad_s / p.area_head_m2
+
+
+def check_reference(scenario: Scenario, plant: PlantParams) -> None:
+    """Refuse, with one line, a reference the simulated plant cannot follow from t = 0: a peak speed
+    |A w| at or beyond the pump-limited speed (the run starts in the steady state moving at
+    v_ref(0) = A w, which does not exist there: the run died with a RuntimeError traceback from the
+    root finder), or any other reference without a steady state at t = 0."""
+    r = scenario.reference
+    v_peak = abs(r.amplitude_m * r.frequency_rad_s)
+    v_max = pump_limited_speed_m_s(plant)
+    if v_peak >= v_max:
+        raise ConfigError(f"scenario {scenario.name}: reference peak speed |amplitude_m x frequency_rad_s| = "
+                          f"{v_peak * 1e3:.1f} mm/s is not below the plant's pump-limited speed {v_max * 1e3:.1f} mm/s "
+                          "(pump displacement x speed limit / head area); the declared envelope is "
+                          "config/envelope.yaml max_speed_m_s")
+    xr0, vr0, _, _ = r.at(0.0)
+    try:
+        equilibrium(plant, xr0, vr0)
+    except RuntimeError as exc:
+        raise ConfigError(f"scenario {scenario.name}: the plant has no steady state on the reference at t = 0 "
+                          f"(x = {xr0 * 1e3:.1f} mm, v = {vr0 * 1e3:.1f} mm/s): {str(exc).splitlines()[0]}") from None
 
 
 def with_model(setup: Setup, model: PlantParams, rebuild_estimator: bool = True) -> Setup:

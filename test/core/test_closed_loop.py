@@ -71,3 +71,22 @@ def test_reference_and_controller_validation():
     with pytest.raises(ConfigError, match="mode"):
         ControllerParams(mode="velocity")
     assert ReferenceParams().at(0.0)[1] == 0.02 * 1.25
+
+
+def test_a_reference_faster_than_the_pump_is_refused_when_the_setup_is_loaded():
+    # 12 mm x 5 rad/s = 60 mm/s: beyond the pump-limited 47.5 mm/s (0.8 cc/rev x 300 rad/s / 8.04 cm^2).
+    # The loader took it and run() died with a RuntimeError traceback from the steady-state root finder
+    import pytest
+    from eha_ftc_ros.core.params import ConfigError
+    from eha_ftc_ros.core.simulate import pump_limited_speed_m_s
+    doc = {"name": "too_fast", "duration_s": 2.0, "windows_s": [[0.0, 2.0]],
+           "reference": {"amplitude_m": 0.012, "frequency_rad_s": 5.0}}
+    with pytest.raises(ConfigError, match=r"60\.0 mm/s is not below the plant's pump-limited speed 47\.5 mm/s"):
+        load_setup(Scenario.from_dict(doc))
+    # a pump 20 % weaker in the simulated plant only (plant_overrides) lowers the limit for the same reference
+    doc["reference"] = {"amplitude_m": 0.009, "frequency_rad_s": 5.0}           # 45 mm/s: runs with the nominal pump
+    s = load_setup(Scenario.from_dict(doc))
+    assert abs(pump_limited_speed_m_s(s.true_plant) - 0.0475) < 0.0002
+    doc["plant_overrides"] = {"pump_speed_limit_rad_s": {"scale": 0.8}}
+    with pytest.raises(ConfigError, match="pump-limited speed 38.0 mm/s"):
+        load_setup(Scenario.from_dict(doc))

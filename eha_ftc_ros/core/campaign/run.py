@@ -14,7 +14,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..simulate import RunLog, Scenario, Setup, load_setup, results_for, run, scenario_overrides
+from ..simulate import (RunLog, Scenario, Setup, check_reference, load_setup, results_for, run,
+                        scenario_overrides)
 from .spec import NO_FAULT, CampaignSpec, axis_kind, run_seed
 
 #: |residual| beyond this (sensor units) = the observer diverged (the estimator node's threshold)
@@ -45,6 +46,7 @@ def setup_for(scenario: Scenario, config_dir: str | Path | None = None) -> Setup
         base = _SETUPS[key] = load_setup(scenario, config_dir)
     model = base.plant_cfg.plant
     true_plant = model.replace(**scenario_overrides(model, scenario.plant_overrides))
+    check_reference(scenario, true_plant)
     return dataclasses.replace(base, true_plant=true_plant, scenario=scenario)
 
 
