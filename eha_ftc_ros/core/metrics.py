@@ -176,27 +176,52 @@ def fault_estimate_max_error(t, f_true, f_hat, exclude_after_change_s: float = 0
     return float(np.max(np.abs(hv[keep] - fv[keep])))
 
 
-def detection_delay_s(t, fault_active, detected) -> float:
-    """Time (s) from the first sample with the fault active to the first detection at or after it.
+def fault_episodes(fault_active, merge_gap: int = 0) -> list[tuple[int, int]]:
+    """The fault episodes of a run: [(first, stop), ...] sample index ranges (stop exclusive) of the
+    runs of ``fault_active`` (bool, 1-D); runs separated by at most ``merge_gap`` inactive samples
+    are one episode (a piecewise fault crossing zero, a dropout between spans)."""
+    a = np.asarray(fault_active, dtype=bool)
+    if a.ndim != 1:
+        raise ConfigError("fault_active must be 1-D")
+    if isinstance(merge_gap, bool) or not isinstance(merge_gap, (int, np.integer)) or merge_gap < 0:
+        raise ConfigError(f"merge_gap must be an integer >= 0, got {merge_gap!r}")
+    idx = np.nonzero(a)[0]
+    if idx.size == 0:
+        return []
+    breaks = np.nonzero(np.diff(idx) > merge_gap + 1)[0]
+    starts = np.concatenate([idx[:1], idx[breaks + 1]])
+    stops = np.concatenate([idx[breaks] + 1, idx[-1:] + 1])
+    return [(int(a0), int(b0)) for a0, b0 in zip(starts, stops)]
 
-    ``t`` (s), ``fault_active`` and ``detected`` (bool): 1-D arrays of equal length.
-    Detections before the onset are not counted here: they are false alarms (false_alarm_rate).
-    NaN if the fault is never active or never detected after its onset (a missed detection).
-    """
+
+def episode_detection_delays_s(t, fault_active, detected, merge_gap: int = 0) -> list[float]:
+    """Per fault episode (fault_episodes): the time (s) from its first sample to the first sample
+    of it where the fault is active and ``detected``; NaN for an episode that was never detected
+    while its fault was active (a missed episode).  A detection after the fault has ended is not a
+    detection of it (in fault-free samples it is a false alarm, false_alarm_rate)."""
     tv = _vec("t", t)
     a = np.asarray(fault_active, dtype=bool)
     d = np.asarray(detected, dtype=bool)
     if a.ndim != 1 or d.ndim != 1:
         raise ConfigError("fault_active and detected must be 1-D")
     _same_len(t=tv, fault_active=a, detected=d)
-    on = np.nonzero(a)[0]
-    if on.size == 0:
-        return math.nan
-    i0 = int(on[0])
-    det = np.nonzero(d[i0:])[0]
-    if det.size == 0:
-        return math.nan
-    return float(tv[i0 + int(det[0])] - tv[i0])
+    out = []
+    for i0, i1 in fault_episodes(a, merge_gap):
+        hit = np.nonzero(a[i0:i1] & d[i0:i1])[0]
+        out.append(float(tv[i0 + int(hit[0])] - tv[i0]) if hit.size else math.nan)
+    return out
+
+
+def detection_delay_s(t, fault_active, detected, merge_gap: int = 0) -> float:
+    """Time (s) from the first sample of the first fault episode to its first detection while the
+    fault is active (episode_detection_delays_s); NaN if no fault is active or that episode was
+    missed.  ``t`` (s), ``fault_active`` and ``detected`` (bool): 1-D arrays of equal length.
+    Detections before the onset or after the fault ended are not counted here: in fault-free
+    samples they are false alarms (false_alarm_rate).  Before, any alpha > 0 after the onset
+    counted, so a fault missed while it was active got the delay of a later false alarm
+    (a power-up fault: 'delay 3.006 s', missed_detection True)."""
+    d = episode_detection_delays_s(t, fault_active, detected, merge_gap)
+    return d[0] if d else math.nan
 
 
 def false_alarm_rate(fault_free, detected) -> float:
@@ -210,13 +235,18 @@ def false_alarm_rate(fault_free, detected) -> float:
     return math.nan if n == 0 else float(np.sum(ff & d)) / n
 
 
-def missed_detection(fault_active, detected) -> bool | None:
-    """True when a fault was active but never detected while active; None when no fault was active."""
+def missed_detection(fault_active, detected, merge_gap: int = 0) -> bool | None:
+    """True when some fault episode (fault_episodes) was never detected while its fault was active;
+    None when no fault was active.  Before, one detected episode hid every later missed one (a run
+    with a detected 6 kPa fault and a missed one afterwards reported missed_detection False)."""
     a = np.asarray(fault_active, dtype=bool)
     d = np.asarray(detected, dtype=bool)
-    if not a.any():
+    if a.shape != d.shape or a.ndim != 1:
+        raise ConfigError("fault_active and detected must be 1-D of equal length")
+    eps = fault_episodes(a, merge_gap)
+    if not eps:
         return None
-    return not bool(np.any(a & d))
+    return any(not np.any(a[i0:i1] & d[i0:i1]) for i0, i1 in eps)
 
 
 def run_metrics(t, x, x_ref, windows=PAPER_WINDOWS_S) -> dict:

@@ -351,6 +351,12 @@ def fault_change_times(fault_specs) -> list | None:
 RECOVERY_S = 1.0
 
 
+def recovery_samples(log: RunLog) -> int:
+    """RECOVERY_S in samples of the run: two active spans closer than this are one fault episode."""
+    T = float(log.t[1] - log.t[0]) if log.t.size > 1 else 1.0
+    return int(round(RECOVERY_S / T))
+
+
 def fault_masks(log: RunLog, settle_s: float, fault_specs=()) -> tuple[np.ndarray, np.ndarray]:
     """(active, fault_free) sample masks of a run.
 
@@ -397,8 +403,13 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> 
     out["fault_peak_pa"] = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
     active, fault_free = fault_masks(log, settle_s, fault_specs)
     detected = np.any(log.alpha > 0, axis=1)
-    out["detection_delay_s"] = metrics.detection_delay_s(log.t, active, detected)
-    out["missed_detection"] = metrics.missed_detection(active, detected)
+    gap = recovery_samples(log)
+    delays = metrics.episode_detection_delays_s(log.t, active, detected, gap)
+    out["detection_delay_s"] = delays[0] if delays else float("nan")
+    out["detection_delays_s"] = delays
+    out["fault_episodes"] = len(delays)
+    out["missed_episodes"] = sum(1 for d in delays if math.isnan(d))
+    out["missed_detection"] = metrics.missed_detection(active, detected, gap)
     out["false_alarm_rate"] = metrics.false_alarm_rate(fault_free, detected)
     out["max_alpha"] = float(np.max(log.alpha)) if log.alpha.size else 0.0
     out["observer_resets"] = int(log.resets)

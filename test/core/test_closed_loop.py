@@ -90,3 +90,36 @@ def test_a_reference_faster_than_the_pump_is_refused_when_the_setup_is_loaded():
     doc["plant_overrides"] = {"pump_speed_limit_rad_s": {"scale": 0.8}}
     with pytest.raises(ConfigError, match="pump-limited speed 38.0 mm/s"):
         load_setup(Scenario.from_dict(doc))
+
+
+def _doc(name, duration, faults):
+    return {"name": name, "duration_s": duration, "windows_s": [[0.0, duration]], "faults": faults,
+            "reference": {"amplitude_m": 0.02, "frequency_rad_s": 1.25}}
+
+
+def test_a_power_up_fault_is_missed_without_a_detection_delay():
+    # a 6 kPa bias from t = 0 to 1.5 s is taken into the healthy baseline (docs/method.md 6): alpha stays 0
+    # while it is active and rises only after it ends (the baseline is then 6 kPa off: false alarms).
+    # Before, the report said 'delay 1.51 s from onset' next to 'missed True'.
+    s = load_setup(Scenario.from_dict(_doc("power_up", 4.0, [
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 0.0, "duration_s": 1.5, "magnitude": 6000.0}])))
+    b = run(s, ftc=True)
+    res = results_for(s, run(s, ftc=False), b)["ftc"]
+    assert not np.any(b.alpha[b.t < 1.5] > 0) and np.any(b.alpha[b.t > 1.5] > 0)
+    assert res["missed_detection"] is True and res["detection_delay_s"] is None
+    assert res["fault_episodes"] == 1 and res["missed_episodes"] == 1
+    assert res["false_alarm_rate"] > 0.9
+
+
+def test_a_missed_second_fault_is_reported_after_a_detected_first():
+    # 6 kPa at 1-2 s is detected in 6 ms; 0.5 kPa at 3.5-5 s is below the minimum detectable 1.8 kPa and never
+    # raises alpha.  Before, missed_detection was False for this run.
+    s = load_setup(Scenario.from_dict(_doc("two_faults", 6.0, [
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 1.0, "duration_s": 1.0, "magnitude": 6000.0},
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 3.5, "duration_s": 1.5, "magnitude": 500.0}])))
+    b = run(s, ftc=True)
+    res = results_for(s, run(s, ftc=False), b)["ftc"]
+    assert not np.any(b.alpha[(b.t >= 3.5) & (b.t < 5.0)] > 0)
+    assert res["missed_detection"] is True
+    assert res["fault_episodes"] == 2 and res["missed_episodes"] == 1
+    assert 0.0 <= res["detection_delay_s"] < 0.02 and res["detection_delays_s"][1] is None

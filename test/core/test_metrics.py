@@ -255,3 +255,32 @@ def test_format_table_other_windows_have_no_paper_numbers():
 
 def test_module_exports_units():
     assert M.M_TO_MM == 1000.0
+
+
+def test_fault_episodes_split_on_gaps_longer_than_the_merge_gap():
+    a = np.array([0, 1, 1, 0, 1, 0, 0, 0, 1, 1], bool)
+    assert M.fault_episodes(a) == [(1, 3), (4, 5), (8, 10)]
+    assert M.fault_episodes(a, merge_gap=1) == [(1, 5), (8, 10)]
+    assert M.fault_episodes(a, merge_gap=3) == [(1, 10)]
+    assert M.fault_episodes(np.zeros(4, bool)) == []
+
+
+def test_a_later_missed_episode_is_a_missed_detection():
+    # two faults, the first detected, the second never: before, missed_detection was False
+    t = np.arange(0, 1000) * T
+    active = ((t >= 0.1) & (t < 0.3)) | ((t >= 0.6) & (t < 0.8))
+    det = (t >= 0.12) & (t < 0.35)
+    assert M.missed_detection(active, det) is True
+    assert M.episode_detection_delays_s(t, active, det)[0] == pytest.approx(0.02)
+    assert math.isnan(M.episode_detection_delays_s(t, active, det)[1])
+    # the same two spans within the merge gap are one episode, detected
+    assert M.missed_detection(active, det, merge_gap=400) is False
+
+
+def test_a_detection_after_the_fault_ended_is_no_detection_delay():
+    # fault active 0.1-0.2 s, alpha > 0 only from 0.5 s (a false alarm): before, 'delay 0.4 s' for a missed fault
+    t = np.arange(0, 1000) * T
+    active = (t >= 0.1) & (t < 0.2)
+    det = t >= 0.5
+    assert M.missed_detection(active, det) is True
+    assert math.isnan(detection_delay_s(t, active, det))
