@@ -360,17 +360,22 @@ def recovery_samples(log: RunLog) -> int:
 def fault_masks(log: RunLog, settle_s: float, fault_specs=()) -> tuple[np.ndarray, np.ndarray]:
     """(active, fault_free) sample masks of a run.
 
-    active: a fault on an estimated (faulty) channel has an effect (injected fault != 0), or a
-    signal-following fault (stuck, gain, noise, dropout, delay) is inside its window.
+    active: a fault on any sensor has an effect (injected fault != 0, per channel relative to its
+    own peak), or a signal-following fault (stuck, gain, noise, dropout, delay) is inside its
+    window.  A fault on a sensor that the configuration does not estimate (a head-side fault with
+    the default rod-side estimator) is a fault all the same: it cannot raise alpha, so it is a
+    missed detection, not 'no fault' (before, the report said 'missed n/a (no fault)' for a 6 kPa
+    head-side bias that moved the piston by 0.99 mm, and counted its samples as fault-free).
     fault_free: the estimator is armed (t >= settle_s), no fault is active, and the last active
     sample is more than RECOVERY_S ago: where alpha > 0 is a false alarm.
     """
     t = log.t
-    scale = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
-    active = np.any(np.abs(log.f_true) > 1e-9 * max(scale, 1e-30), axis=1) if log.f_true.size \
+    inj = log.y - log.healthy            # (N, 3): the injected fault on every sensor
+    scale = np.max(np.abs(inj), axis=0) if inj.size else np.zeros(3)
+    active = np.any(np.abs(inj) > 1e-9 * np.maximum(scale, 1e-30), axis=1) if inj.size \
         else np.zeros(t.shape, dtype=bool)
     for f in fault_specs:
-        if f.get("sensor") in log.faulty_sensors and f.get("kind") not in PIECEWISE_LINEAR_KINDS:
+        if f.get("kind") not in PIECEWISE_LINEAR_KINDS:
             on = float(f.get("onset_s", 0.0))
             dur = f.get("duration_s")
             end = on + float(dur) if dur is not None else math.inf

@@ -123,3 +123,17 @@ def test_a_missed_second_fault_is_reported_after_a_detected_first():
     assert res["missed_detection"] is True
     assert res["fault_episodes"] == 2 and res["missed_episodes"] == 1
     assert 0.0 <= res["detection_delay_s"] < 0.02 and res["detection_delays_s"][1] is None
+
+
+def test_a_fault_on_a_sensor_the_estimator_does_not_estimate_is_a_missed_detection():
+    # the default configuration estimates a rod-side fault only; a 6 kPa head-side bias at 1-3 s moves the
+    # piston by ~1 mm and alpha stays 0.  Before, the report said 'missed n/a (no fault)' and counted its
+    # samples as fault-free.
+    s = load_setup(Scenario.from_dict(_doc("head_fault_rod_estimator", 4.0, [
+        {"kind": "bias", "sensor": "head_pressure", "onset_s": 1.0, "duration_s": 2.0, "magnitude": 6000.0}])))
+    a, b = run(s, ftc=False), run(s, ftc=True)
+    res = results_for(s, a, b)
+    assert res["no_ftc"]["e_max_mm"][0] > 0.8 and not np.any(b.alpha > 0)
+    assert res["ftc"]["missed_detection"] is True and res["ftc"]["fault_episodes"] == 1
+    # 0.5-1 s is the only fault-free stretch (3-4 s is the 1-s recovery after the fault)
+    assert res["ftc"]["false_alarm_rate"] == 0.0
