@@ -400,7 +400,12 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> 
     out = metrics.run_metrics(log.t, log.x[:, 0], log.x_ref, windows)
     s = log.t >= settle_s
     bp = fault_change_times(list(fault_specs))
-    ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j], breakpoints=bp)
+    # the slope changes are found on the whole run, then scored after settle_s: found on the scored part
+    # only, a step at its first sample (a fault starting as the gate arms) is no change, and the
+    # estimate's convergence after it was scored (5622 Pa for a 6 kPa bias at 0.5 s, 218 Pa at 0.55 s)
+    ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j],
+                                             breakpoints=metrics.slope_change_times(log.t, log.f_true[:, j])
+                                             if bp is None else bp)
             for j in range(log.f_true.shape[1])]
     out["fault_estimate_max_error_pa"] = float(max(ferr)) if ferr else float("nan")
     err = log.fhat[s] - log.f_true[s]

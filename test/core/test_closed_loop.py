@@ -137,3 +137,15 @@ def test_a_fault_on_a_sensor_the_estimator_does_not_estimate_is_a_missed_detecti
     assert res["ftc"]["missed_detection"] is True and res["ftc"]["fault_episodes"] == 1
     # 0.5-1 s is the only fault-free stretch (3-4 s is the 1-s recovery after the fault)
     assert res["ftc"]["false_alarm_rate"] == 0.0
+
+
+def test_a_fault_starting_as_the_gate_arms_has_its_onset_transient_excluded_from_the_estimate_error():
+    # a 6 kPa bias at 0.5 s (= arm_after_s): its step is at the first scored sample.  Before, it was not found as
+    # a change and the estimate's 50-ms convergence was scored: 5622 Pa, against 218 Pa for an onset at 0.55 s
+    errs = []
+    for on in (0.5, 0.55):
+        s = load_setup(Scenario.from_dict(_doc("arming_onset", 1.5, [
+            {"kind": "bias", "sensor": "rod_pressure", "onset_s": on, "duration_s": 0.5, "magnitude": 6000.0}])))
+        b = run(s, ftc=True)
+        errs.append(results_for(s, b, b)["ftc"]["fault_estimate_max_error_pa"])
+    assert errs[0] < 500.0 and abs(errs[0] - errs[1]) < 100.0
