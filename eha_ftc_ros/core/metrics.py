@@ -410,7 +410,10 @@ def format_table(results: Mapping[str, Any]) -> str:
     f = results["ftc"]
     missed = f.get("missed_detection")
     lines.append(f"detection (FTC run): delay {_fmt(f.get('detection_delay_s'), '.3f')} s from onset, "
-                 f"missed {'n/a (no fault)' if missed is None else missed}, false-alarm rate "
+                 f"missed {'n/a (no fault)' if missed is None else missed}"
+                 + (f" ({f['missed_episodes']} of {f['fault_episodes']} fault episodes)"
+                    if missed is not None and f.get("fault_episodes") is not None else "")
+                 + ", false-alarm rate "
                  f"{_fmt(None if f.get('false_alarm_rate') is None else 100 * f['false_alarm_rate'], '.3f')} % "
                  f"of fault-free samples, observer resets {f.get('observer_resets', 'n/a')}")
     return "\n".join(lines)

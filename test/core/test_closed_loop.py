@@ -149,3 +149,11 @@ def test_a_fault_starting_as_the_gate_arms_has_its_onset_transient_excluded_from
         b = run(s, ftc=True)
         errs.append(results_for(s, b, b)["ftc"]["fault_estimate_max_error_pa"])
     assert errs[0] < 500.0 and abs(errs[0] - errs[1]) < 100.0
+
+
+def test_the_table_says_how_many_fault_episodes_were_missed():
+    s = load_setup(Scenario.from_dict(_doc("two_faults", 6.0, [
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 1.0, "duration_s": 1.0, "magnitude": 6000.0},
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 3.5, "duration_s": 1.5, "magnitude": 500.0}])))
+    text = metrics.format_table(results_for(s, run(s, ftc=False), run(s, ftc=True)))
+    assert "missed True (1 of 2 fault episodes)" in text
