@@ -176,7 +176,20 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: 
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
     check_reference(scenario, true_plant)
+    check_window_samples(scenario, plant_cfg.sample_period_s)
     return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario, monitor)
+
+
+def check_window_samples(scenario: Scenario, T: float) -> None:
+    """Refuse, with one line, an evaluation window without a sample (lo <= k T < hi; the last
+    window includes hi): its row was 'n/a n/a n/a' in the table and null in results.json."""
+    ws = scenario.windows_s
+    for i, (lo, hi) in enumerate(ws):
+        k0 = math.ceil(lo / T - 1e-9)
+        last = i == len(ws) - 1
+        if not (k0 * T < hi - 1e-12 * T or (last and k0 * T <= hi + 1e-9 * T)):
+            raise ConfigError(f"scenario {scenario.name}: windows_s[{i}] = [{lo:g}, {hi:g}] holds no sample "
+                              f"(sample period {T:g} s)")
 
 
 def pump_limited_speed_m_s(p: PlantParams) -> float:

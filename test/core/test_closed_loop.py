@@ -157,3 +157,15 @@ def test_the_table_says_how_many_fault_episodes_were_missed():
         {"kind": "bias", "sensor": "rod_pressure", "onset_s": 3.5, "duration_s": 1.5, "magnitude": 500.0}])))
     text = metrics.format_table(results_for(s, run(s, ftc=False), run(s, ftc=True)))
     assert "missed True (1 of 2 fault episodes)" in text
+
+
+def test_an_evaluation_window_without_a_sample_is_refused():
+    # [0.3 ms, 0.8 ms] at T = 1 ms holds no sample: its table row was 'n/a n/a n/a' (null in results.json)
+    import pytest
+    from eha_ftc_ros.core.params import ConfigError
+    doc = _doc("empty_window", 2.0, [])
+    doc["windows_s"] = [[0.0003, 0.0008], [0.0, 2.0]]
+    with pytest.raises(ConfigError, match=r"windows_s\[0\] = \[0.0003, 0.0008\] holds no sample"):
+        load_setup(Scenario.from_dict(doc))
+    doc["windows_s"] = [[0.0003, 0.0011], [2.0 - 0.0005, 2.0]]   # one sample each (1 ms; the last includes 2.0 s)
+    load_setup(Scenario.from_dict(doc))
