@@ -177,7 +177,25 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: 
         raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
     check_reference(scenario, true_plant)
     check_window_samples(scenario, plant_cfg.sample_period_s)
+    check_fault_samples(scenario, plant_cfg.sample_period_s)
     return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario, monitor)
+
+
+def check_fault_samples(scenario: Scenario, T: float) -> None:
+    """Refuse, with one line, a fault that is active at no sample of the run (t_k = k T, k = 0 ..
+    round(duration_s / T)): an onset after the run, a zero duration, a span between two samples.
+    Such a scenario ran fault-free and was reported 'missed n/a (no fault)'."""
+    n_last = int(round(scenario.duration_s / T))
+    for i, f in enumerate(FaultSet.from_specs(scenario.faults).faults):
+        k = max(0, math.ceil(f.onset_s / T))
+        while k * T < f.onset_s:          # t_k = k * T exactly as run() computes it
+            k += 1
+        while k > 0 and (k - 1) * T >= f.onset_s:
+            k -= 1
+        if k > n_last or not f.is_active(k * T):
+            raise ConfigError(f"scenario {scenario.name}: faults[{i}] ({f.kind} on {f.sensor}, onset_s = {f.onset_s:g}, "
+                              f"duration_s = {f.end_s - f.onset_s:g}) is active at no sample of the run "
+                              f"[0, {scenario.duration_s:g}] s (sample period {T:g} s)")
 
 
 def check_window_samples(scenario: Scenario, T: float) -> None:

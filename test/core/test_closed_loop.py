@@ -169,3 +169,19 @@ def test_an_evaluation_window_without_a_sample_is_refused():
         load_setup(Scenario.from_dict(doc))
     doc["windows_s"] = [[0.0003, 0.0011], [2.0 - 0.0005, 2.0]]   # one sample each (1 ms; the last includes 2.0 s)
     load_setup(Scenario.from_dict(doc))
+
+
+def test_a_fault_active_at_no_sample_of_the_run_is_refused():
+    # each ran fault-free and was reported 'missed n/a (no fault)'
+    import pytest
+    from eha_ftc_ros.core.params import ConfigError
+    for f in ({"onset_s": 30.0},                          # after the 5-s run
+              {"onset_s": 2.0, "duration_s": 0.0},          # zero duration
+              {"onset_s": 2.0001, "duration_s": 0.0005}):   # between the samples at 2.000 and 2.001 s
+        doc = _doc("no_fault_sample", 5.0, [{"kind": "bias", "sensor": "rod_pressure", "magnitude": 6000.0, **f}])
+        with pytest.raises(ConfigError, match=r"faults\[0\] \(bias on rod_pressure.*is active at no sample of the run"):
+            load_setup(Scenario.from_dict(doc))
+    # one sample is enough: 2.0001-2.0011 s holds t = 2.001 s; an onset at the run's last sample too
+    for f in ({"onset_s": 2.0001, "duration_s": 0.001}, {"onset_s": 5.0}):
+        load_setup(Scenario.from_dict(_doc("one_sample", 5.0, [{"kind": "bias", "sensor": "rod_pressure",
+                                                                 "magnitude": 6000.0, **f}])))

@@ -14,8 +14,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..simulate import (RunLog, Scenario, Setup, check_reference, load_setup, results_for, run,
-                        scenario_overrides)
+from ..simulate import (RunLog, Scenario, Setup, check_fault_samples, check_reference, load_setup, results_for,
+                        run, scenario_overrides)
 from .spec import NO_FAULT, CampaignSpec, axis_kind, run_seed
 
 #: |residual| beyond this (sensor units) = the observer diverged (the estimator node's threshold)
@@ -47,6 +47,7 @@ def setup_for(scenario: Scenario, config_dir: str | Path | None = None) -> Setup
     model = base.plant_cfg.plant
     true_plant = model.replace(**scenario_overrides(model, scenario.plant_overrides))
     check_reference(scenario, true_plant)
+    check_fault_samples(scenario, base.plant_cfg.sample_period_s)
     return dataclasses.replace(base, true_plant=true_plant, scenario=scenario)
 
 
