@@ -197,8 +197,11 @@ def fault_episodes(fault_active, merge_gap: int = 0) -> list[tuple[int, int]]:
 def episode_detection_delays_s(t, fault_active, detected, merge_gap: int = 0) -> list[float]:
     """Per fault episode (fault_episodes): the time (s) from its first sample to the first sample
     of it where the fault is active and ``detected``; NaN for an episode that was never detected
-    while its fault was active (a missed episode).  A detection after the fault has ended is not a
-    detection of it (in fault-free samples it is a false alarm, false_alarm_rate)."""
+    while its fault was active (a missed episode), and NaN for an episode whose onset found the
+    alarm already raised (``detected`` at the sample before it: a false alarm or another fault's
+    release; alarm_at_onset), whose delay cannot be measured -- before, that was a delay of 0.0 s.
+    A detection after the fault has ended is not a detection of it (in fault-free samples it is a
+    false alarm, false_alarm_rate)."""
     tv = _vec("t", t)
     a = np.asarray(fault_active, dtype=bool)
     d = np.asarray(detected, dtype=bool)
@@ -208,14 +211,33 @@ def episode_detection_delays_s(t, fault_active, detected, merge_gap: int = 0) ->
     out = []
     for i0, i1 in fault_episodes(a, merge_gap):
         hit = np.nonzero(a[i0:i1] & d[i0:i1])[0]
-        out.append(float(tv[i0 + int(hit[0])] - tv[i0]) if hit.size else math.nan)
+        raised = i0 > 0 and bool(d[i0 - 1])
+        out.append(float(tv[i0 + int(hit[0])] - tv[i0]) if hit.size and not raised else math.nan)
     return out
+
+
+def alarm_at_onset(fault_active, detected, merge_gap: int = 0) -> list[bool]:
+    """Per fault episode: the alarm (``detected``) was already raised at the sample before its onset."""
+    a = np.asarray(fault_active, dtype=bool)
+    d = np.asarray(detected, dtype=bool)
+    if a.shape != d.shape or a.ndim != 1:
+        raise ConfigError("fault_active and detected must be 1-D of equal length")
+    return [i0 > 0 and bool(d[i0 - 1]) for i0, _ in fault_episodes(a, merge_gap)]
+
+
+def missed_episodes(fault_active, detected, merge_gap: int = 0) -> int:
+    """The number of fault episodes never detected while their fault was active."""
+    a = np.asarray(fault_active, dtype=bool)
+    d = np.asarray(detected, dtype=bool)
+    if a.shape != d.shape or a.ndim != 1:
+        raise ConfigError("fault_active and detected must be 1-D of equal length")
+    return sum(1 for i0, i1 in fault_episodes(a, merge_gap) if not np.any(a[i0:i1] & d[i0:i1]))
 
 
 def detection_delay_s(t, fault_active, detected, merge_gap: int = 0) -> float:
     """Time (s) from the first sample of the first fault episode to its first detection while the
-    fault is active (episode_detection_delays_s); NaN if no fault is active or that episode was
-    missed.  ``t`` (s), ``fault_active`` and ``detected`` (bool): 1-D arrays of equal length.
+    fault is active (episode_detection_delays_s); NaN if no fault is active, that episode was
+    missed, or its onset found the alarm already raised.  ``t`` (s), ``fault_active`` and ``detected`` (bool): 1-D arrays of equal length.
     Detections before the onset or after the fault ended are not counted here: in fault-free
     samples they are false alarms (false_alarm_rate).  Before, any alpha > 0 after the onset
     counted, so a fault missed while it was active got the delay of a later false alarm
@@ -243,10 +265,9 @@ def missed_detection(fault_active, detected, merge_gap: int = 0) -> bool | None:
     d = np.asarray(detected, dtype=bool)
     if a.shape != d.shape or a.ndim != 1:
         raise ConfigError("fault_active and detected must be 1-D of equal length")
-    eps = fault_episodes(a, merge_gap)
-    if not eps:
+    if not a.any():
         return None
-    return any(not np.any(a[i0:i1] & d[i0:i1]) for i0, i1 in eps)
+    return missed_episodes(a, d, merge_gap) > 0
 
 
 def run_metrics(t, x, x_ref, windows=PAPER_WINDOWS_S) -> dict:
@@ -409,7 +430,9 @@ def format_table(results: Mapping[str, Any]) -> str:
     lines.append(f"fault estimate error [Pa]: max {_fmt(fe, '.1f')}, rms {_fmt(fr, '.1f')}")
     f = results["ftc"]
     missed = f.get("missed_detection")
-    lines.append(f"detection (FTC run): delay {_fmt(f.get('detection_delay_s'), '.3f')} s from onset, "
+    at_onset = f.get("alarm_at_onset_episodes") or 0
+    lines.append(f"detection (FTC run): delay {_fmt(f.get('detection_delay_s'), '.3f')} s from onset"
+                 + (f" (alpha already > 0 at the onset of {at_onset} fault episode(s))" if at_onset else "") + ", "
                  f"missed {'n/a (no fault)' if missed is None else missed}"
                  + (f" ({f['missed_episodes']} of {f['fault_episodes']} fault episodes)"
                     if missed is not None and f.get("fault_episodes") is not None else "")

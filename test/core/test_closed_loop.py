@@ -185,3 +185,19 @@ def test_a_fault_active_at_no_sample_of_the_run_is_refused():
     for f in ({"onset_s": 2.0001, "duration_s": 0.001}, {"onset_s": 5.0}):
         load_setup(Scenario.from_dict(_doc("one_sample", 5.0, [{"kind": "bias", "sensor": "rod_pressure",
                                                                  "magnitude": 6000.0, **f}])))
+
+
+def test_a_fault_that_starts_during_a_false_alarm_has_no_detection_delay():
+    # pump -2 %, leakage x2 (paper_mismatch, outside the declared uncertainty): the model error raises alpha
+    # from 1.626 s to 3.682 s without any fault.  A 6 kPa bias from 2.5 s found the alarm raised: before,
+    # 'delay 0.000 s from onset', as if it had been detected at once.
+    sc = Scenario.from_yaml(CONFIG / "scenarios" / "paper_mismatch.yaml")
+    sc.duration_s, sc.windows_s = 4.0, [[0.0, 4.0]]
+    sc.faults = [{"kind": "bias", "sensor": "rod_pressure", "onset_s": 2.5, "duration_s": 1.0, "magnitude": 6000.0}]
+    s = load_setup(sc)
+    b = run(s, ftc=True)
+    assert b.alpha[int(round(2.499 / 0.001)), 0] > 0
+    res = results_for(s, run(s, ftc=False), b)["ftc"]
+    assert res["detection_delay_s"] is None
+    assert res["alarm_at_onset_episodes"] == 1 and res["missed_detection"] is False
+    assert res["false_alarm_rate"] > 0.1

@@ -284,3 +284,16 @@ def test_a_detection_after_the_fault_ended_is_no_detection_delay():
     det = t >= 0.5
     assert M.missed_detection(active, det) is True
     assert math.isnan(detection_delay_s(t, active, det))
+
+
+def test_an_alarm_already_raised_at_the_onset_is_no_detection_delay():
+    # alpha > 0 from 0.05 s (a false alarm), the fault from 0.1 s: before, a delay of 0.0 s ('detected at once')
+    t = np.arange(0, 1000) * T
+    active = (t >= 0.1) & (t < 0.3)
+    det = t >= 0.05
+    assert math.isnan(detection_delay_s(t, active, det))
+    assert M.alarm_at_onset(active, det) == [True] and M.missed_episodes(active, det) == 0
+    assert M.missed_detection(active, det) is False
+    # raised at the onset sample itself: that is a detection, delay 0
+    assert detection_delay_s(t, active, t >= 0.1) == pytest.approx(0.0)
+    assert M.alarm_at_onset(active, t >= 0.1) == [False]
