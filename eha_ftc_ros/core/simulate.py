@@ -175,7 +175,66 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: 
         true_plant = plant_cfg.plant.replace(**scenario_overrides(plant_cfg.plant, scenario.plant_overrides))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
+    check_reference(scenario, true_plant)
+    check_window_samples(scenario, plant_cfg.sample_period_s)
+    check_fault_samples(scenario, plant_cfg.sample_period_s)
     return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario, monitor)
+
+
+def check_fault_samples(scenario: Scenario, T: float) -> None:
+    """Refuse, with one line, a fault that is active at no sample of the run (t_k = k T, k = 0 ..
+    round(duration_s / T)): an onset after the run, a zero duration, a span between two samples.
+    Such a scenario ran fault-free and was reported 'missed n/a (no fault)'."""
+    n_last = int(round(scenario.duration_s / T))
+    for i, f in enumerate(FaultSet.from_specs(scenario.faults).faults):
+        k = max(0, math.ceil(f.onset_s / T))
+        while k * T < f.onset_s:          # t_k = k * T exactly as run() computes it
+            k += 1
+        while k > 0 and (k - 1) * T >= f.onset_s:
+            k -= 1
+        if k > n_last or not f.is_active(k * T):
+            raise ConfigError(f"scenario {scenario.name}: faults[{i}] ({f.kind} on {f.sensor}, onset_s = {f.onset_s:g}, "
+                              f"duration_s = {f.end_s - f.onset_s:g}) is active at no sample of the run "
+                              f"[0, {scenario.duration_s:g}] s (sample period {T:g} s)")
+
+
+def check_window_samples(scenario: Scenario, T: float) -> None:
+    """Refuse, with one line, an evaluation window without a sample (lo <= k T < hi; the last
+    window includes hi): its row was 'n/a n/a n/a' in the table and null in results.json."""
+    ws = scenario.windows_s
+    for i, (lo, hi) in enumerate(ws):
+        k0 = math.ceil(lo / T - 1e-9)
+        last = i == len(ws) - 1
+        if not (k0 * T < hi - 1e-12 * T or (last and k0 * T <= hi + 1e-9 * T)):
+            raise ConfigError(f"scenario {scenario.name}: windows_s[{i}] = [{lo:g}, {hi:g}] holds no sample "
+                              f"(sample period {T:g} s)")
+
+
+def pump_limited_speed_m_s(p: PlantParams) -> float:
+    """The fastest steady piston speed the pump can drive: its largest flow over the head area
+    (the head chamber's flow is the pump's in both directions)."""
+    return p.pump_displacement_m3_per_rad * p.pump_speed_limit_rad_s / p.area_head_m2
+
+
+def check_reference(scenario: Scenario, plant: PlantParams) -> None:
+    """Refuse, with one line, a reference the simulated plant cannot follow from t = 0: a peak speed
+    |A w| at or beyond the pump-limited speed (the run starts in the steady state moving at
+    v_ref(0) = A w, which does not exist there: the run died with a RuntimeError traceback from the
+    root finder), or any other reference without a steady state at t = 0."""
+    r = scenario.reference
+    v_peak = abs(r.amplitude_m * r.frequency_rad_s)
+    v_max = pump_limited_speed_m_s(plant)
+    if v_peak >= v_max:
+        raise ConfigError(f"scenario {scenario.name}: reference peak speed |amplitude_m x frequency_rad_s| = "
+                          f"{v_peak * 1e3:.1f} mm/s is not below the plant's pump-limited speed {v_max * 1e3:.1f} mm/s "
+                          "(pump displacement x speed limit / head area); the declared envelope is "
+                          "config/envelope.yaml max_speed_m_s")
+    xr0, vr0, _, _ = r.at(0.0)
+    try:
+        equilibrium(plant, xr0, vr0)
+    except RuntimeError as exc:
+        raise ConfigError(f"scenario {scenario.name}: the plant has no steady state on the reference at t = 0 "
+                          f"(x = {xr0 * 1e3:.1f} mm, v = {vr0 * 1e3:.1f} mm/s): {str(exc).splitlines()[0]}") from None
 
 
 def with_model(setup: Setup, model: PlantParams, rebuild_estimator: bool = True) -> Setup:
@@ -323,20 +382,31 @@ def fault_change_times(fault_specs) -> list | None:
 RECOVERY_S = 1.0
 
 
+def recovery_samples(log: RunLog) -> int:
+    """RECOVERY_S in samples of the run: two active spans closer than this are one fault episode."""
+    T = float(log.t[1] - log.t[0]) if log.t.size > 1 else 1.0
+    return int(round(RECOVERY_S / T))
+
+
 def fault_masks(log: RunLog, settle_s: float, fault_specs=()) -> tuple[np.ndarray, np.ndarray]:
     """(active, fault_free) sample masks of a run.
 
-    active: a fault on an estimated (faulty) channel has an effect (injected fault != 0), or a
-    signal-following fault (stuck, gain, noise, dropout, delay) is inside its window.
+    active: a fault on any sensor has an effect (injected fault != 0, per channel relative to its
+    own peak), or a signal-following fault (stuck, gain, noise, dropout, delay) is inside its
+    window.  A fault on a sensor that the configuration does not estimate (a head-side fault with
+    the default rod-side estimator) is a fault all the same: it cannot raise alpha, so it is a
+    missed detection, not 'no fault' (before, the report said 'missed n/a (no fault)' for a 6 kPa
+    head-side bias that moved the piston by 0.99 mm, and counted its samples as fault-free).
     fault_free: the estimator is armed (t >= settle_s), no fault is active, and the last active
     sample is more than RECOVERY_S ago: where alpha > 0 is a false alarm.
     """
     t = log.t
-    scale = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
-    active = np.any(np.abs(log.f_true) > 1e-9 * max(scale, 1e-30), axis=1) if log.f_true.size \
+    inj = log.y - log.healthy            # (N, 3): the injected fault on every sensor
+    scale = np.max(np.abs(inj), axis=0) if inj.size else np.zeros(3)
+    active = np.any(np.abs(inj) > 1e-9 * np.maximum(scale, 1e-30), axis=1) if inj.size \
         else np.zeros(t.shape, dtype=bool)
     for f in fault_specs:
-        if f.get("sensor") in log.faulty_sensors and f.get("kind") not in PIECEWISE_LINEAR_KINDS:
+        if f.get("kind") not in PIECEWISE_LINEAR_KINDS:
             on = float(f.get("onset_s", 0.0))
             dur = f.get("duration_s")
             end = on + float(dur) if dur is not None else math.inf
@@ -361,9 +431,9 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> 
     out = metrics.run_metrics(log.t, log.x[:, 0], log.x_ref, windows)
     s = log.t >= settle_s
     bp = fault_change_times(list(fault_specs))
-    # the changes of a piecewise-linear fault are found on the whole run, not on the scored part: a
-    # step at exactly settle_s is the part's first sample, with no sample before it to show the step,
-    # and its 50-ms transient was scored (5622 Pa for a 6000-Pa bias at arm_after_s, against 198)
+    # the slope changes are found on the whole run, then scored after settle_s: found on the scored part
+    # only, a step at its first sample (a fault starting as the gate arms) is no change, and the
+    # estimate's convergence after it was scored (5622 Pa for a 6 kPa bias at 0.5 s, 218 Pa at 0.55 s)
     ferr = [metrics.fault_estimate_max_error(log.t[s], log.f_true[s, j], log.fhat[s, j],
                                              breakpoints=metrics.slope_change_times(log.t, log.f_true[:, j])
                                              if bp is None else bp)
@@ -374,8 +444,14 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> 
     out["fault_peak_pa"] = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
     active, fault_free = fault_masks(log, settle_s, fault_specs)
     detected = np.any(log.alpha > 0, axis=1)
-    out["detection_delay_s"] = metrics.detection_delay_s(log.t, active, detected)
-    out["missed_detection"] = metrics.missed_detection(active, detected)
+    gap = recovery_samples(log)
+    delays = metrics.episode_detection_delays_s(log.t, active, detected, gap)
+    out["detection_delay_s"] = delays[0] if delays else float("nan")
+    out["detection_delays_s"] = delays
+    out["fault_episodes"] = len(delays)
+    out["missed_episodes"] = metrics.missed_episodes(active, detected, gap)
+    out["alarm_at_onset_episodes"] = sum(metrics.alarm_at_onset(active, detected, gap))
+    out["missed_detection"] = metrics.missed_detection(active, detected, gap)
     out["false_alarm_rate"] = metrics.false_alarm_rate(fault_free, detected)
     out["max_alpha"] = float(np.max(log.alpha)) if log.alpha.size else 0.0
     out["observer_resets"] = int(log.resets)

@@ -82,19 +82,146 @@ def _bias_run(onset_s):
     return setup, results_for(setup, run(setup, False), run(setup, True))
 
 
-def test_fault_during_the_healthy_baseline_is_flagged_and_a_step_at_arming_is_scored_like_any():
+def test_a_fault_during_the_healthy_baseline_is_flagged():
     """A fault active in the baseline window (0.2-0.5 s) is taken for model error: a 6000-Pa bias
     from 0.3 s is estimated as ~2300 Pa, and as ~-3700 Pa once it has ended (alpha > 0 for the rest of
-    the run).  results.json says so in `warnings` and the table prints it.  A step at exactly
-    arm_after_s (0.5 s) was the scored part's first sample, so its 50-ms onset transient was
-    scored: 5622 Pa, against ~200 Pa for the same step at 0.6 s."""
+    the run).  results.json says so in `warnings` and the table prints it; a fault from the arming
+    time (0.5 s) on is not flagged."""
     setup, early = _bias_run(0.3)
     assert len(early["warnings"]) == 1 and "healthy-baseline window 0.2-0.5 s" in early["warnings"][0]
     assert "WARNING fault 1 (bias on rod_pressure, from 0.3 s)" in metrics.format_table(early)
     assert early["ftc"]["fault_estimate_max_error_pa"] > 3000          # masked: what the warning is about
     assert early["ftc"]["false_alarm_rate"] > 0.5
-    at, late = _bias_run(0.5)[1], _bias_run(0.6)[1]
-    assert at["warnings"] == [] and late["warnings"] == []
-    fa, fl = at["ftc"]["fault_estimate_max_error_pa"], late["ftc"]["fault_estimate_max_error_pa"]
-    assert 100 < fa < 400 and abs(fa - fl) < 50, (fa, fl)
-    assert at["ftc"]["false_alarm_rate"] == 0.0
+    at = _bias_run(0.5)[1]
+    assert at["warnings"] == [] and "WARNING" not in metrics.format_table(at)
+    assert at["ftc"]["fault_estimate_max_error_pa"] < 400 and at["ftc"]["false_alarm_rate"] == 0.0
+
+
+def test_a_reference_faster_than_the_pump_is_refused_when_the_setup_is_loaded():
+    # 12 mm x 5 rad/s = 60 mm/s: beyond the pump-limited 47.5 mm/s (0.8 cc/rev x 300 rad/s / 8.04 cm^2).
+    # The loader took it and run() died with a RuntimeError traceback from the steady-state root finder
+    import pytest
+    from eha_ftc_ros.core.params import ConfigError
+    from eha_ftc_ros.core.simulate import pump_limited_speed_m_s
+    doc = {"name": "too_fast", "duration_s": 2.0, "windows_s": [[0.0, 2.0]],
+           "reference": {"amplitude_m": 0.012, "frequency_rad_s": 5.0}}
+    with pytest.raises(ConfigError, match=r"60\.0 mm/s is not below the plant's pump-limited speed 47\.5 mm/s"):
+        load_setup(Scenario.from_dict(doc))
+    # a pump 20 % weaker in the simulated plant only (plant_overrides) lowers the limit for the same reference
+    doc["reference"] = {"amplitude_m": 0.009, "frequency_rad_s": 5.0}           # 45 mm/s: runs with the nominal pump
+    s = load_setup(Scenario.from_dict(doc))
+    assert abs(pump_limited_speed_m_s(s.true_plant) - 0.0475) < 0.0002
+    doc["plant_overrides"] = {"pump_speed_limit_rad_s": {"scale": 0.8}}
+    with pytest.raises(ConfigError, match="pump-limited speed 38.0 mm/s"):
+        load_setup(Scenario.from_dict(doc))
+
+
+def _doc(name, duration, faults):
+    return {"name": name, "duration_s": duration, "windows_s": [[0.0, duration]], "faults": faults,
+            "reference": {"amplitude_m": 0.02, "frequency_rad_s": 1.25}}
+
+
+def test_a_power_up_fault_is_missed_without_a_detection_delay():
+    # a 6 kPa bias from t = 0 to 1.5 s is taken into the healthy baseline (docs/method.md 6): alpha stays 0
+    # while it is active and rises only after it ends (the baseline is then 6 kPa off: false alarms).
+    # Before, the report said 'delay 1.51 s from onset' next to 'missed True'.
+    s = load_setup(Scenario.from_dict(_doc("power_up", 4.0, [
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 0.0, "duration_s": 1.5, "magnitude": 6000.0}])))
+    b = run(s, ftc=True)
+    res = results_for(s, run(s, ftc=False), b)["ftc"]
+    assert not np.any(b.alpha[b.t < 1.5] > 0) and np.any(b.alpha[b.t > 1.5] > 0)
+    assert res["missed_detection"] is True and res["detection_delay_s"] is None
+    assert res["fault_episodes"] == 1 and res["missed_episodes"] == 1
+    assert res["false_alarm_rate"] > 0.9
+
+
+def test_a_missed_second_fault_is_reported_after_a_detected_first():
+    # 6 kPa at 1-2 s is detected in 6 ms; 0.5 kPa at 3.5-5 s is below the minimum detectable 1.8 kPa and never
+    # raises alpha.  Before, missed_detection was False for this run.
+    s = load_setup(Scenario.from_dict(_doc("two_faults", 6.0, [
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 1.0, "duration_s": 1.0, "magnitude": 6000.0},
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 3.5, "duration_s": 1.5, "magnitude": 500.0}])))
+    b = run(s, ftc=True)
+    res = results_for(s, run(s, ftc=False), b)["ftc"]
+    assert not np.any(b.alpha[(b.t >= 3.5) & (b.t < 5.0)] > 0)
+    assert res["missed_detection"] is True
+    assert res["fault_episodes"] == 2 and res["missed_episodes"] == 1
+    assert 0.0 <= res["detection_delay_s"] < 0.02 and res["detection_delays_s"][1] is None
+
+
+def test_a_fault_on_a_sensor_the_estimator_does_not_estimate_is_a_missed_detection():
+    # the default configuration estimates a rod-side fault only; a 6 kPa head-side bias at 1-3 s moves the
+    # piston by ~1 mm and alpha stays 0.  Before, the report said 'missed n/a (no fault)' and counted its
+    # samples as fault-free.
+    s = load_setup(Scenario.from_dict(_doc("head_fault_rod_estimator", 4.0, [
+        {"kind": "bias", "sensor": "head_pressure", "onset_s": 1.0, "duration_s": 2.0, "magnitude": 6000.0}])))
+    a, b = run(s, ftc=False), run(s, ftc=True)
+    res = results_for(s, a, b)
+    assert res["no_ftc"]["e_max_mm"][0] > 0.8 and not np.any(b.alpha > 0)
+    assert res["ftc"]["missed_detection"] is True and res["ftc"]["fault_episodes"] == 1
+    # 0.5-1 s is the only fault-free stretch (3-4 s is the 1-s recovery after the fault)
+    assert res["ftc"]["false_alarm_rate"] == 0.0
+
+
+def test_a_fault_starting_as_the_gate_arms_has_its_onset_transient_excluded_from_the_estimate_error():
+    # a 6 kPa bias at 0.5 s (= arm_after_s): its step is at the first scored sample.  Before, it was not found as
+    # a change and the estimate's 50-ms convergence was scored: 5622 Pa, against 218 Pa for an onset at 0.55 s
+    errs = []
+    for on in (0.5, 0.55):
+        s = load_setup(Scenario.from_dict(_doc("arming_onset", 1.5, [
+            {"kind": "bias", "sensor": "rod_pressure", "onset_s": on, "duration_s": 0.5, "magnitude": 6000.0}])))
+        b = run(s, ftc=True)
+        errs.append(results_for(s, b, b)["ftc"]["fault_estimate_max_error_pa"])
+    assert errs[0] < 500.0 and abs(errs[0] - errs[1]) < 100.0
+
+
+def test_the_table_says_how_many_fault_episodes_were_missed():
+    s = load_setup(Scenario.from_dict(_doc("two_faults", 6.0, [
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 1.0, "duration_s": 1.0, "magnitude": 6000.0},
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 3.5, "duration_s": 1.5, "magnitude": 500.0}])))
+    text = metrics.format_table(results_for(s, run(s, ftc=False), run(s, ftc=True)))
+    assert "missed True (1 of 2 fault episodes)" in text
+
+
+def test_an_evaluation_window_without_a_sample_is_refused():
+    # [0.3 ms, 0.8 ms] at T = 1 ms holds no sample: its table row was 'n/a n/a n/a' (null in results.json)
+    import pytest
+    from eha_ftc_ros.core.params import ConfigError
+    doc = _doc("empty_window", 2.0, [])
+    doc["windows_s"] = [[0.0003, 0.0008], [0.0, 2.0]]
+    with pytest.raises(ConfigError, match=r"windows_s\[0\] = \[0.0003, 0.0008\] holds no sample"):
+        load_setup(Scenario.from_dict(doc))
+    doc["windows_s"] = [[0.0003, 0.0011], [2.0 - 0.0005, 2.0]]   # one sample each (1 ms; the last includes 2.0 s)
+    load_setup(Scenario.from_dict(doc))
+
+
+def test_a_fault_active_at_no_sample_of_the_run_is_refused():
+    # each ran fault-free and was reported 'missed n/a (no fault)'
+    import pytest
+    from eha_ftc_ros.core.params import ConfigError
+    for f in ({"onset_s": 30.0},                          # after the 5-s run
+              {"onset_s": 2.0, "duration_s": 0.0},          # zero duration
+              {"onset_s": 2.0001, "duration_s": 0.0005}):   # between the samples at 2.000 and 2.001 s
+        doc = _doc("no_fault_sample", 5.0, [{"kind": "bias", "sensor": "rod_pressure", "magnitude": 6000.0, **f}])
+        with pytest.raises(ConfigError, match=r"faults\[0\] \(bias on rod_pressure.*is active at no sample of the run"):
+            load_setup(Scenario.from_dict(doc))
+    # one sample is enough: 2.0001-2.0011 s holds t = 2.001 s; an onset at the run's last sample too
+    for f in ({"onset_s": 2.0001, "duration_s": 0.001}, {"onset_s": 5.0}):
+        load_setup(Scenario.from_dict(_doc("one_sample", 5.0, [{"kind": "bias", "sensor": "rod_pressure",
+                                                                 "magnitude": 6000.0, **f}])))
+
+
+def test_a_fault_that_starts_during_a_false_alarm_has_no_detection_delay():
+    # pump -2 %, leakage x2 (paper_mismatch, outside the declared uncertainty): the model error raises alpha
+    # from 1.626 s to 3.682 s without any fault.  A 6 kPa bias from 2.5 s found the alarm raised: before,
+    # 'delay 0.000 s from onset', as if it had been detected at once.
+    sc = Scenario.from_yaml(CONFIG / "scenarios" / "paper_mismatch.yaml")
+    sc.duration_s, sc.windows_s = 4.0, [[0.0, 4.0]]
+    sc.faults = [{"kind": "bias", "sensor": "rod_pressure", "onset_s": 2.5, "duration_s": 1.0, "magnitude": 6000.0}]
+    s = load_setup(sc)
+    b = run(s, ftc=True)
+    assert b.alpha[int(round(2.499 / 0.001)), 0] > 0
+    res = results_for(s, run(s, ftc=False), b)["ftc"]
+    assert res["detection_delay_s"] is None
+    assert res["alarm_at_onset_episodes"] == 1 and res["missed_detection"] is False
+    assert res["false_alarm_rate"] > 0.1
