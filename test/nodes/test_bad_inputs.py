@@ -144,7 +144,10 @@ def test_realtime_flood_of_bad_commands_does_not_push_out_the_real_ones(tmp_path
     processes that junk overwrote the controller's commands and tripped the watchdog."""
     sc = temp_scenario(tmp_path, duration_s=600.0, faults=[])
     rt = {"mode": "realtime"}
-    g = Graph(sc, extra_params={"plant": {**rt, "rate_hz": 200.0, "watchdog_samples": 50},   # 250 ms: load-proof
+    # the watchdog at 1 s: a loaded 2-core machine (load 4-5) once starved this process's loop for
+    # over 250 ms (50 samples) while the flood thread held the GIL. A reader that drops commands fails
+    # the first assertion below (it took 1302 of 5348), whatever the watchdog's length
+    g = Graph(sc, extra_params={"plant": {**rt, "rate_hz": 200.0, "watchdog_samples": 200},
                                 "estimator": rt, "controller": rt, "fault_injector": rt})
     try:
         node = Node("flooder", context=g.ctx)
