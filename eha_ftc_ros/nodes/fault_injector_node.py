@@ -49,6 +49,12 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
                 FP.scenario_faults(sf, 0.0)
             except (ConfigError, ValueError) as exc:
                 raise ConfigError(f"scenario_faults: {exc}") from None
+        overrides = getattr(self, "_parameter_overrides", {})  # rclpy's: -p, --params-file, parameter_overrides
+        start = FP.start_items([(n, q.type_.name, q.value) for n, q in overrides.items() if n.startswith("faults.")])
+        for n in [n for n in overrides if n.startswith("faults.")]:
+            del overrides[n]
+        for n, t, v in start:
+            overrides[n] = Parameter(n, Parameter.Type[t], v)
         for s in SENSORS:
             c.declare(self, f"faults.{s}.kind", "", f"fault kind on {s}: '' (none) or one of {', '.join(F.FAULT_KINDS)}",
                       ptype=c.T.PARAMETER_STRING)
@@ -69,8 +75,11 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
         self.guard = Guard(self, lambda: self.publish_diag(self.next_k))
         self.scenario_list = [F.make_fault(x) for x in s.scenario.faults] if self.lockstep or at_start else []
         self.param_faults = {x: None for x in SENSORS}
+        self.param_faults.update(FP.start_faults(start, self.enabled, self.st.T))  # -p / --params-file faults
         self.pending, self.pending_scenario = {}, None
-        self.faults = F.FaultSet(self.scenario_list)
+        self.faults = F.FaultSet(self.scenario_list + [f for f in self.param_faults.values() if f is not None])
+        if any(f is not None for f in self.param_faults.values()):
+            self.get_logger().info(f"faults at start: {[f.spec for f in self.faults.faults]}")
         self.next_k = 0
         self.done = self.logged = False
         self.join = SampleJoiner(["raw"], lockstep=self.lockstep, redo_newest=True,  # realtime: redo a re-sent sample

@@ -31,6 +31,10 @@ Semantics (docs/interfaces.md, docs/model.md):
   (``~/clear``, kind '') is always accepted.
 * **Unknown names** (``faults.flow.kind``) reach our check (the node allows undeclared parameters
   for that) and are refused with a reason that lists the valid sensors / fields.
+* **Faults given at start** (``-p faults.rod_pressure.kind:=bias -p ...:=6000.0`` or a params
+  file, also one that ``ros2 param dump`` wrote: its ``null`` = unset) go through the same checks
+  (:func:`start_items`, :func:`start_faults`) and are active from sample 0 (onset = max(0,
+  onset_s)); a bad one stops the node at start with the same reason.
 
 Errors are ``core.params.ConfigError`` (a ValueError) with a message for the caller.
 """
@@ -105,6 +109,40 @@ def pre_set(params: Iterable[tuple[str, str, Any]], enabled: bool, active_kinds:
         out += [(f"faults.{s}.kind", "STRING", "") for s, k in active_kinds.items()
                 if not is_none_kind(k) and f"faults.{s}.kind" not in named]
     return out
+
+
+#: what ``ros2 param dump`` writes for a parameter that has a type but no value; rcl reads it back
+#: as this string, so a dumped file given to ``--params-file`` means "unset" here
+DUMPED_UNSET = "null"
+
+
+def start_items(params: Iterable[tuple[str, str, Any]]) -> list:
+    """The fault overrides a node was started with (``params``: (name, type name, value) of every
+    ``faults.*`` override), before the node declares them: a dumped ``null`` is dropped (unset),
+    an integer for a double becomes a double (as :func:`pre_set` does at run time).  Raises
+    ConfigError for a value of the wrong type or an unknown sensor / field (rclpy would refuse
+    the first with its generic reason and ignore the second without a word)."""
+    out = []
+    for name, tname, value in params:
+        sf = _field_of(name)
+        if sf is not None and sf[1] != "kind" and tname == "STRING" and value == DUMPED_UNSET:
+            continue
+        out.append((name, tname, value))
+    rewritten = pre_set(out, True, {})
+    parse_request([(n, v, False) for n, _, v in rewritten], True)  # wrong types, unknown names
+    return rewritten
+
+
+def start_faults(items: Iterable[tuple[str, str, Any]], enabled: bool, sample_period_s: float | None = None) -> dict:
+    """{sensor: Fault | None} of the fault overrides given at start (``items`` from
+    :func:`start_items`), active from t = 0 (onset = max(0, onset_s)); ConfigError for an invalid
+    fault, or for one given while ``injection_enabled`` is false."""
+    values = {n: v for n, _, v in items}
+    try:
+        _, touched = parse_request([(n, v, False) for n, v in values.items()], enabled, None, sample_period_s)
+        return build_request(touched, lambda s, f: values.get(f"faults.{s}.{f}"), 0.0, None, sample_period_s)
+    except ConfigError as exc:
+        raise ConfigError(f"faults given at start: {exc}") from None
 
 
 def _is_seq(value) -> bool:

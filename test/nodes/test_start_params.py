@@ -1,0 +1,122 @@
+"""Parameters given at start (``-p``, ``--params-file``) as a ROS user gives them: the fault
+injector's ``faults.*`` are validated and applied from sample 0, and a file written by
+``ros2 param dump`` (``null`` for a typed parameter without a value) starts the node again."""
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+
+from eha_ftc_ros.core import simulate as S
+from eha_ftc_ros.core.params import ConfigError
+from eha_ftc_ros.nodes.fault_injector_node import FaultInjectorNode
+from graph_util import Graph, next_domain, temp_scenario
+
+BIAS = {"faults.rod_pressure.kind": "bias", "faults.rod_pressure.magnitude": 6000.0,
+        "faults.rod_pressure.onset_s": 0.5}
+
+
+def test_faults_given_at_start_are_applied_exactly_as_the_same_fault_in_the_scenario(tmp_path):
+    """`-p faults.rod_pressure.kind:=bias -p ...magnitude:=6000.0` used to set the parameters
+    (`ros2 param get` read 'bias') while no fault was injected at all."""
+    sc = temp_scenario(tmp_path, duration_s=1.0, faults=[])
+    g = Graph(sc, extra_params={"fault_injector": BIAS})
+    try:
+        fi = g.nodes["fault_injector"]
+        assert fi.get_parameter("faults.rod_pressure.kind").value == "bias"
+        g.spin_until(g.done, 120.0)
+        injected = (fi.L_y - fi.L_h)[:, 2]
+        x = g.nodes["plant"].L_x
+    finally:
+        g.close()
+    sc_yaml = temp_scenario(tmp_path, duration_s=1.0, name="yaml_fault",
+                            faults=[{"kind": "bias", "sensor": "rod_pressure", "onset_s": 0.5, "magnitude": 6000.0}])
+    ref = S.run(S.load_setup(S.Scenario.from_yaml(sc_yaml)), True)
+    np.testing.assert_array_equal(injected, np.where(ref.t >= 0.5, 6000.0, 0.0))
+    np.testing.assert_array_equal(x, ref.x)
+
+
+def _start(overrides, args=None):
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next_domain(), args=args)
+    node = None
+    try:
+        node = FaultInjectorNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        return {s: (f.spec if f is not None else None) for s, f in node.param_faults.items()}, \
+            {n: node.get_parameter(n).value for n in ("faults.rod_pressure.magnitude", "faults.rod_pressure.name")}
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize("overrides, words", [
+    ({"faults.rod_pressure.kind": "bogus"}, ["faults.rod_pressure.kind", "unknown kind"]),
+    ({"faults.flow.kind": "bias"}, ["unknown sensor 'flow'"]),
+    ({"faults.rod_pressure.gainz": 2.0}, ["unknown fault field 'gainz'"]),
+    ({"faults.rod_pressure.magnitude": "abc"}, ["expected a double, got a string"]),
+    ({"faults.rod_pressure.kind": "bias"}, ["missing required field 'magnitude'"]),
+    ({**BIAS, "faults.rod_pressure.magnitude": 1e12}, ["faults.rod_pressure.magnitude"]),
+    ({**BIAS, "injection_enabled": False}, ["faults given at start", "injection_enabled is false"]),
+])
+def test_bad_faults_given_at_start_stop_the_node_with_the_reason(overrides, words):
+    """They used to be accepted without a word (kind 'bogus' ran; an unknown sensor was ignored)."""
+    with pytest.raises(ConfigError) as err:
+        _start(overrides)
+    for w in words:
+        assert w in str(err.value), str(err.value)
+
+
+def test_an_integer_for_a_double_field_at_start_is_taken_as_at_run_time():
+    faults, vals = _start({"faults.rod_pressure.kind": "bias", "faults.rod_pressure.magnitude": 6000})
+    assert faults["rod_pressure"]["magnitude"] == 6000.0 and vals["faults.rod_pressure.magnitude"] == 6000.0
+
+
+def _dump(node) -> dict:
+    """What `ros2 param dump /NODE` writes: every parameter nested by its dots, None (YAML null)
+    for one without a value."""
+    out = {}
+    for name in sorted(node._parameters):
+        *path, leaf = name.split(".")
+        tgt = out
+        for part in path:
+            tgt = tgt.setdefault(part, {})
+        v = node.get_parameter(name).value
+        tgt[leaf] = list(v) if hasattr(v, "tolist") or isinstance(v, tuple) else v
+    return {f"/{node.get_name()}": {"ros__parameters": out}}
+
+
+@pytest.mark.parametrize("cls_path", ["eha_ftc_ros.nodes.fault_injector_node:FaultInjectorNode"])
+def test_a_params_file_written_by_param_dump_starts_the_node_again(tmp_path, cls_path):
+    """`ros2 param dump /fault_injector > f.yaml` writes `null` for every unset field (the
+    estimator: for every gains parameter when the gains came from config_dir); rcl reads it back
+    as the string 'null', and `--params-file f.yaml` stopped the node ("Trying to set parameter
+    'faults.position.onset_s' to 'null' of type 'STRING', expecting type 'DOUBLE'")."""
+    import importlib
+
+    import yaml
+    mod, cls = cls_path.split(":")
+    cls = getattr(importlib.import_module(mod), cls)
+
+    def build(args=None):
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=next_domain(), args=args)
+        return ctx, cls(context=ctx)
+    ctx, node = build()
+    try:
+        doc = _dump(node)
+        before = {n: node.get_parameter(n).value for n in node._parameters}
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    f = tmp_path / "dump.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    assert ": null" in f.read_text()
+    ctx, node = build(["--ros-args", "--params-file", str(f)])
+    try:
+        after = {n: node.get_parameter(n).value for n in node._parameters}
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    norm = lambda d: {k: (list(v) if hasattr(v, "tolist") or isinstance(v, tuple) else v) for k, v in d.items()}  # noqa: E731
+    assert norm(after) == norm(before)
