@@ -101,10 +101,23 @@ GAIN_PARAMS = {
 }
 
 
+def drop_dumped_unset(node, names) -> None:
+    """Before ``names`` (parameters with a type but no value) are declared: an override that is
+    the string 'null' is what ``ros2 param dump`` wrote for an unset one (rcl reads YAML's null back
+    as that string), so it means unset, not a value of the wrong type that stops the node."""
+    from .fault_params import DUMPED_UNSET
+    over = getattr(node, "_parameter_overrides", {})  # rclpy's: -p, --params-file, parameter_overrides
+    for name in names:
+        q = over.get(name)
+        if q is not None and q.type_ == Parameter.Type.STRING and q.value == DUMPED_UNSET:
+            del over[name]
+
+
 def declare_gains(node) -> dict | None:
     """Declare the gains parameters; return them as the nested ros__parameters mapping of a gains
     file when ``--params-file uio_gains.yaml`` set them, or None (then the scenario's gains file
-    under config_dir is used)."""
+    under config_dir is used).  A dumped ``null`` is unset (drop_dumped_unset)."""
+    drop_dumped_unset(node, GAIN_PARAMS)
     vals = {}
     for name, (ptype, doc) in GAIN_PARAMS.items():
         d = ParameterDescriptor(description=doc, read_only=True, type=ptype.value)

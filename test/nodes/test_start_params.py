@@ -86,7 +86,8 @@ def _dump(node) -> dict:
     return {f"/{node.get_name()}": {"ros__parameters": out}}
 
 
-@pytest.mark.parametrize("cls_path", ["eha_ftc_ros.nodes.fault_injector_node:FaultInjectorNode"])
+@pytest.mark.parametrize("cls_path", ["eha_ftc_ros.nodes.fault_injector_node:FaultInjectorNode",
+                                      "eha_ftc_ros.nodes.estimator_node:EstimatorNode"])
 def test_a_params_file_written_by_param_dump_starts_the_node_again(tmp_path, cls_path):
     """`ros2 param dump /fault_injector > f.yaml` writes `null` for every unset field (the
     estimator: for every gains parameter when the gains came from config_dir); rcl reads it back
