@@ -565,7 +565,8 @@ class Recorder:
             arr.header.stamp.sec, arr.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
         else:
             arr.header.stamp = self.node.get_clock().now().to_msg()
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="recorder",
+        from eha_ftc_ros.nodes.guard import in_namespace  # one recorder per actuator namespace in a graph
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=in_namespace(self.node.get_namespace(), "recorder"),
                                   message=f"recording to {self.writer.path}",
                                   hardware_id="")
         status.values = [

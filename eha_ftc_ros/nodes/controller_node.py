@@ -121,7 +121,7 @@ class ControllerNode(Node):
             "sample": k, "mode": self.ctrl.params.mode, "ftc_enabled": self.ftc, "pump_command_rad_s": u,
             "estimator": "silent" if self.silent.tripped else "ok",
             **{key: last.get(key, float("nan")) for key in ("x_ref_m", "force_ref_n", "force_meas_n")}})
-        d.status = [status("eha/controller", lvl, msg, vals)]
+        d.status = [status("eha/controller", lvl, msg, vals, namespace=self.get_namespace())]
         self.pub_diag.publish(d)
 
     def finish(self):

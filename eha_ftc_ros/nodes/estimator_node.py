@@ -181,7 +181,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
             lvl, msg = DiagnosticStatus.WARN, f"inputs silent ({self.silent.since} samples); " + msg
         vals["inputs"] = "silent" if self.silent.tripped else "ok"
         lvl, msg, vals = self.guard.status(lvl, msg, vals)
-        d.status = [status("eha/estimator", lvl, msg, vals)]
+        d.status = [status("eha/estimator", lvl, msg, vals, namespace=self.get_namespace())]
         self.pub_diag.publish(d)
 
     def finish(self):

@@ -145,7 +145,7 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
             f"fault active on {', '.join(active)}" if active else "no active fault",
             {"injection_enabled": self.enabled, "faults": len(self.faults), "active_sensors": ",".join(active),
              **{f"injected_{s}": v for s, v in zip(SENSORS, self.last_inj)}})
-        d.status = [status("eha/fault_injector", lvl, msg, vals)]
+        d.status = [status("eha/fault_injector", lvl, msg, vals, namespace=self.get_namespace())]
         self.pub_diag.publish(d)
 
     # ------------------------------------------------------------------ fault changes

@@ -15,9 +15,21 @@ def kv(key, value):
     return KeyValue(key=key, value=str(value))
 
 
-def status(name, level, message, values, hardware_id="eha"):
+def in_namespace(namespace: str, name: str) -> str:
+    """``name`` of a /diagnostics status (or hardware_id) for a node in ``namespace``: unchanged in
+    the root namespace ('eha/plant'), else prefixed with it ('left_aileron/eha/plant').
+    /diagnostics is one absolute topic for every actuator, so without the prefix the two
+    actuators' statuses had the same names (a fault on the left one read 'eha/fault_injector:
+    fault active on rod_pressure' for both, and a monitor keyed by name mixed them up)."""
+    ns = namespace.strip("/")
+    return f"{ns}/{name}" if ns else name
+
+
+def status(name, level, message, values, hardware_id="eha", namespace="/"):
+    """A DiagnosticStatus; ``namespace``: the publishing node's, which prefixes name and hardware_id."""
     from diagnostic_msgs.msg import DiagnosticStatus
-    return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
+    return DiagnosticStatus(level=level, name=in_namespace(namespace, name), message=message,
+                            hardware_id=in_namespace(namespace, hardware_id) if hardware_id else hardware_id,
                             values=[kv(k, v) for k, v in values.items()])
 
 

@@ -213,7 +213,7 @@ class PlantNode(Node):
             "pump_command_rad_s": 0.0 if self.watchdog.tripped else self.u,
             "watchdog": "tripped" if self.watchdog.tripped else "ok", "samples_since_command": self.watchdog.since,
             "end_stop": self.plant.contact})
-        d.status = [status("eha/plant", lvl, msg, vals)]
+        d.status = [status("eha/plant", lvl, msg, vals, namespace=self.get_namespace())]
         self.pub_diag.publish(d)
 
     def finish(self):

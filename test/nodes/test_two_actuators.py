@@ -39,6 +39,11 @@ def test_fault_on_one_actuator_does_not_appear_on_the_other(tmp_path, intra):
                    (f"/{s}/eha/fault/injected/rod_pressure", FluidPressure, lambda m: m.fluid_pressure)]
     col = Collector(ctx, topics)
     client = Node("test_client", context=ctx)
+    from diagnostic_msgs.msg import DiagnosticArray
+    diag = []   # (stamp s, status name, hardware_id, message) of every /diagnostics status
+    client.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diag.extend(
+        (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, st.name, st.hardware_id, st.message)
+        for st in m.status), 1000)
     for n in nodes + [col.node, client]:
         ex.add_node(n)
 
@@ -68,6 +73,15 @@ def test_fault_on_one_actuator_does_not_appear_on_the_other(tmp_path, intra):
     inj_r = col.array("/right_aileron/eha/fault/injected/rod_pressure")[1]
     np.testing.assert_array_equal(inj_l, np.where(t >= 0.5, 6000.0, 0.0))
     np.testing.assert_array_equal(inj_r, 0.0)
+    # /diagnostics is one absolute topic: each status says which actuator it is (it used to be
+    # 'eha/fault_injector: fault active on rod_pressure' for both, with hardware_id 'eha')
+    names = {name for _, name, _, _ in diag}
+    assert names == {f"{s}/eha/{n}" for s in SIDES for n in graph.DEFAULT_NODES}, names
+    assert {hw for _, _, hw, _ in diag} == {f"{s}/eha" for s in SIDES}
+    fi = {s: [(t, m) for t, name, _, m in diag if name == f"{s}/eha/fault_injector"] for s in SIDES}
+    assert fi["right_aileron"] and all(m == "no active fault" for _, m in fi["right_aileron"])
+    assert [m for t, m in fi["left_aileron"] if t >= 0.5] and \
+        all(m == "fault active on rod_pressure" for t, m in fi["left_aileron"] if t >= 0.5)
     clean = offline(sc, True)
     faulty = offline(temp_scenario(tmp_path, duration_s=1.0, name="left", faults=[
         {"kind": "bias", "sensor": "rod_pressure", "onset_s": 0.5, "magnitude": 6000.0}]), True)
