@@ -49,9 +49,15 @@ class PlantNode(Node):
         self.watchdog = Watchdog(c.declare(self, "watchdog_samples", 5,
                                            "realtime: samples without a fresh command before the pump is stopped "
                                            "(dynamic)", ptype=c.T.PARAMETER_INTEGER, int_range=(1, 100000)))
-        self.wait_topics = c.declare(self, "wait_for_subscribers", [""],
-                                     "lockstep: extra 'topic:count' subscriber counts to wait for before sample 0",
-                                     ptype=c.T.PARAMETER_STRING_ARRAY, read_only=True)
+        self.wait_topics = c.subscriber_counts(c.declare(
+            self, "wait_for_subscribers", [""], "lockstep: extra 'topic:count' subscriber counts to wait for before sample 0",
+            ptype=c.T.PARAMETER_STRING_ARRAY, read_only=True))
+        for topic, _ in self.wait_topics:
+            try:
+                self.resolve_topic_name(topic)
+            except Exception as exc:  # noqa: BLE001 - RCLError: it raised in the start timer instead
+                raise ValueError(f"parameter wait_for_subscribers: {topic!r} is not a topic name "
+                                 f"({' '.join(str(exc).split())[:160]})") from None
         s = self.setup = c.declare_plant_params(self, c.load(self.p), true_plant=True)
         self.st = W.Stamper(s.plant_cfg.sample_period_s)
         self.plant = Plant(s.true_plant, self.st.T, x0=initial_state(s))
@@ -106,11 +112,9 @@ class PlantNode(Node):
         raw = self.pub_all.pub.get_subscription_count() > 0 or all(p.pub.get_subscription_count() for p in self.od.pubs[:3])
         if not raw or self.sub_cmd.get_publisher_count() < 1:
             return
-        for item in self.wait_topics:
-            if item:
-                topic, _, cnt = item.rpartition(":")
-                if self.count_subscribers(topic) < int(cnt):
-                    return
+        for topic, cnt in self.wait_topics:
+            if self.count_subscribers(topic) < cnt:
+                return
         self.start_timer.cancel()
         self.started = True
         self.t_start = time.monotonic()

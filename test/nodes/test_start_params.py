@@ -121,3 +121,28 @@ def test_a_params_file_written_by_param_dump_starts_the_node_again(tmp_path, cls
         rclpy.try_shutdown(context=ctx)
     norm = lambda d: {k: (list(v) if hasattr(v, "tolist") or isinstance(v, tuple) else v) for k, v in d.items()}  # noqa: E731
     assert norm(after) == norm(before)
+
+
+@pytest.mark.parametrize("entry, words", [("foo:x", ["'foo:x' is not 'topic:count'"]),
+                                          ("/a:-1", ["is not 'topic:count'"]), (":3", ["is not 'topic:count'"]),
+                                          ("a b:1", ["'a b' is not a topic name"])])
+def test_a_malformed_wait_for_subscribers_entry_stops_the_plant_at_start(tmp_path, entry, words):
+    """`-p "wait_for_subscribers:=['foo:x']"` used to start a lockstep plant that waited for ever:
+    the entry raised in its start timer at every tick, without a word."""
+    from eha_ftc_ros.nodes.plant_node import PlantNode
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    try:
+        with pytest.raises(ValueError) as err:
+            PlantNode(context=ctx, parameter_overrides=[
+                Parameter("scenario", value=str(temp_scenario(tmp_path, duration_s=0.1, faults=[]))),
+                Parameter("wait_for_subscribers", value=[entry])])
+        for w in words:
+            assert w in str(err.value), str(err.value)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_wait_for_subscribers_topic_alone_means_one_subscriber():
+    from eha_ftc_ros.nodes.params import subscriber_counts
+    assert subscriber_counts(["", "/a:2", "/b", "/c:0"]) == [("/a", 2), ("/b", 1), ("/c", 0)]
