@@ -61,7 +61,8 @@ class LiveView:
         def declare(name, value, ptype, text):
             if not node.has_parameter(name):
                 try:
-                    node.declare_parameter(name, value, ParameterDescriptor(type=ptype, description=text))
+                    node.declare_parameter(name, value, ParameterDescriptor(type=ptype, description=text,
+                                                                            read_only=True))  # read at start only
                 except rclpy.exceptions.InvalidParameterTypeException as err:  # -p port:=abc: one line
                     raise BagError(f"live_view: parameter {name!r}: {' '.join(str(err).split())}") from None
             try:
@@ -159,8 +160,14 @@ def main(args: Optional[List[str]] = None) -> int:
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     context = rclpy.context.Context()
-    rclpy.init(args=args, context=context,
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, context=context,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001 - RCLError (a malformed -p): one line, not a traceback
+        print(f"live_view: ROS initialisation failed: {' '.join(str(err).split())[:300]}", file=sys.stderr)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        return 2
     executor = _make_executor(context)
     node = Node("live_view", context=context)
     view = None

@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import datetime
 import importlib
+import math
 import os
 import signal
 import struct
@@ -74,6 +75,7 @@ from typing import Dict, List, Optional, Sequence
 
 import rclpy
 import rclpy.context
+import rclpy.exceptions
 import rclpy.signals
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -105,9 +107,15 @@ def default_output() -> str:
 
 
 def _declare(node: Node, name: str, value, ptype: int, description: str):
+    """Declare a read-only parameter (the recorder reads its parameters once, at start: a
+    ``ros2 param set /recorder output ...`` used to answer "successful" and change nothing); a
+    value of the wrong type is a BagError (one line) instead of rclpy's traceback."""
     if not node.has_parameter(name):
-        node.declare_parameter(name, value, ParameterDescriptor(type=ptype,
-                                                                description=description))
+        try:
+            node.declare_parameter(name, value, ParameterDescriptor(type=ptype, read_only=True,
+                                                                    description=description))
+        except rclpy.exceptions.InvalidParameterTypeException as err:
+            raise BagError(f"parameter {name!r}: {' '.join(str(err).split())}") from None
     try:
         return node.get_parameter(name).value
     except Exception:  # declared by type only and not set (ParameterUninitializedException)
@@ -270,6 +278,17 @@ class Recorder:
         self.discovery_period_s = float(discovery_period_s or p_disc)
         self.flush_period_s = float(flush_period_s or p_flush)
         self.diagnostics_period_s = float(diagnostics_period_s or p_diag)
+        # a period <= 0 or NaN was a traceback (< 0, NaN) or a busy timer (0) that starved the
+        # executor: the recorder used 90 % CPU and no longer stopped on SIGINT
+        for name, v, low in (("discovery_period_s", self.discovery_period_s, "> 0"),
+                             ("flush_period_s", self.flush_period_s, "> 0"),
+                             ("diagnostics_period_s", self.diagnostics_period_s, "> 0"),
+                             ("ready_grace_s", self.ready_grace_s, ">= 0"),
+                             ("stop_timeout_s", self.stop_timeout_s, ">= 0")):
+            if not (math.isfinite(v) and (v > 0 if low == "> 0" else v >= 0)):
+                raise BagError(f"parameter {name!r} must be a finite number {low}, got {v!r}")
+        if self.expect_samples < 0:
+            raise BagError(f"parameter 'expect_samples' must be >= 0 (0 = unknown), got {self.expect_samples}")
 
         self._lock = threading.RLock()
         self.writer = BagWriter(self.output, compression=compression, chunk_size=chunk_size,
@@ -771,8 +790,14 @@ def main(args: Optional[List[str]] = None) -> int:
 
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     context = rclpy.context.Context()
-    rclpy.init(args=args, context=context,
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, context=context,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001 - RCLError (e.g. -p expect_topics:=[/a:1] unquoted): a traceback
+        print(f"record: ROS initialisation failed: {' '.join(str(err).split())[:300]}", file=sys.stderr)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        return 2
     recorder = None
     executor = _make_executor(context)
     code = 0

@@ -252,3 +252,56 @@ def test_record_help_prints_parameters_and_records_nothing(tmp_path):
             assert f"``{param}``" in r.stdout, param
         assert "recording" not in r.stderr and r.stderr == "", r.stderr
         assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("param, needle", [
+    ("discovery_period_s:=-1.0", "parameter 'discovery_period_s' must be a finite number > 0, got -1.0"),
+    ("flush_period_s:=0.0", "parameter 'flush_period_s' must be a finite number > 0, got 0.0"),
+    ("diagnostics_period_s:=.nan", "parameter 'diagnostics_period_s' must be a finite number > 0, got nan"),
+    ("stop_timeout_s:=-1.0", "parameter 'stop_timeout_s' must be a finite number >= 0, got -1.0"),
+    ("ready_grace_s:=.nan", "parameter 'ready_grace_s' must be a finite number >= 0, got nan"),
+    ("expect_samples:=-5", "parameter 'expect_samples' must be >= 0"),
+    ("discovery_period_s:=1", "parameter 'discovery_period_s': Trying to set parameter 'discovery_period_s' "
+                              "to '1' of type 'INTEGER', expecting type 'DOUBLE'"),
+    ("expect_topics:=[/a:b]", "record: ROS initialisation failed: failed to initialize rcl: Couldn't parse "
+                              "parameter override rule")])
+def test_record_bad_parameter_is_one_line_exit_2_and_no_bag(tmp_path, param, needle):
+    """`record -p flush_period_s:=0.0` was a busy timer (90 % CPU) that SIGINT no longer stopped;
+    a negative or NaN period, a wrong type or an rcl argument error was a traceback."""
+    out = tmp_path / "bag"
+    proc = _record(out, random_domain_id(), "-p", param)
+    try:
+        text, _ = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail(f"record -p {param} was still running after 30 s")
+    lines = [ln for ln in text.splitlines() if ln.strip() and "Failed to parse global arguments" not in ln]
+    assert proc.returncode == 2 and len(lines) == 1 and needle in lines[0], (proc.returncode, text)
+    assert not out.exists()
+
+
+def test_record_parameters_are_read_only(tmp_path):
+    """The recorder reads its parameters once: `ros2 param set /recorder output other` answered
+    "Set parameter successful" and changed nothing."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from eha_ftc_ros.bag.record_node import Recorder
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=random_domain_id())
+    node = Node("recorder", context=ctx, parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])
+    rec = Recorder(node)
+    try:
+        for name, value in [("output", str(tmp_path / "other")), ("flush_period_s", 2.0), ("topics", ["/x"]),
+                            ("expect_samples", 10)]:
+            r = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not r.successful and "read-only" in r.reason, (name, r.reason)
+        assert rec.output == str(tmp_path / "bag") and node.get_parameter("output").value == str(tmp_path / "bag")
+    finally:
+        rec.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert not (tmp_path / "other").exists()

@@ -196,3 +196,25 @@ def test_live_view_bad_parameter_is_one_line_exit_2(param, needle):
         pytest.fail(f"live_view -p {param} was still serving after 30 s")
     lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
     assert r.returncode == 2 and len(lines) == 1 and "[ERROR]" in lines[0] and needle in lines[0], (r.returncode, lines)
+
+
+def test_live_view_parameters_are_read_only():
+    """`ros2 param set /live_view port 1` answered "Set parameter successful" and changed nothing
+    (the server listens on the port it was started with)."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from eha_ftc_ros.bag.live_view import LiveView
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=random_domain_id())
+    node = Node("live_view", context=ctx, parameter_overrides=[Parameter("port", value=0)])
+    view = LiveView(node)
+    try:
+        for name, value in [("port", 1), ("host", "0.0.0.0"), ("topics", ["/x"]), ("discovery_period_s", 1.0)]:
+            r = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not r.successful and "read-only" in r.reason, (name, r.reason)
+        assert node.get_parameter("port").value == 0
+    finally:
+        view.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
