@@ -8,8 +8,10 @@ Run::
 Parameters (node ``recorder``):
 
 * ``topics`` (string array): topics to record; empty (default) = every topic under
-  ``/eha/`` plus ``/diagnostics`` and ``/clock``.
-* ``output`` (string): bag directory, must not exist; default ``bags/rosbag2_<timestamp>``.
+  ``eha/`` in the recorder's namespace (``/eha/``, or ``/left_aileron/eha/`` for
+  ``-r __ns:=/left_aileron``) plus ``/diagnostics`` and ``/clock``.
+* ``output`` (string): bag directory, must not exist; default ``bags/rosbag2_<timestamp>``
+  (``bags/rosbag2_<timestamp>_left_aileron`` in a namespace).
 * ``discovery_period_s`` (double, 0.2): how often the graph is checked for new topics;
   topics that appear later are subscribed when they appear.
 * ``flush_period_s`` (double, 1.0): the chunk in progress is written to disk at least
@@ -101,9 +103,21 @@ STOP_QUIET_S = 2.0
 EXIT_INCOMPLETE = 3
 
 
-def default_output() -> str:
+def default_output(namespace: str = "/") -> str:
+    """bags/rosbag2_<timestamp>, with the namespace appended for a recorder in one
+    (bags/rosbag2_<timestamp>_left_aileron): a graph with two actuators and ``record`` built two
+    recorders with the same default directory, and the second refused to overwrite the first's."""
     stamp = datetime.datetime.now().strftime("%Y_%m_%d-%H_%M_%S")
-    return f"bags/rosbag2_{stamp}"
+    ns = namespace.strip("/").replace("/", "_")
+    return f"bags/rosbag2_{stamp}" + (f"_{ns}" if ns else "")
+
+
+def default_prefixes(namespace: str = "/") -> tuple:
+    """The topic prefixes recorded by default: ``eha/`` in the recorder's namespace (the topic names
+    are relative: /left_aileron/eha/... for a node in /left_aileron; a recorder there recorded
+    only /clock and /diagnostics)."""
+    ns = namespace.rstrip("/")
+    return tuple(f"{ns}{p}" for p in DEFAULT_PREFIXES)
 
 
 def _declare(node: Node, name: str, value, ptype: int, description: str):
@@ -274,7 +288,8 @@ class Recorder:
             except OSError as err:
                 raise BagError(f"attachment {path!r} cannot be read: {err}") from None
         self.topics_filter: List[str] = list(topics if topics is not None else (p_topics or []))
-        self.output = str(output or p_output or default_output())
+        self.output = str(output or p_output or default_output(n.get_namespace()))
+        self._prefixes = default_prefixes(n.get_namespace())
         self.discovery_period_s = float(discovery_period_s or p_disc)
         self.flush_period_s = float(flush_period_s or p_flush)
         self.diagnostics_period_s = float(diagnostics_period_s or p_diag)
@@ -322,7 +337,7 @@ class Recorder:
     def wants(self, topic: str) -> bool:
         if self.topics_filter:
             return topic in self.topics_filter
-        return topic.startswith(DEFAULT_PREFIXES) or topic in DEFAULT_EXACT
+        return topic.startswith(self._prefixes) or topic in DEFAULT_EXACT
 
     @property
     def counts(self) -> Dict[str, int]:

@@ -107,3 +107,42 @@ def test_per_actuator_parameter_reaches_that_actuator_only():
         for n in nodes:
             n.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def test_two_actuators_with_record_write_one_bag_each_with_their_own_topics(tmp_path, monkeypatch):
+    """`graph -p actuators:=[left_aileron,right_aileron] -p nodes:=[...,record]` stopped at start:
+    both recorders chose the same default bag directory ("refusing to overwrite existing path"),
+    and the first recorded only /clock and /diagnostics (its default filter was the absolute /eha/)."""
+    from eha_ftc_ros.bag.reader import BagReader
+    monkeypatch.chdir(tmp_path)
+    sc = temp_scenario(tmp_path, duration_s=0.5, faults=[])
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    over = {n: {"scenario": str(sc)} for n in graph.DEFAULT_NODES}
+    bus = LocalBus()
+    nodes = [f() for f in graph.factories(graph.DEFAULT_NODES + ("record",), list(SIDES), over, context=ctx, bus=bus)]
+    attach_bus(bus, nodes)
+    ex = make_executor(ctx)
+    for n in nodes:
+        ex.add_node(n)
+    try:
+        t_end = time.monotonic() + 120
+        while not all(getattr(n, "done", False) for n in nodes if n.get_name() != "recorder"):
+            assert time.monotonic() < t_end
+            ex.spin_once(timeout_sec=0.1)
+    finally:
+        for n in nodes:
+            getattr(n, "finish", lambda: None)()
+            ex.remove_node(n)
+            n.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+    bags = sorted((tmp_path / "bags").iterdir())
+    assert [b.name.rsplit("_", 2)[-2:] for b in bags] == [["left", "aileron"], ["right", "aileron"]], bags
+    for side, b in zip(SIDES, bags):
+        counts = BagReader(b).counts()
+        own = {t: c for t, c in counts.items() if t.startswith(f"/{side}/eha/")}
+        assert own.get(f"/{side}/eha/sensors/all") == 501 and own.get(f"/{side}/eha/pump/command") == 501, counts
+        assert not [t for t in counts if t.startswith("/eha/") or (t.endswith("aileron") and side not in t)]
+        other = SIDES[1 - SIDES.index(side)]
+        assert not [t for t in counts if t.startswith(f"/{other}/")], counts
