@@ -155,6 +155,8 @@ def _show(value, n: int = 8) -> str:
     if _is_seq(value) and len(value) > n:
         head = ", ".join(repr(v) for v in list(value[:n // 2]))
         return f"[{head}, ..., {value[-1]!r}] ({len(value)} values)"
+    if _is_seq(value):  # rclpy hands arrays over as array('d', [...]): show them as the user wrote them
+        return repr(list(value))
     return repr(value)
 
 

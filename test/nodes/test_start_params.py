@@ -146,3 +146,15 @@ def test_a_malformed_wait_for_subscribers_entry_stops_the_plant_at_start(tmp_pat
 def test_wait_for_subscribers_topic_alone_means_one_subscriber():
     from eha_ftc_ros.nodes.params import subscriber_counts
     assert subscriber_counts(["", "/a:2", "/b", "/c:0"]) == [("/a", 2), ("/b", 1), ("/c", 0)]
+
+
+def test_a_refused_array_is_shown_as_the_user_wrote_it():
+    """`ros2 param set /fault_injector faults.rod_pressure.points [1.0,2.0,3.0]` answered
+    "faults.rod_pressure.points = array('d', [1.0, 2.0, 3.0]): ..." (rclpy's array type)."""
+    import array
+
+    from eha_ftc_ros.nodes import fault_params as FP
+    with pytest.raises(ConfigError) as err:
+        FP.parse_request([("faults.rod_pressure.points", array.array("d", [1.0, 2.0, 3.0]), False)], True)
+    assert str(err.value).startswith("faults.rod_pressure.points = [1.0, 2.0, 3.0]: points must be a flat list"), \
+        str(err.value)
