@@ -8,8 +8,10 @@ Run::
 Parameters (node ``recorder``):
 
 * ``topics`` (string array): topics to record; empty (default) = every topic under
-  ``/eha/`` plus ``/diagnostics`` and ``/clock``.
-* ``output`` (string): bag directory, must not exist; default ``bags/rosbag2_<timestamp>``.
+  ``eha/`` in the recorder's namespace (``/eha/``, or ``/left_aileron/eha/`` for
+  ``-r __ns:=/left_aileron``) plus ``/diagnostics`` and ``/clock``.
+* ``output`` (string): bag directory, must not exist; default ``bags/rosbag2_<timestamp>``
+  (``bags/rosbag2_<timestamp>_left_aileron`` in a namespace).
 * ``discovery_period_s`` (double, 0.2): how often the graph is checked for new topics;
   topics that appear later are subscribed when they appear.
 * ``flush_period_s`` (double, 1.0): the chunk in progress is written to disk at least
@@ -63,6 +65,7 @@ from __future__ import annotations
 
 import datetime
 import importlib
+import math
 import os
 import signal
 import struct
@@ -74,6 +77,7 @@ from typing import Dict, List, Optional, Sequence
 
 import rclpy
 import rclpy.context
+import rclpy.exceptions
 import rclpy.signals
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -101,15 +105,33 @@ READY_REPORT_S = 5.0
 EXIT_INCOMPLETE = 3
 
 
-def default_output() -> str:
+def default_output(namespace: str = "/") -> str:
+    """bags/rosbag2_<timestamp>, with the namespace appended for a recorder in one
+    (bags/rosbag2_<timestamp>_left_aileron): a graph with two actuators and ``record`` built two
+    recorders with the same default directory, and the second refused to overwrite the first's."""
     stamp = datetime.datetime.now().strftime("%Y_%m_%d-%H_%M_%S")
-    return f"bags/rosbag2_{stamp}"
+    ns = namespace.strip("/").replace("/", "_")
+    return f"bags/rosbag2_{stamp}" + (f"_{ns}" if ns else "")
+
+
+def default_prefixes(namespace: str = "/") -> tuple:
+    """The topic prefixes recorded by default: ``eha/`` in the recorder's namespace (the topic names
+    are relative: /left_aileron/eha/... for a node in /left_aileron; a recorder there recorded
+    only /clock and /diagnostics)."""
+    ns = namespace.rstrip("/")
+    return tuple(f"{ns}{p}" for p in DEFAULT_PREFIXES)
 
 
 def _declare(node: Node, name: str, value, ptype: int, description: str):
+    """Declare a read-only parameter (the recorder reads its parameters once, at start: a
+    ``ros2 param set /recorder output ...`` used to answer "successful" and change nothing); a
+    value of the wrong type is a BagError (one line) instead of rclpy's traceback."""
     if not node.has_parameter(name):
-        node.declare_parameter(name, value, ParameterDescriptor(type=ptype,
-                                                                description=description))
+        try:
+            node.declare_parameter(name, value, ParameterDescriptor(type=ptype, read_only=True,
+                                                                    description=description))
+        except rclpy.exceptions.InvalidParameterTypeException as err:
+            raise BagError(f"parameter {name!r}: {' '.join(str(err).split())}") from None
     try:
         return node.get_parameter(name).value
     except Exception:  # declared by type only and not set (ParameterUninitializedException)
@@ -270,10 +292,22 @@ class Recorder:
             except OSError as err:
                 raise BagError(f"attachment {path!r} cannot be read: {err}") from None
         self.topics_filter: List[str] = list(topics if topics is not None else (p_topics or []))
-        self.output = str(output or p_output or default_output())
+        self.output = str(output or p_output or default_output(n.get_namespace()))
+        self._prefixes = default_prefixes(n.get_namespace())
         self.discovery_period_s = float(discovery_period_s or p_disc)
         self.flush_period_s = float(flush_period_s or p_flush)
         self.diagnostics_period_s = float(diagnostics_period_s or p_diag)
+        # a period <= 0 or NaN was a traceback (< 0, NaN) or a busy timer (0) that starved the
+        # executor: the recorder used 90 % CPU and no longer stopped on SIGINT
+        for name, v, low in (("discovery_period_s", self.discovery_period_s, "> 0"),
+                             ("flush_period_s", self.flush_period_s, "> 0"),
+                             ("diagnostics_period_s", self.diagnostics_period_s, "> 0"),
+                             ("ready_grace_s", self.ready_grace_s, ">= 0"),
+                             ("stop_timeout_s", self.stop_timeout_s, ">= 0")):
+            if not (math.isfinite(v) and (v > 0 if low == "> 0" else v >= 0)):
+                raise BagError(f"parameter {name!r} must be a finite number {low}, got {v!r}")
+        if self.expect_samples < 0:
+            raise BagError(f"parameter 'expect_samples' must be >= 0 (0 = unknown), got {self.expect_samples}")
 
         self._lock = threading.RLock()
         self.writer = BagWriter(self.output, compression=compression, chunk_size=chunk_size,
@@ -307,7 +341,7 @@ class Recorder:
     def wants(self, topic: str) -> bool:
         if self.topics_filter:
             return topic in self.topics_filter
-        return topic.startswith(DEFAULT_PREFIXES) or topic in DEFAULT_EXACT
+        return topic.startswith(self._prefixes) or topic in DEFAULT_EXACT
 
     @property
     def counts(self) -> Dict[str, int]:
@@ -577,7 +611,8 @@ class Recorder:
             arr.header.stamp.sec, arr.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
         else:
             arr.header.stamp = self.node.get_clock().now().to_msg()
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="recorder",
+        from eha_ftc_ros.nodes.guard import in_namespace  # one recorder per actuator namespace in a graph
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=in_namespace(self.node.get_namespace(), "recorder"),
                                   message=f"recording to {self.writer.path}",
                                   hardware_id="")
         status.values = [
@@ -782,8 +817,14 @@ def main(args: Optional[List[str]] = None) -> int:
 
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     context = rclpy.context.Context()
-    rclpy.init(args=args, context=context,
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, context=context,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001 - RCLError (e.g. -p expect_topics:=[/a:1] unquoted): a traceback
+        print(f"record: ROS initialisation failed: {' '.join(str(err).split())[:300]}", file=sys.stderr)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        return 2
     recorder = None
     executor = _make_executor(context)
     code = 0

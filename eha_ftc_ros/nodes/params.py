@@ -101,10 +101,23 @@ GAIN_PARAMS = {
 }
 
 
+def drop_dumped_unset(node, names) -> None:
+    """Before ``names`` (parameters with a type but no value) are declared: an override that is
+    the string 'null' is what ``ros2 param dump`` wrote for an unset one (rcl reads YAML's null back
+    as that string), so it means unset, not a value of the wrong type that stops the node."""
+    from .fault_params import DUMPED_UNSET
+    over = getattr(node, "_parameter_overrides", {})  # rclpy's: -p, --params-file, parameter_overrides
+    for name in names:
+        q = over.get(name)
+        if q is not None and q.type_ == Parameter.Type.STRING and q.value == DUMPED_UNSET:
+            del over[name]
+
+
 def declare_gains(node) -> dict | None:
     """Declare the gains parameters; return them as the nested ros__parameters mapping of a gains
     file when ``--params-file uio_gains.yaml`` set them, or None (then the scenario's gains file
-    under config_dir is used)."""
+    under config_dir is used).  A dumped ``null`` is unset (drop_dumped_unset)."""
+    drop_dumped_unset(node, GAIN_PARAMS)
     vals = {}
     for name, (ptype, doc) in GAIN_PARAMS.items():
         d = ParameterDescriptor(description=doc, read_only=True, type=ptype.value)
@@ -172,6 +185,26 @@ def declare_plant_params(node, setup: Setup, true_plant: bool, estimator: bool =
     if true_plant:
         return dataclasses.replace(setup, true_plant=params)
     return with_model(setup, params, rebuild_estimator=estimator)
+
+
+def subscriber_counts(items) -> list:
+    """The plant's ``wait_for_subscribers`` entries as [(topic, count)]: 'topic:count' (count an
+    integer >= 0) or 'topic' (= 1, as the recorder's expect_topics); '' entries are skipped.
+    ValueError for anything else: an entry such as 'foo:x' used to raise in the start timer at
+    every tick, and the lockstep plant waited for ever without a word."""
+    out = []
+    for item in items or []:
+        item = str(item).strip()
+        if not item:
+            continue
+        topic, sep, cnt = item.rpartition(":")
+        if not sep:
+            topic, cnt = item, "1"
+        if not topic or not cnt.strip().isdigit():
+            raise ValueError(f"parameter wait_for_subscribers: {item!r} is not 'topic:count' "
+                             "(count an integer >= 0, e.g. '/eha_ftc_ros/recorder_ready:1')")
+        out.append((topic, int(cnt)))
+    return out
 
 
 def n_samples(setup: Setup) -> int:
