@@ -10,8 +10,10 @@ Parameters (node ``live_view``):
 
 * ``host`` (string, ``127.0.0.1``) and ``port`` (int, 8765): where the server listens
   (``0.0.0.0`` to serve other machines; port 0 = any free port, logged).
-* ``topics`` (string array): topics to serve; empty (default) = every topic under ``/eha/``
-  plus ``/diagnostics``, subscribed as they appear (checked every ``discovery_period_s``, 0.5).
+* ``topics`` (string array): topics to serve; empty (default) = every topic under ``eha/`` in
+  the node's namespace (``/eha/``, or ``/left_aileron/eha/`` for ``-r __ns:=/left_aileron``, as
+  the recorder) plus ``/diagnostics``, subscribed as they appear (checked every
+  ``discovery_period_s``, 0.5).
 
 Each topic becomes one channel encoded as foxglove_bridge encodes ROS 2 data: message encoding
 ``cdr`` (the serialized bytes exactly as received, ``raw=True``) and a ``ros2msg`` schema whose
@@ -37,10 +39,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from eha_ftc_ros.bag.errors import BagError
-from eha_ftc_ros.bag.record_node import _import_type, request_qos
+from eha_ftc_ros.bag.record_node import _import_type, default_prefixes, request_qos
 from eha_ftc_ros.bag.schema import message_definition
 
-DEFAULT_PREFIXES = ("/eha/",)
 DEFAULT_EXACT = ("/diagnostics",)
 DEPTH = 100
 
@@ -73,13 +74,16 @@ class LiveView:
         p_port = declare("port", 8765, ParameterType.PARAMETER_INTEGER, "WebSocket port (0 = any)")
         p_topics = declare("topics", Parameter.Type.STRING_ARRAY,
                            ParameterType.PARAMETER_STRING_ARRAY,
-                           "topics to serve; empty = /eha/* and /diagnostics")
+                           "topics to serve; empty = eha/* in the node's namespace and /diagnostics")
         p_disc = declare("discovery_period_s", 0.5, ParameterType.PARAMETER_DOUBLE,
                          "period of the topic discovery")
         period = float(discovery_period_s or p_disc)
         if not (math.isfinite(period) and period > 0):  # 0 spins a busy timer, < 0 / NaN were tracebacks
             raise BagError(f"live_view: parameter 'discovery_period_s' must be a finite number > 0, got {period!r}")
         self.topics_filter = list(topics if topics is not None else (p_topics or []))
+        # the graph's names are relative: in /left_aileron it serves /left_aileron/eha/* (it served the
+        # absolute /eha/* of another actuator, or nothing)
+        self._prefixes = default_prefixes(node.get_namespace())
         self.context = foxglove.Context()
         try:
             self.server = foxglove.start_server(
@@ -99,7 +103,7 @@ class LiveView:
     def wants(self, topic: str) -> bool:
         if self.topics_filter:
             return topic in self.topics_filter
-        return topic.startswith(DEFAULT_PREFIXES) or topic in DEFAULT_EXACT
+        return topic.startswith(self._prefixes) or topic in DEFAULT_EXACT
 
     def discover(self) -> None:
         """Advertise and subscribe the wanted topics that appeared since the last call."""

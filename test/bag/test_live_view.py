@@ -218,3 +218,27 @@ def test_live_view_parameters_are_read_only():
         view.close()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_live_view_follows_its_namespace():
+    """The graph's topic names are relative: live_view -r __ns:=/left_aileron serves that actuator's
+    /left_aileron/eha/* (it served only absolute /eha/* topics: another actuator's, or none)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from eha_ftc_ros.bag.live_view import LiveView
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=random_domain_id())
+    try:
+        for ns, mine, other in (("/", "/eha/sensors/all", "/left_aileron/eha/sensors/all"),
+                                ("/left_aileron", "/left_aileron/eha/sensors/all", "/eha/sensors/all")):
+            node = rclpy.create_node("live_view", namespace=ns, context=ctx)
+            lv = LiveView(node, port=0)
+            try:
+                assert lv.wants(mine) and not lv.wants(other) and lv.wants("/diagnostics"), ns
+                assert not lv.wants("/left_aileron/eha_not/x") and not lv.wants("/not_eha/x")
+            finally:
+                lv.close()
+                node.destroy_node()
+    finally:
+        ctx.try_shutdown()
