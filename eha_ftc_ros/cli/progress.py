@@ -10,6 +10,10 @@ from __future__ import annotations
 import sys
 import time
 
+#: the monitor subscribes this (std_msgs/Empty) once it listens to /diagnostics: run_scenario's
+#: plant waits for it (wait_for_subscribers), as for the recorder's ready topic
+MONITOR_READY_TOPIC = "/eha_ftc_ros/monitor_ready"
+
 #: diagnostic status name -> node name
 STATUS_NODES = {"eha/plant": "plant", "eha/fault_injector": "fault_injector", "eha/estimator": "estimator",
                 "eha/controller": "controller"}
@@ -76,6 +80,8 @@ class Monitor:
         self.last = {}            # node -> newest sample
         self.t_change = time.monotonic()
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on, DIAG_QOS)
+        from std_msgs.msg import Empty
+        self.node.create_subscription(Empty, MONITOR_READY_TOPIC, lambda _m: None, 1)
 
     def _on(self, msg):
         k = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec + self.T_ns // 2) // self.T_ns

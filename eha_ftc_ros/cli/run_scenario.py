@@ -369,7 +369,11 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
             # composed graph is fed by taps as the nodes publish, and has no such stop.)
             rec.update(expect_samples=n_run, stop_timeout_s=RECORDER_STOP_TIMEOUT_S)
         params["plant"]["wait_for_subscribers"] = [f"{READY_TOPIC}:1"]
-    from .progress import Monitor
+    from .progress import MONITOR_READY_TOPIC, Monitor
+    # the plant starts sample 0 once the progress monitor listens too: a short run on a loaded machine
+    # was over before the monitor had matched, and printed no progress (and could not see a stall)
+    params["plant"]["wait_for_subscribers"] = params["plant"].get("wait_for_subscribers", []) + [
+        f"{MONITOR_READY_TOPIC}:1"]
     t0 = time.monotonic()
     incomplete = ""
     mon = Monitor(domain_id, setup.plant_cfg.sample_period_s)
