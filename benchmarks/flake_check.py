@@ -54,8 +54,11 @@ def main() -> int:
             tail = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else r.stderr[-200:]
             print(f"run {i + 1}: {'PASS' if ok else 'FAIL'} in {time.monotonic() - t0:.0f} s, load "
                   f"{os.getloadavg()[0]:.1f}: {tail}", flush=True)
-            if not ok:
-                print("\n".join(ln for ln in r.stdout.splitlines() if ln.startswith(("E ", "FAILED")))[:3000], flush=True)
+            if not ok:   # the whole output is kept: the E lines alone do not say where it failed
+                keep = Path(tempfile.mkdtemp(prefix="flake_fail_")) / f"run_{i + 1}.log"
+                keep.write_text(r.stdout + "\n--- stderr ---\n" + r.stderr)
+                print("\n".join(ln for ln in r.stdout.splitlines() if ln.startswith(("E ", "FAILED")))[:3000]
+                      + f"\nfull output: {keep}", flush=True)
     finally:
         for p in loads:
             p.terminate()
