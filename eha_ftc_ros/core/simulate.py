@@ -487,14 +487,27 @@ def baseline_warnings(setup: Setup) -> list[str]:
     window [arm_after_s - baseline_window_s, arm_after_s): the estimator takes the mean fault
     estimate there for model error and subtracts it (docs/method.md, "Healthy baseline"), so such a
     fault is partly masked while it lasts and its end looks like a fault of the opposite sign.
-    Measured: a 6000-Pa bias from 0.3 s was estimated as 2297 Pa, and as -3703 Pa after it ended."""
+    Measured: a 6000-Pa bias from 0.3 s was estimated as 2297 Pa, and as -3703 Pa after it ended.
+
+    A piecewise-linear fault (paper_eq39, bias, ramp, piecewise) counts only where it injects
+    something at a sample of that window: the paper's Eq. (39) profile starts at t = 0 but is 0 until
+    4.95 s, and was flagged on the paper scenario itself (the README's main job printed the WARNING
+    with nothing injected before 5 s).  Faults that follow the signal count over their whole window."""
+    from .faults import make_fault
     gp = setup.gate_params
     lo, hi = gp.arm_after_s - gp.baseline_window_s, gp.arm_after_s
+    T = setup.plant_cfg.sample_period_s
+    k = np.arange(math.ceil(lo / T - 1e-9), math.ceil(hi / T - 1e-9))
+    ts = k[(k * T >= lo - 1e-12) & (k * T < hi - 1e-12) & (k * T <= setup.scenario.duration_s + 1e-12)] * T
     out = []
     for i, f in enumerate(setup.scenario.faults):
         on = float(f.get("onset_s", 0.0))
         dur = f.get("duration_s")
         end = on + float(dur) if dur is not None else math.inf
+        if on < hi and end > lo and f.get("kind") in PIECEWISE_LINEAR_KINDS:
+            fault = make_fault(f)
+            if not any(fault.apply(float(t), 0.0, 0.0) != 0.0 for t in ts):
+                continue
         if on < hi and end > lo:
             out.append(f"fault {i + 1} ({f.get('kind')} on {f.get('sensor')}, from {on:g} s) is active during the "
                        f"estimator's healthy-baseline window {lo:g}-{hi:g} s: it is taken for model error, so it is "

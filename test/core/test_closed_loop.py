@@ -225,3 +225,22 @@ def test_a_fault_that_starts_during_a_false_alarm_has_no_detection_delay():
     assert res["detection_delay_s"] is None
     assert res["alarm_at_onset_episodes"] == 1 and res["missed_detection"] is False
     assert res["false_alarm_rate"] > 0.1
+
+
+def test_the_paper_profile_from_t0_is_not_flagged_but_a_profile_nonzero_in_the_window_is():
+    """The paper scenario's Eq. (39) fault starts at t = 0 (no onset_s) but injects nothing before
+    4.95 s: nothing is active in the baseline window, so no warning (the README's main job printed
+    one, on every paper_* scenario).  A piecewise profile nonzero from 0.3 s is flagged; one that is
+    zero until 1 s is not."""
+    from eha_ftc_ros.core.simulate import baseline_warnings
+    sc = Scenario.from_dict({"name": "p", "duration_s": 2.0, "windows_s": [[0.0, 2.0]],
+                             "faults": [{"kind": "paper_eq39", "sensor": "rod_pressure"}]})
+    assert baseline_warnings(load_setup(sc)) == []
+
+    def pw(points):
+        return load_setup(Scenario.from_dict({"name": "pw", "duration_s": 2.0, "windows_s": [[0.0, 2.0]],
+                                              "faults": [{"kind": "piecewise", "sensor": "rod_pressure",
+                                                          "points": points}]}))
+    assert baseline_warnings(pw([[0.0, 0.0], [1.0, 0.0], [1.5, 3000.0]])) == []
+    w = baseline_warnings(pw([[0.0, 0.0], [0.3, 0.0], [0.4, 3000.0]]))
+    assert len(w) == 1 and "piecewise on rod_pressure" in w[0]
