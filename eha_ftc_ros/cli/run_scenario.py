@@ -51,14 +51,17 @@ EXIT_INCOMPLETE = 3
 
 
 def clear_previous_run(out: Path) -> list:
-    """Remove what an earlier run_scenario wrote into ``out`` (results.json, its bags, its
-    figures' PNGs, its node logs), so a run that records or plots nothing does not leave the
-    old bags or figures beside its new results.  Nothing else is touched.  Returns what went."""
+    """Remove what an earlier run_scenario wrote into ``out`` (results.json, the runs' no_ftc.npz and
+    ftc.npz, its bags, its figures' PNGs, its node logs), so a run that records or plots nothing
+    does not leave the old bags or figures beside its new results, and a run interrupted in its FTC
+    half does not leave the previous run's ftc.npz beside the new no_ftc.npz.  Nothing else is
+    touched.  Returns what went."""
     out = Path(out)
     gone = []
-    if (out / "results.json").is_file():
-        (out / "results.json").unlink()
-        gone.append("results.json")
+    for name in ("results.json", "no_ftc.npz", "ftc.npz"):
+        if (out / name).is_file():
+            (out / name).unlink()
+            gone.append(name)
     for sub in ("bags", "logs"):
         for tag in ("no_ftc", "ftc"):
             d = out / sub / tag

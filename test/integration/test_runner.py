@@ -297,12 +297,16 @@ def test_a_rerun_replaces_the_previous_runs_products_and_nothing_else(tmp_path):
     for d in ("bags/no_ftc", "bags/ftc", "logs/no_ftc", "logs/ftc", "figures", "bags/mine", "notes"):
         (out / d).mkdir(parents=True)
     for f in ("bags/no_ftc/metadata.yaml", "bags/ftc/metadata.yaml", "logs/ftc/plant.npz", "results.json",
+              "no_ftc.npz", "ftc.npz", "mine.npz",
               "figures/position.png", "figures/readme.txt", "bags/mine/metadata.yaml", "notes/todo.md"):
         (out / f).write_text("x")
     gone = clear_previous_run(out)
-    assert gone == ["results.json", "bags/no_ftc", "bags/ftc", "logs/no_ftc", "logs/ftc", "1 figures"]
+    # the runs' no_ftc.npz / ftc.npz went too: they stayed, and a rerun interrupted in its FTC run
+    # left the old ftc.npz beside the new no_ftc.npz
+    assert gone == ["results.json", "no_ftc.npz", "ftc.npz", "bags/no_ftc", "bags/ftc", "logs/no_ftc", "logs/ftc",
+                    "1 figures"]
     left = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
-    assert left == ["bags/mine/metadata.yaml", "figures/readme.txt", "notes/todo.md"]
+    assert left == ["bags/mine/metadata.yaml", "figures/readme.txt", "mine.npz", "notes/todo.md"]
     assert clear_previous_run(out) == []
     # a rerun refused for a bad option changes nothing (it used to delete the previous run first)
     from eha_ftc_ros.cli import run_scenario
