@@ -388,10 +388,10 @@ def open_loop_plot(log, new, path: Path, title: str) -> Path:
         axes[0].plot(t, log.f_true[:, j], "g-", lw=1.4, label=f"injected ({name})")
         axes[0].plot(t, log.fhat[:, j], "b-", lw=1.0, label="recorded estimate")
         axes[0].plot(t, new["fhat"][:, j], "r--", lw=1.0, label="replayed estimate")
-        axes[1].plot(t, new["fhat"][:, j] - log.fhat[:, j], "r-", lw=1.0, label=f"fault estimate ({name})")
+        axes[1].plot(t, new["fhat"][:, j] - log.fhat[:, j], "r-", lw=1.0, label=f"fault estimate ({name}) [Pa]")
         axes[2].plot(t, log.alpha[:, j], "b-", lw=1.0, label="recorded alpha")
         axes[2].plot(t, new["alpha"][:, j], "r--", lw=1.0, label="replayed alpha")
-    axes[1].plot(t, (new["xhat"][:, 0] - log.xhat[:, 0]) * 1e6, "k-", lw=0.8, label="position [um]")
+    axes[1].plot(t, (new["xhat"][:, 0] - log.xhat[:, 0]) * 1e6, "k-", lw=0.8, label="position estimate [um]")
     m = t >= 0.5
     for ax, arrs in ((axes[0], [log.f_true, log.fhat, new["fhat"]]),
                      (axes[1], [new["fhat"] - log.fhat, (new["xhat"][:, :1] - log.xhat[:, :1]) * 1e6])):
@@ -401,7 +401,7 @@ def open_loop_plot(log, new, path: Path, title: str) -> Path:
             pad = 0.1 * max(hi - lo, 1e-9)
             ax.set_ylim(lo - pad, hi + pad)
     axes[0].set_ylabel("fault [Pa]")
-    axes[1].set_ylabel("new - recorded")
+    axes[1].set_ylabel("new - recorded [Pa; um]")
     axes[2].set_ylabel("alpha")
     axes[2].set_xlabel("time [s]")
     axes[0].set_title(title)
