@@ -100,7 +100,7 @@ BIAS = dict(faults__rod_pressure__kind="bias", faults__rod_pressure__magnitude=6
 
 
 @pytest.mark.parametrize("ftc", [False, True])
-def test_injected_fault_equals_scenario_fault(tmp_path, ftc, request):
+def test_injected_fault_equals_scenario_fault(tmp_path, ftc):
     """A bias injected by a parameter-service call gives exactly the run of the same fault in YAML."""
     sc = temp_scenario(tmp_path, duration_s=2.0, faults=[])
     results = {}
@@ -122,15 +122,14 @@ def test_injected_fault_equals_scenario_fault(tmp_path, ftc, request):
     track = float(np.max(np.abs(fhat[after] - 6000.0)))
     err = x - col.array(REF[0])[1]
     rms = float(np.sqrt(np.mean(err[t >= 0.5] ** 2)))
-    request.config.cache.set(f"eha/rms_{ftc}", rms)
     print(f"\nftc={ftc}: fault estimate within {track:.1f} Pa of 6000 Pa after 0.2 s; rms position error "
           f"during the fault {rms * 1e3:.4f} mm")
     assert track < 600.0
     if ftc:
-        rms_off = request.config.cache.get("eha/rms_False", None)
-        if rms_off is None:  # run alone: compute the no-FTC number offline (the graph is exact)
-            r0 = offline(sc_yaml, False)
-            rms_off = float(np.sqrt(np.mean((r0.x[:, 0] - r0.x_ref)[t >= 0.5] ** 2)))
+        # the no-FTC number offline (the graph is exact): it came from pytest's cache, which fails
+        # under -p no:cacheprovider ('Config' object has no attribute 'cache') and could be stale
+        r0 = offline(sc_yaml, False)
+        rms_off = float(np.sqrt(np.mean((r0.x[:, 0] - r0.x_ref)[t >= 0.5] ** 2)))
         print(f"compensation: rms {rms_off * 1e3:.4f} mm -> {rms * 1e3:.4f} mm")
         assert rms < 0.5 * rms_off
 
