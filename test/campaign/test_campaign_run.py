@@ -48,6 +48,11 @@ def test_smoke_campaign_writes_the_table_and_the_report(smoke_result):
     worst = sorted((out / "worst").glob("run_*.yaml"))
     assert len(worst) == 10
     assert "detection probability" in md and "| run | FTC max e [mm] |" in md
+    # the definitions are those of results_for (docs/results.md): per episode, while the fault is
+    # active, no delay when the alarm was already up (they said 'at or after the fault's onset')
+    assert "alpha > 0 at or after the fault's onset" not in md
+    assert "- detection: alpha > 0 while the fault is active, in every fault episode" in md
+    assert "none when the alarm was already raised at its onset" in md
 
 
 def test_one_run_alone_equals_its_row(smoke_result):

@@ -531,8 +531,11 @@ def write_report(out: str | Path) -> Path:
         if len(errs) > 50:
             md.append(f"- ... and {len(errs) - 50} more (see the table's status/message columns)")
     md += ["", "## Definitions", "",
-           "- detection: alpha > 0 at or after the fault's onset (detection delay: first such sample minus the onset); "
-           "missed: never; false-alarm rate: fraction of fault-free samples (after the gate arms) with alpha > 0.",
+           "- detection: alpha > 0 while the fault is active, in every fault episode (missed: some episode never); "
+           "detection delay: of the first episode, its first active sample to the first alpha > 0 while it is active "
+           "(none when the alarm was already raised at its onset: not measurable, left out of the delay statistics); "
+           "false-alarm rate: fraction of fault-free samples (armed, no fault, more than 1 s after one) with alpha > 0 "
+           "(docs/results.md).",
            "- signed eta per window: (e_max noFTC - e_max FTC) / e_max noFTC x 100 (negative: FTC worse).",
            "- RMSE improvement: (rmse noFTC - rmse FTC) / rmse noFTC x 100 over the whole run.",
            "- table: `runs.parquet`, one row per run (schema in docs/campaign.md)."]
