@@ -2,15 +2,16 @@
 controller, lockstep), without and with FTC; print the Table 1/2 analogue, write results.json
 (same schema and values as ``simulate``) and the figures.
 
-``--deployment composed`` (default): the four nodes in one ``graph`` process (one executor);
-``--deployment processes``: four processes.  The recorder is its own process in both.  Progress
+``--deployment composed`` (default): the four nodes and the recorder in one ``graph`` process (one
+executor; the recorder taps the nodes' publishers); ``--deployment processes``: four node processes
+and the recorder as a fifth, all over DDS.  Progress
 (samples, steps/s, ETA) is shown while a run goes; a run whose loop makes no progress for
 ``--stall-timeout`` seconds is stopped with an error that names the node(s) that stopped.
 
 Each node writes its samples to an .npz at the end of the run (parameter log_path); the logs
 are merged into core.simulate.RunLog objects, so results_for gives exactly simulate's numbers.
 
-Each run is recorded (unless --no-record) by a fifth process, the ``record`` node, into a
+Each run is recorded (unless --no-record) by the recorder (``record``) into a
 rosbag2 MCAP bag directory: DIR/bags/no_ftc/ (metadata.yaml + no_ftc_0.mcap) and
 DIR/bags/ftc/. The plant starts sample 0 only when the recorder reports that it has
 subscribed to, and matched, every topic of the graph (the recorder's ready_topic and the
