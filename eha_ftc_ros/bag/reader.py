@@ -399,6 +399,11 @@ class BagReader:
                 try:
                     msg = deserialize_message(data, classes[type_name])
                 except Exception as err:
+                    # Ctrl-C while rclpy's C++ deserializer calls back into Python comes out of
+                    # pybind as TypeError 'Unable to convert function return value' caused by the
+                    # KeyboardInterrupt: it is an interrupt, not a damaged message
+                    if isinstance(err.__cause__, KeyboardInterrupt) or isinstance(err.__context__, KeyboardInterrupt):
+                        raise KeyboardInterrupt from None
                     raise BagError(f"cannot deserialize a {type_name} message on {topic} at "
                                    f"{log_time}: {err}") from None
                 yield DecodedMessage(topic, log_time, msg)

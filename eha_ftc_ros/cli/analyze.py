@@ -236,6 +236,9 @@ def main(argv=None) -> int:
     except (BagError, ConfigError, IllPosedError, ValueError, OSError) as exc:
         print(f"analyze: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:   # Ctrl-C: one line (the staging directory is removed, --out untouched)
+        print(f"analyze: interrupted, nothing written to {args.out}", file=sys.stderr)
+        return 130
     print(f"wrote {Path(args.out) / 'results.json'} ({time.perf_counter() - t0:.1f} s)")
     return 0
 

@@ -120,6 +120,7 @@ def main(argv=None) -> int:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        print("replay: interrupted", file=sys.stderr)
         return 130
 
 

@@ -141,6 +141,9 @@ def main(argv=None) -> int:
     except (ConfigError, IllPosedError, SynthesisError, GainsError, CalibrationError) as exc:
         print(f"synthesize_gains: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:   # Ctrl-C: one line, not the solver's traceback; nothing was written
+        print(f"synthesize_gains: interrupted, {args.out} not written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

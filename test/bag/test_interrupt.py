@@ -1,0 +1,91 @@
+"""Ctrl-C (SIGINT) during analyze and synthesize_gains: one line and exit 130, nothing written.
+
+analyze used to say 'analyze: error: cannot deserialize a sensor_msgs/msg/FluidPressure message on
+... Unable to convert function return value to a Python type!' (exit 2: a Ctrl-C inside rclpy's
+deserializer reads as a damaged bag), and synthesize_gains printed the solver's traceback."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _env():
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def _interrupt(proc, ready, timeout=180.0):
+    """SIGINT to ``proc`` once ``ready()`` holds (then 1 s more), and its (rc, stderr)."""
+    t0 = time.monotonic()
+    while not ready():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, "never got ready"
+        time.sleep(0.05)
+    time.sleep(1.0)
+    assert proc.poll() is None, "finished before the interrupt: the test needs a longer job"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err
+
+
+def test_ctrl_c_during_analyze_is_an_interrupt_not_a_damaged_bag(tmp_path):
+    out = tmp_path / "from_bag"
+    proc = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.analyze", str(ROOT / "bags" / "paper_ftc"),
+                             "--out", str(out)], cwd=tmp_path, env=_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # the staging directory beside --out appears when the bag is being read (17 MB: seconds)
+    rc, err = _interrupt(proc, lambda: any(tmp_path.glob(".from_bag.analyze.*")))
+    assert rc == 130, err
+    assert err.strip().splitlines() == [f"analyze: interrupted, nothing written to {out}"], err
+    assert not out.exists() and not any(tmp_path.glob(".from_bag.*"))
+
+
+def test_ctrl_c_during_synthesize_gains_is_one_line(tmp_path):
+    out = tmp_path / "g.yaml"
+    proc = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.synthesize_gains", "--runs", "40",
+                             "--out", str(out)], cwd=tmp_path, env=_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    seen = []
+
+    def ready():   # the observability summary is printed, the LMI solve (seconds) starts
+        line = proc.stdout.readline()
+        seen.append(line)
+        return line.startswith("  disturbance decoupling")
+    rc, err = _interrupt(proc, ready)
+    assert rc == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == f"synthesize_gains: interrupted, {out} not written", err
+    assert not out.exists()
+
+
+_DECODE_AND_INTERRUPT = """
+import os, signal, sys, threading
+from eha_ftc_ros.bag.reader import BagReader
+from eha_ftc_ros.bag.errors import BagError
+r = BagReader(sys.argv[1])
+n = 0
+try:
+    for m in r.decoded(ordered=False):
+        n += 1
+        if n == 1000:   # decoding steadily: interrupt 0.3 s later, wherever it is
+            threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+    print('finished')
+except BagError as e:
+    print('BagError', e)
+except KeyboardInterrupt:
+    print('KeyboardInterrupt')
+"""
+
+
+def test_ctrl_c_while_decoding_a_bag_raises_keyboardinterrupt_not_bagerror():
+    """Most of the decoding time is inside rclpy's deserialize_message, where pybind reports a
+    SIGINT as TypeError caused by the KeyboardInterrupt; BagReader.decoded turned it into BagError
+    'cannot deserialize ...' (3 of 5 tries before the fix).  Six tries, every one an interrupt."""
+    for _ in range(6):
+        p = subprocess.run([sys.executable, "-c", _DECODE_AND_INTERRUPT, str(ROOT / "bags" / "paper_ftc")],
+                           env=_env(), text=True, capture_output=True, timeout=300)
+        assert p.stdout.strip() == "KeyboardInterrupt", p.stdout + p.stderr
