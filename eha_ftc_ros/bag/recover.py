@@ -116,6 +116,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except BrokenPipeError:  # `bag info BAG | head`
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt:  # Ctrl-C: one line; recover() removed its half-written destination
+        print("bag: interrupted" + (f", {args.dst} not written" if args.cmd == "recover" else ""), file=sys.stderr)
+        return 130
     return 0
 
 

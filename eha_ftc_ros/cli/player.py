@@ -76,9 +76,14 @@ class Player:
             self._clock.clock.sec, self._clock.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
             self.clock_pub.publish(self._clock)
 
-    def wait_matched(self, wait_for, spin, timeout_s: float) -> None:
+    def wait_matched(self, wait_for, spin, timeout_s: float, stop=None) -> None:
+        """Until every topic of ``wait_for`` (topic -> N) has N matched subscribers; TimeoutError
+        after ``timeout_s``; KeyboardInterrupt as soon as ``stop()`` says so (Ctrl-C: the SIGINT
+        handler only sets a flag, and the wait used to run on to its timeout and report it)."""
         t_end = time.monotonic() + timeout_s
         while True:
+            if stop is not None and stop():
+                raise KeyboardInterrupt
             pubs = {**self.pubs, "/clock": self.clock_pub} if self.clock_pub is not None else self.pubs
             pending = [f"{t} ({pubs[t].get_subscription_count()}/{n})" for t, n in wait_for.items()
                        if pubs[t].get_subscription_count() < n]
@@ -198,7 +203,7 @@ def run_publish(args) -> int:
             unknown = [t for t in wait_for if t not in player.pubs and not (t == "/clock" and player.clock_pub)]
             if unknown:
                 raise ValueError(f"--wait-for topic(s) {unknown} are not replayed")
-            player.wait_matched(wait_for, spin, args.wait_timeout)
+            player.wait_matched(wait_for, spin, args.wait_timeout, lambda: stop["flag"])
         loops = 0
         t_begin = time.monotonic()
         while True:

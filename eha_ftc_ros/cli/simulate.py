@@ -33,15 +33,23 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"simulate: error: {exc}", file=sys.stderr)
         return 2
-    no_ftc = run(setup, ftc=False)
-    ftc = run(setup, ftc=True)
+    try:
+        no_ftc = run(setup, ftc=False)
+        ftc = run(setup, ftc=True)
+    except KeyboardInterrupt:  # Ctrl-C during the runs: one line, not a numba/numpy traceback
+        print(f"simulate: interrupted, nothing written to {out}", file=sys.stderr)
+        return 130
     res = results_for(setup, no_ftc, ftc)
     print(metrics.format_table(res))
     path = metrics.write_results(out / "results.json", res)
     print(f"wrote {path}")
     if not args.no_figures:
         from ..core.figures import make_figures
-        figs = make_figures(no_ftc, ftc, out / "figures", sc.name)
+        try:
+            figs = make_figures(no_ftc, ftc, out / "figures", sc.name)
+        except KeyboardInterrupt:
+            print(f"simulate: interrupted while writing the figures ({path} is complete)", file=sys.stderr)
+            return 130
         print(f"wrote {len(figs)} figures to {out / 'figures'}")
     return 0
 

@@ -19,14 +19,14 @@ def _env():
     return env
 
 
-def _interrupt(proc, ready, timeout=180.0):
-    """SIGINT to ``proc`` once ``ready()`` holds (then 1 s more), and its (rc, stderr)."""
+def _interrupt(proc, ready, timeout=180.0, after_s=1.0):
+    """SIGINT to ``proc`` once ``ready()`` holds (then ``after_s`` more), and its (rc, stderr)."""
     t0 = time.monotonic()
     while not ready():
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() - t0 < timeout, "never got ready"
         time.sleep(0.05)
-    time.sleep(1.0)
+    time.sleep(after_s)
     assert proc.poll() is None, "finished before the interrupt: the test needs a longer job"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
@@ -89,3 +89,47 @@ def test_ctrl_c_while_decoding_a_bag_raises_keyboardinterrupt_not_bagerror():
         p = subprocess.run([sys.executable, "-c", _DECODE_AND_INTERRUPT, str(ROOT / "bags" / "paper_ftc")],
                            env=_env(), text=True, capture_output=True, timeout=300)
         assert p.stdout.strip() == "KeyboardInterrupt", p.stdout + p.stderr
+
+
+def test_ctrl_c_during_simulate_is_one_line(tmp_path):
+    sc = tmp_path / "long.yaml"   # 200 s: the runs take seconds whatever the machine
+    sc.write_text("name: long\nduration_s: 200.0\nwindows_s: [[0.0, 200.0]]\n"
+                  "faults: [{kind: bias, sensor: rod_pressure, onset_s: 1.0, magnitude: 6000.0}]\n")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.simulate", str(sc), "--out", str(out)],
+                            cwd=tmp_path, env=_env(), text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    rc, err = _interrupt(proc, out.is_dir, after_s=0.5)     # --out is made once the setup is loaded
+    assert rc == 130, err
+    assert err.strip().splitlines() == [f"simulate: interrupted, nothing written to {out}"], err
+    assert list(out.iterdir()) == []
+
+
+def test_ctrl_c_during_bag_recover_is_one_line_and_leaves_no_destination(tmp_path):
+    src = tmp_path / "killed"
+    src.mkdir()
+    with open(ROOT / "bags" / "paper_ftc" / "paper_ftc_0.mcap", "rb") as f:   # no footer: a killed recording
+        (src / "killed_0.mcap").write_bytes(f.read(16_000_000))
+    dst = tmp_path / "recovered"
+    proc = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.bag.recover", "recover", str(src), str(dst)],
+                            cwd=tmp_path, env=_env(), text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    rc, err = _interrupt(proc, dst.is_dir, after_s=0.2)     # the writer has made dst and is copying chunks
+    assert rc == 130, err
+    assert err.strip().splitlines() == [f"bag: interrupted, {dst} not written"], err
+    assert not dst.exists()
+
+
+def test_ctrl_c_while_replay_fast_waits_for_subscribers(tmp_path):
+    """--fast first waits for a subscriber on every topic; Ctrl-C there only set a flag, and the
+    wait ran on to its timeout: 'replay: error: no matched subscriber within 30 s', exit 2."""
+    from eha_ftc_ros.cli.options import random_domain_id
+    logs = tmp_path / "roslog"
+    logs.mkdir()
+    env = dict(_env(), ROS_DOMAIN_ID=str(random_domain_id()), ROS_LOG_DIR=str(logs))
+    proc = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.replay", str(ROOT / "bags" / "paper_ftc"),
+                             "--fast", "--wait-timeout", "120"], cwd=tmp_path, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t0 = time.monotonic()
+    rc, err = _interrupt(proc, lambda: any(logs.rglob("*")))   # rclpy.init has made its log file
+    assert rc == 130, err
+    assert err.strip().splitlines()[-1] == "replay: interrupted", err
+    assert time.monotonic() - t0 < 100     # well before the 120-s wait would have ended
