@@ -2,15 +2,16 @@
 controller, lockstep), without and with FTC; print the Table 1/2 analogue, write results.json
 (same schema and values as ``simulate``) and the figures.
 
-``--deployment composed`` (default): the four nodes in one ``graph`` process (one executor);
-``--deployment processes``: four processes.  The recorder is its own process in both.  Progress
+``--deployment composed`` (default): the four nodes and the recorder in one ``graph`` process (one
+executor; the recorder taps the nodes' publishers); ``--deployment processes``: four node processes
+and the recorder as a fifth, all over DDS.  Progress
 (samples, steps/s, ETA) is shown while a run goes; a run whose loop makes no progress for
 ``--stall-timeout`` seconds is stopped with an error that names the node(s) that stopped.
 
 Each node writes its samples to an .npz at the end of the run (parameter log_path); the logs
 are merged into core.simulate.RunLog objects, so results_for gives exactly simulate's numbers.
 
-Each run is recorded (unless --no-record) by a fifth process, the ``record`` node, into a
+Each run is recorded (unless --no-record) by the recorder (``record``) into a
 rosbag2 MCAP bag directory: DIR/bags/no_ftc/ (metadata.yaml + no_ftc_0.mcap) and
 DIR/bags/ftc/. The plant starts sample 0 only when the recorder reports that it has
 subscribed to, and matched, every topic of the graph (the recorder's ready_topic and the
@@ -51,14 +52,17 @@ EXIT_INCOMPLETE = 3
 
 
 def clear_previous_run(out: Path) -> list:
-    """Remove what an earlier run_scenario wrote into ``out`` (results.json, its bags, its
-    figures' PNGs, its node logs), so a run that records or plots nothing does not leave the
-    old bags or figures beside its new results.  Nothing else is touched.  Returns what went."""
+    """Remove what an earlier run_scenario wrote into ``out`` (results.json, the runs' no_ftc.npz and
+    ftc.npz, its bags, its figures' PNGs, its node logs), so a run that records or plots nothing
+    does not leave the old bags or figures beside its new results, and a run interrupted in its FTC
+    half does not leave the previous run's ftc.npz beside the new no_ftc.npz.  Nothing else is
+    touched.  Returns what went."""
     out = Path(out)
     gone = []
-    if (out / "results.json").is_file():
-        (out / "results.json").unlink()
-        gone.append("results.json")
+    for name in ("results.json", "no_ftc.npz", "ftc.npz"):
+        if (out / name).is_file():
+            (out / name).unlink()
+            gone.append(name)
     for sub in ("bags", "logs"):
         for tag in ("no_ftc", "ftc"):
             d = out / sub / tag
