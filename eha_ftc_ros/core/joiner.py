@@ -23,6 +23,12 @@ Stamps are checked against the receiver's notion of now:
   allows); until then it is refused with StampAhead.  So one stray sample stamped ahead
   changes nothing, and a stream that really jumps (an upstream restarted later) is taken again
   from its second message.  A stream that resumes after a pause is behind now: taken at once.
+  An upstream that restarted from sample 0 (a restarted realtime plant re-sends sample 0 until
+  the loop closes) is behind the samples already acted on: when nothing was accepted for
+  ``resync`` samples of wall time, such a message restarts the joiner (buffers, held values
+  and the arrival bound forgotten, ``on_resync(old_next_k, k)`` called).  Without it the
+  receivers dropped the restarted stream as stale, no command ever came and the loop stayed
+  dead for good.
 * realtime without a clock: the newest sample accepted, with ``max_ahead``.
 A refused message changes nothing, so a run of far-future stamps never stops the loop.
 Buffers are bounded (``depth`` samples per input; the oldest is forgotten).
@@ -58,11 +64,15 @@ class SampleJoiner:
         clock (None: now() is the newest accepted sample).
     jump : realtime with a clock: samples ahead of now() beyond which a stamp needs confirmation
         (default max(5, 5 ms of samples)).
+    resync : realtime with a clock: samples of wall time without an accepted message after which a
+        message behind the samples acted on restarts the joiner (default max(50, 50 ms of samples)).
+    on_resync : called as on_resync(old_next_k, k) when that happens.
     """
 
     def __init__(self, inputs: Union[Mapping[str, Optional[int]], Iterable[str]], *, lockstep: bool,
                  max_ahead: int = 1000, depth: int = 64, redo_newest: bool = False, default: Any = None,
-                 period_s: Optional[float] = None, clock=None, jump: Optional[int] = None):
+                 period_s: Optional[float] = None, clock=None, jump: Optional[int] = None,
+                 resync: Optional[int] = None, on_resync=None):
         self.offsets: Dict[str, Optional[int]] = dict(inputs) if isinstance(inputs, Mapping) else {n: 0 for n in inputs}
         if not self.offsets:
             raise ValueError("SampleJoiner needs at least one input")
@@ -86,6 +96,12 @@ class SampleJoiner:
         self.jump = int(jump) if jump is not None else (max(5, math.ceil(0.005 / period_s)) if self.timed else 0)
         if self.timed and self.jump < 1:
             raise ValueError(f"jump must be >= 1, got {jump}")
+        self.resync = int(resync) if resync is not None else (max(50, math.ceil(0.05 / period_s)) if self.timed else 0)
+        if self.timed and self.resync < 1:
+            raise ValueError(f"resync must be >= 1, got {resync}")
+        self.on_resync, self.resyncs = on_resync, 0
+        self._default = default
+        self._t_acc: Optional[float] = None  # realtime with a clock: when a joined message was last accepted
         self.single = len(self.offsets) == 1 and self.offsets[self.joined[0]] == 0
         self._c = math.inf       # realtime: min over accepted samples of (arrival - k period_s)
         self._cand: Dict[str, Tuple[int, float]] = {}   # realtime: an unconfirmed jump per input
@@ -117,6 +133,23 @@ class SampleJoiner:
                                      "taken only when the next message confirms it")
         self._cand.pop(name, None)
         self._c = min(self._c, t - k * self.period_s)
+        self._t_acc = t
+
+    def _restarted(self, k: int) -> bool:
+        """Realtime with a clock, a message behind the samples acted on: after ``resync`` samples of
+        wall time without an accepted one, the upstream restarted -- forget everything and take it."""
+        if self._t_acc is None or self.clock() - self._t_acc < self.resync * self.period_s:
+            return False
+        old = self.next_k
+        for b in self.buf.values():  # in place: put() holds a reference
+            b.clear()
+        self.held = {n: self._default for n in self.held}
+        self.held_k = {n: -1 for n in self.held}
+        self.next_k, self.newest, self._c, self._cand, self._t_acc = 0, -1, math.inf, {}, None
+        self.resyncs += 1
+        if self.on_resync is not None:
+            self.on_resync(old, k)
+        return True
 
     def put(self, name: str, stamp_k: int, value: Any) -> List[Tuple[int, Dict[str, Any]]]:
         """Accept input ``name`` stamped ``stamp_k``; return the samples to act on now, in
@@ -145,7 +178,7 @@ class SampleJoiner:
         k = stamp_k + d
         b = self.buf[name]
         if self.timed:
-            if k < self.next_k - (1 if self.redo else 0):
+            if k < self.next_k - (1 if self.redo else 0) and not self._restarted(k):
                 return []  # stale
             self._check_timed(name, k)
         else:

@@ -103,12 +103,20 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         W.check_reading(y3)
         if not self.lockstep:
             self.t_input = self.clock()
-        self.act(self.join.put("y", k, [y3[i] for i in self.idx]))
+        self.act(self.put("y", k, [y3[i] for i in self.idx]))
 
     def on_command(self, k, u):
-        self.act(self.join.put("u", k, u))
+        self.act(self.put("u", k, u))
         if self.lockstep and k == self.n - 1 and self.k >= self.n:  # the last command: the run is over
             self.done = self.p["exit_at_end"]
+
+    def put(self, name, k, value):
+        n = self.join.resyncs
+        ready = self.join.put(name, k, value)
+        if self.join.resyncs != n:  # realtime: the plant restarted from sample 0: so does the observer
+            self.fe.reset()
+            self.corrected, self.k = False, 0
+        return ready
 
     def act(self, ready):
         for k, v in ready:

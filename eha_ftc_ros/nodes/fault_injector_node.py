@@ -108,7 +108,11 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
     # ------------------------------------------------------------------ samples
     def on_raw(self, k, h):
         W.check_reading(h)
-        for k, v in self.join.put("raw", k, h):
+        n = self.join.resyncs
+        ready = self.join.put("raw", k, h)
+        if self.join.resyncs != n:  # realtime: the plant restarted from sample 0; the faults restart with it
+            self.faults.reset()
+        for k, v in ready:
             self.process(k, v["raw"])
 
     def process(self, k, h):

@@ -98,11 +98,16 @@ class Stamper:
 
 
 def realtime_clock(node) -> dict:
-    """SampleJoiner keywords that make a realtime node's notion of now advance with its wall clock."""
+    """SampleJoiner keywords that make a realtime node's notion of now advance with its wall clock,
+    and report (WARN) an upstream that restarted from an earlier sample (the joiner takes it again)."""
     import time
     if node.p["mode"] == "lockstep":
         return {}
-    return {"period_s": node.setup.plant_cfg.sample_period_s, "clock": time.monotonic}
+
+    def on_resync(old_k, k):
+        node.get_logger().warning(f"inputs restarted: sample {k} after sample {old_k - 1} and a silence "
+                                  "(an upstream node restarted?); following the new stream")
+    return {"period_s": node.setup.plant_cfg.sample_period_s, "clock": time.monotonic, "on_resync": on_resync}
 
 
 def type_name(msg_type) -> str:

@@ -176,3 +176,39 @@ def test_realtime_held_input_far_ahead_is_refused():
     with pytest.raises(StampAhead):
         j.put("est", 500, "stray")
     assert j.put("est", 5, "e5") == [] and j.held["est"] == "e5"
+
+
+def test_realtime_upstream_restarted_from_sample_0_is_followed_after_a_silence():
+    """A restarted realtime plant starts again at sample 0 (re-sent until the loop closes): behind
+    every sample acted on, so it was dropped as stale for ever and the loop stayed dead.  After
+    ``resync`` samples of wall time with nothing accepted it restarts the joiner; before that a
+    message behind is still stale."""
+    t = [1.0]
+    T = 1e-3
+    seen = []
+    j = SampleJoiner({"y": 0, "est": None}, lockstep=False, redo_newest=True, period_s=T, clock=lambda: t[0],
+                     default="none", on_resync=lambda old, k: seen.append((old, k)))
+    assert j.resync == 50
+    for k in range(300):
+        t[0] += T
+        j.put("est", k, f"e{k}")
+        assert j.put("y", k, k) == [(k, {"y": k, "est": f"e{k}"})]
+    t[0] += 0.010
+    assert j.put("y", 5, "old") == []            # behind, 10 ms after the last one: stale
+    assert j.put("y", 0, "restart") == [] and j.resyncs == 0
+    t[0] += 0.045                                # 55 ms without an accepted message
+    assert j.put("y", 0, "restart") == [(0, {"y": "restart", "est": "none"})]   # held values forgotten
+    assert j.resyncs == 1 and seen == [(300, 0)]
+    assert j.put("est", 0, "new") == [] and j.held["est"] == "new"
+    t[0] += T
+    assert j.put("y", 1, 1) == [(1, {"y": 1, "est": "new"})]
+    t[0] += T
+    assert j.put("y", 0, "late") == []           # the new stream is live: stale again
+    assert j.resyncs == 1
+
+
+def test_resync_is_realtime_with_a_clock_only():
+    j = SampleJoiner(["y"], lockstep=True)
+    assert j.resync == 0
+    with pytest.raises(ValueError):
+        SampleJoiner(["y"], lockstep=False, period_s=1e-3, clock=lambda: 0.0, resync=0)

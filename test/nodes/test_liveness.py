@@ -115,3 +115,38 @@ def test_estimator_counts_silence_from_the_loop_not_from_its_construction(tmp_pa
         ex.shutdown()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_realtime_loop_follows_a_restarted_plant(tmp_path):
+    """The plant restarted (crash, new process) while the other nodes run: it starts again at
+    sample 0, which every receiver had already passed.  They dropped it as stale for good, no
+    command ever came, the new plant held sample 0 for ever: the loop was dead.  Now each
+    receiver follows the new stream after a silence (WARN "inputs restarted"), the fault
+    injector, observer and control law start over with it, and the loop closes again."""
+    from rclpy.parameter import Parameter
+
+    from eha_ftc_ros.nodes.plant_node import PlantNode
+    g = rt_graph(tmp_path)
+    try:
+        plant, ctrl, est, fi = (g.nodes[n] for n in ("plant", "controller", "estimator", "fault_injector"))
+        g.spin_until(lambda: plant.closed and plant.k > 200, 30.0)
+        g.ex.remove_node(plant)
+        plant.destroy_node()
+        spin_for(g, 0.2)
+        sc = est.p["scenario"]
+        p2 = PlantNode(context=g.ctx, parameter_overrides=[Parameter("scenario", value=sc),
+                                                           Parameter("mode", value="realtime"),
+                                                           Parameter("rate_hz", value=250.0),
+                                                           Parameter("watchdog_samples", value=50)])
+        g.nodes["plant"] = p2
+        g.ex.add_node(p2)
+        g.spin_until(lambda: p2.closed and p2.k > 100, 30.0)
+        spin_for(g, 0.5)
+        print(f"\nrestarted plant at sample {p2.k}, watchdog {'tripped' if p2.watchdog.tripped else 'ok'}; "
+              f"resyncs fi {fi.join.resyncs}, estimator {est.join.resyncs}, controller {ctrl.join.resyncs}; "
+              f"observer resets {est.fe.resets}")
+        assert (fi.join.resyncs, est.join.resyncs, ctrl.join.resyncs) == (1, 1, 1)
+        assert not p2.watchdog.tripped and ctrl.k > 100 and fi.next_k > 100
+        assert est.fe.resets == 0 and np.all(np.isfinite(est.fe.uio.xbar)) and abs(p2.plant.x[0]) < 0.05
+    finally:
+        g.close()
