@@ -20,7 +20,10 @@ Stamps are checked against the receiver's notion of now:
   before it was made, so a genuine stamp is never more than a sample or two ahead of that.  A
   stamp more than ``jump`` samples ahead (default max(5, 5 ms)) is taken only when the next
   message on that input confirms it (newer, and not further ahead than the wall time since
-  allows); until then it is refused with StampAhead.  So one stray sample stamped ahead
+  allows) and comes at least half a sample period after the jump's first message (two foreign
+  messages sent back to back no longer confirm each other); until then it is refused with StampAhead.
+  A confirmed jump is undone (``refuted``) when, within ``resync`` samples of wall time, a message
+  continues the stream from before it: that stream is alive, so the jump was a foreign one.  So one stray sample stamped ahead
   changes nothing, and a stream that really jumps (an upstream restarted later) is taken again
   from its second message.  A stream that resumes after a pause is behind now: taken at once.
   An upstream that restarted from sample 0 (a restarted realtime plant re-sends sample 0 until
@@ -102,9 +105,11 @@ class SampleJoiner:
         self.on_resync, self.resyncs = on_resync, 0
         self._default = default
         self._t_acc: Optional[float] = None  # realtime with a clock: when a joined message was last accepted
+        self._pre: Optional[Tuple[int, int, float, float]] = None  # the state before a confirmed jump
+        self.refuted = 0
         self.single = len(self.offsets) == 1 and self.offsets[self.joined[0]] == 0
         self._c = math.inf       # realtime: min over accepted samples of (arrival - k period_s)
-        self._cand: Dict[str, Tuple[int, float]] = {}   # realtime: an unconfirmed jump per input
+        self._cand: Dict[str, Tuple[int, float, float]] = {}  # realtime: an unconfirmed jump per input (k, t, t first)
 
     def now(self) -> int:
         """The receiver's notion of now: newest accepted sample (lockstep: at least the one waited for)."""
@@ -126,14 +131,41 @@ class SampleJoiner:
             ref = self._now_at(t)
             if k > ref + self.jump:
                 c = self._cand.get(name)
-                if not (c is not None and c[0] < k <= c[0] + math.floor((t - c[1]) / self.period_s) + self.jump):
-                    self._cand[name] = (k, t)
+                follows = c is not None and c[0] < k <= c[0] + math.floor((t - c[1]) / self.period_s) + self.jump
+                # confirmed only by a successor at least half a sample period after the jump's first
+                # message: two foreign messages sent back to back (k, k + 1) confirmed each other, and a
+                # pair stamped 100000 ahead froze the loop (every genuine sample stale) for 100 s
+                if not (follows and t - c[2] >= 0.5 * self.period_s):
+                    self._cand[name] = (k, t, c[2] if follows else t)
                     self.rejected_ahead += 1
                     raise StampAhead(f"stamp of sample {k} is {k - ref} samples ahead of now (sample {ref}); "
                                      "taken only when the next message confirms it")
+            if k > ref + self.jump:  # a confirmed jump: undone if the stream it left goes on (_refuted)
+                self._pre = (self.next_k, self.newest, self._c, t)
         self._cand.pop(name, None)
         self._c = min(self._c, t - k * self.period_s)
         self._t_acc = t
+
+    def _refuted(self, k: int) -> bool:
+        """Realtime with a clock, a message behind the samples acted on, less than ``resync`` samples
+        of wall time after a confirmed jump: if it continues the stream from before the jump, that
+        stream is alive and the jump was not one (a foreign pair of stamps ahead) -- back to it."""
+        if self._pre is None:
+            return False
+        old_next, old_newest, old_c, t_jump = self._pre
+        t = self.clock()
+        if t - t_jump >= self.resync * self.period_s:
+            self._pre = None
+            return False
+        old_ref = max(old_newest, math.floor((t - old_c) / self.period_s))
+        if k < old_next - (1 if self.redo else 0) or k > old_ref + self.jump:
+            return False
+        for b in self.buf.values():
+            for j in [j for j in b if j > old_ref + self.jump]:
+                del b[j]
+        self.next_k, self.newest, self._c, self._pre = old_next, old_newest, old_c, None
+        self.refuted += 1
+        return True
 
     def _restarted(self, k: int) -> bool:
         """Realtime with a clock, a message behind the samples acted on: after ``resync`` samples of
@@ -145,7 +177,7 @@ class SampleJoiner:
             b.clear()
         self.held = {n: self._default for n in self.held}
         self.held_k = {n: -1 for n in self.held}
-        self.next_k, self.newest, self._c, self._cand, self._t_acc = 0, -1, math.inf, {}, None
+        self.next_k, self.newest, self._c, self._cand, self._t_acc, self._pre = 0, -1, math.inf, {}, None, None
         self.resyncs += 1
         if self.on_resync is not None:
             self.on_resync(old, k)
@@ -178,7 +210,7 @@ class SampleJoiner:
         k = stamp_k + d
         b = self.buf[name]
         if self.timed:
-            if k < self.next_k - (1 if self.redo else 0) and not self._restarted(k):
+            if k < self.next_k - (1 if self.redo else 0) and not (self._refuted(k) or self._restarted(k)):
                 return []  # stale
             self._check_timed(name, k)
         else:

@@ -108,10 +108,10 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
     # ------------------------------------------------------------------ samples
     def on_raw(self, k, h):
         W.check_reading(h)
-        n = self.join.resyncs
+        n = self.join.resyncs + self.join.refuted
         ready = self.join.put("raw", k, h)
-        if self.join.resyncs != n:  # realtime: the plant restarted from sample 0; the faults restart with it
-            self.faults.reset()
+        if self.join.resyncs + self.join.refuted != n:  # realtime: time went back (the plant restarted from
+            self.faults.reset()                          # sample 0, or a foreign jump ahead was undone)
         for k, v in ready:
             self.process(k, v["raw"])
 

@@ -105,8 +105,9 @@ def realtime_clock(node) -> dict:
         return {}
 
     def on_resync(old_k, k):
-        node.get_logger().warning(f"inputs restarted: sample {k} after sample {old_k - 1} and a silence "
-                                  "(an upstream node restarted?); following the new stream")
+        node.get_logger().warning(f"inputs restarted: sample {k} after sample {old_k - 1} and a silence (an "
+                                  "upstream node restarted, or a foreign publisher's stamps ran ahead); "
+                                  "following the stream that goes on")
     return {"period_s": node.setup.plant_cfg.sample_period_s, "clock": time.monotonic, "on_resync": on_resync}
 
 

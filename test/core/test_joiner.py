@@ -212,3 +212,52 @@ def test_resync_is_realtime_with_a_clock_only():
     assert j.resync == 0
     with pytest.raises(ValueError):
         SampleJoiner(["y"], lockstep=False, period_s=1e-3, clock=lambda: 0.0, resync=0)
+
+
+def test_realtime_two_foreign_messages_back_to_back_do_not_confirm_a_jump():
+    """Two well-formed foreign samples stamped 100000 ahead, sent back to back, confirmed each
+    other: every genuine sample was then stale, and the loop stood still for 100000 samples.
+    A confirmation must come half a sample period after the jump's first message."""
+    t = [1.0]
+    T = 1e-3
+    j = SampleJoiner(["y"], lockstep=False, redo_newest=True, period_s=T, clock=lambda: t[0])
+    for k in range(100):
+        t[0] += T
+        j.put("y", k, k)
+    t[0] += 1e-5
+    for stray in (100_100, 100_101, 100_102):       # back to back (10 us apart)
+        with pytest.raises(StampAhead):
+            j.put("y", stray, "stray")
+        t[0] += 1e-5
+    t[0] += T
+    assert j.put("y", 100, 100) == [(100, {"y": 100})]   # the genuine stream goes on
+    assert j.rejected_ahead == 3 and j.newest == 100
+
+
+def test_realtime_a_false_jump_that_got_through_is_undone_by_the_stream_it_left():
+    """A foreign jump spaced like a real one (a pair 1 ms apart with no genuine sample between)
+    is taken; the genuine stream that goes on behind it shows the jump was not one: its next
+    sample undoes it (refuted) and is taken.  A real jump leaves no stream behind and stays."""
+    t = [1.0]
+    T = 1e-3
+    j = SampleJoiner(["y"], lockstep=False, redo_newest=True, period_s=T, clock=lambda: t[0])
+    for k in range(100):
+        t[0] += T
+        j.put("y", k, k)
+    with pytest.raises(StampAhead):
+        j.put("y", 100_100, "a")
+    t[0] += T
+    assert j.put("y", 100_101, "b") == [(100_101, {"y": "b"})]
+    t[0] += T
+    assert j.put("y", 100, 100) == [(100, {"y": 100})] and j.refuted == 1 and j.newest == 100
+    for k in range(101, 160):
+        t[0] += T
+        assert j.put("y", k, k) == [(k, {"y": k})]
+    assert j.refuted == 1 and j.resyncs == 0
+    # a real jump (the upstream's first samples were late): nothing behind it, it stays
+    with pytest.raises(StampAhead):
+        j.put("y", 300, 300)
+    for k in range(301, 320):
+        t[0] += T
+        assert j.put("y", k, k) == [(k, {"y": k})]
+    assert j.refuted == 1 and j.newest == 319

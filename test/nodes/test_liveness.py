@@ -150,3 +150,33 @@ def test_realtime_loop_follows_a_restarted_plant(tmp_path):
         assert est.fe.resets == 0 and np.all(np.isfinite(est.fe.uio.xbar)) and abs(p2.plant.x[0]) < 0.05
     finally:
         g.close()
+
+
+def test_realtime_a_pair_of_foreign_samples_far_ahead_does_not_freeze_the_loop(tmp_path):
+    """Two well-formed readings stamped 100000 samples ahead, published back to back on
+    /eha/sensors/raw/all: the second confirmed the first as a genuine jump, the fault injector
+    then dropped every real sample as stale (newest 100101), the plant's watchdog stopped the pump
+    and the loop stood still for 100000 samples (400 s at 250 Hz).  Now the pair is refused, or,
+    when its second message is taken later than half a sample period after the first (a loaded
+    executor), undone by the next genuine sample."""
+    g = rt_graph(tmp_path)
+    try:
+        node = Node("stray_pair", context=g.ctx)
+        g.ex.add_node(node)
+        pub = node.create_publisher(type(vec(0, 0.0, 0.0, 0.0)), c.RAW_ALL, c.RT_QOS)
+        plant, fi = g.nodes["plant"], g.nodes["fault_injector"]
+        g.spin_until(lambda: plant.closed and plant.k > 100 and pub.get_subscription_count(), 30.0)
+        trips0 = plant.watchdog.trips
+        for i in range(5):
+            k0 = plant.k
+            pub.publish(vec(k0 + 100_000, 0.0, 1e5, 1e5))
+            pub.publish(vec(k0 + 100_001, 0.0, 1e5, 1e5))
+            spin_for(g, 0.4)
+        k1 = plant.k
+        spin_for(g, 1.0)
+        print(f"\n5 stray pairs: fault injector newest {fi.join.newest}, next {fi.next_k}, plant at {plant.k}, "
+              f"rejected ahead {fi.join.rejected_ahead}, refuted {fi.join.refuted}, watchdog trips {plant.watchdog.trips - trips0}")
+        assert fi.join.newest < plant.k + 5 and fi.join.rejected_ahead >= 5 and fi.join.resyncs == 0
+        assert plant.watchdog.trips == trips0 and plant.k - k1 > 100
+    finally:
+        g.close()
