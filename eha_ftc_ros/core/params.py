@@ -113,6 +113,12 @@ class PlantParams:
 
 
 # Order of the numeric parameter vector handed to the compiled kernels (see plant.py).
+#: |pump command| beyond this (rad/s) is no command: faster than the fastest pump PlantParams allows
+#: (the top of pump_speed_limit_rad_s's range).  Below it a command beyond the plant's own limit is
+#: saturated by the plant, as a servo drive does (the controller's model may differ from the plant's).
+PUMP_COMMAND_LIMIT_RAD_S = PlantParams.__dataclass_fields__["pump_speed_limit_rad_s"].metadata["range"][1]
+
+
 KERNEL_FIELDS = (
     "area_head_m2", "area_rod_m2", "volume_head_mid_m3", "volume_rod_mid_m3", "mass_kg",
     "viscous_damping_n_s_per_m", "coulomb_friction_n", "friction_velocity_m_s",

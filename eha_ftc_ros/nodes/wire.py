@@ -11,6 +11,7 @@ import math
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..core.faults import SENSOR_NAMES, SENSOR_RANGES, full_scale, in_range
+from ..core.params import PUMP_COMMAND_LIMIT_RAD_S
 from ..interfaces import cdr
 from ..interfaces.topics import FRAME_ID
 from .guard import BadInput, joint_values
@@ -214,6 +215,8 @@ def pump_subscription(node, guard, st: Stamper, topic: str, cb, qos):
         k = st.k_checked(ns)
         if not math.isfinite(u):
             raise BadInput(f"non-finite pump velocity {u!r}")
+        if not abs(u) <= PUMP_COMMAND_LIMIT_RAD_S:  # (a foreign 1e308 was applied and fed to the observer)
+            raise BadInput(f"pump velocity {u!r} rad/s beyond any pump (|u| <= {PUMP_COMMAND_LIMIT_RAD_S:g})")
         cb(k, u)
     return _subscribe(node, JointState, topic, guard.wrap(topic, on_bytes), qos)
 

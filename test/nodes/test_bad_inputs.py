@@ -40,6 +40,7 @@ def bad_messages(k):
             ("/eha/pump/command", joint(k, ["pump"], velocity=[NAN])),
             ("/eha/pump/command", joint(k, ["pump"], velocity=[1.0, 2.0])),   # wrong length
             ("/eha/pump/command", joint(k, ["motor"], velocity=[1.0])),       # wrong joint name
+            ("/eha/pump/command", joint(k, ["pump"], velocity=[1e308])),      # finite, beyond any pump
             ("/eha/estimate/alpha", joint(k, ["rod_pressure"], position=[0.5])),  # effort missing
             ("/eha/estimate/alpha", joint(k, ["rod_pressure"], position=[NAN], effort=[1.0])),
             ("/eha/estimate/alpha", joint(k, ["head_pressure"], position=[0.0], effort=[0.0])),
@@ -85,11 +86,15 @@ def test_lockstep_rejects_bad_inputs_and_stays_exact(tmp_path):
     ref = offline(sc, True)
     np.testing.assert_array_equal(col.array(POS[0])[1], ref.x[:, 0])
     np.testing.assert_array_equal(graph["g"].nodes["estimator"].L["alpha"], ref.alpha)  # (the topic has our bad ones)
+    # the observer too: a foreign 1e308 command stamped ahead was buffered and predicted with (alpha
+    # stayed 0 only because the gate arms at 0.5 s)
+    np.testing.assert_array_equal(graph["g"].nodes["estimator"].L["xhat"], ref.xhat)
+    np.testing.assert_array_equal(graph["g"].nodes["estimator"].L["fhat"], ref.fhat)
     np.testing.assert_array_equal(graph["g"].nodes["controller"].L_u, ref.u)
     counts = graph["counts"]
     print(f"\nrejected inputs per node: {counts}")
-    n = 63  # stamps; bad messages per stamp each node takes: fault injector 3, plant 5, estimator 3 + 5, controller 3 + 4
-    assert counts == {"fault_injector": 3 * n, "plant": 5 * n, "estimator": 8 * n, "controller": 7 * n}, counts
+    n = 63  # stamps; bad messages per stamp each node takes: fault injector 3, plant 6, estimator 3 + 6, controller 3 + 4
+    assert counts == {"fault_injector": 3 * n, "plant": 6 * n, "estimator": 9 * n, "controller": 7 * n}, counts
     warn = {st.name for m in diags for st in m.status
             if st.level == DiagnosticStatus.WARN and "rejected" in st.message}
     assert {"eha/plant", "eha/fault_injector", "eha/estimator", "eha/controller"} <= warn, warn
