@@ -105,6 +105,14 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
         self.srv_clear = self.create_service(Trigger, "~/clear", self.on_clear)
         self.srv_start = self.create_service(Trigger, "~/start_scenario", self.on_start_scenario)
 
+    def get_parameter_type(self, name):
+        """rclpy returns the Parameter.Type enum, not its int, for an undeclared name when undeclared
+        parameters are allowed (as here): its get_parameter_types service then raised TypeError in
+        the executor and a request naming an unknown parameter stopped the node (the whole process:
+        a composed graph with it).  The int, as for a declared one."""
+        t = super().get_parameter_type(name)
+        return t.value if isinstance(t, Parameter.Type) else t
+
     # ------------------------------------------------------------------ samples
     def on_raw(self, k, h):
         W.check_reading(h)

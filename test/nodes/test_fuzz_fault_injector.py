@@ -325,6 +325,24 @@ def test_unknown_sensor_field_and_parameter_are_named(door):
     assert "faults.flow.kind" not in door.inj._parameters
 
 
+def test_every_parameter_service_answers_a_request_naming_unknown_parameters(door):
+    """get_parameter_types naming an undeclared parameter raised TypeError in the executor (rclpy
+    returns the Type enum, not its int, when undeclared parameters are allowed, as on the fault
+    injector): the request stopped the node, and a composed graph with every node in it.  Each
+    of the read services answers, and the node still injects."""
+    from rcl_interfaces.srv import GetParameterTypes, ListParameters
+    names = ["no_such_parameter", "", "faults.flow.kind", "injection_enabled"]
+    r = door.call(GetParameterTypes, "/fault_injector/get_parameter_types", GetParameterTypes.Request(names=names))
+    assert r is not None and list(r.types) == [ParameterType.PARAMETER_NOT_SET] * 3 + [ParameterType.PARAMETER_BOOL]
+    assert door.call(GetParameters, "/fault_injector/get_parameters", GetParameters.Request(names=names)) is not None
+    assert door.call(DescribeParameters, "/fault_injector/describe_parameters",
+                     DescribeParameters.Request(names=names)) is not None
+    r = door.call(ListParameters, "/fault_injector/list_parameters",
+                  ListParameters.Request(prefixes=["", "x" * 1000], depth=2 ** 63 - 1))
+    assert r is not None
+    assert door.sample() is not None
+
+
 # ------------------------------------------------------------------------------------------------
 # #9 fuzzing: random requests through the real services
 # ------------------------------------------------------------------------------------------------
