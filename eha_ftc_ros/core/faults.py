@@ -43,7 +43,7 @@ import copy
 import math
 from collections import deque
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence, Sized
 
 import numpy as np
 
@@ -59,6 +59,10 @@ SENSOR_RANGES = {"position": (-0.035, 0.035), "head_pressure": (0.0, 2.5e7), "ro
 FULL_SCALE_MULTIPLE = 2.0
 #: gain faults: gain in [0, GAIN_MAX]
 GAIN_MAX = 10.0
+#: faults in one list of specs (a scenario, a faults file): each costs every sample, and a
+#: 250-kB faults file of 50000 aliases of one fault took 4 s to validate (the injector's only thread)
+#: and 13.5 ms a sample after
+MAX_FAULTS = 100
 #: delay faults: samples in [1, MAX_DELAY_SAMPLES] (1 s at the default 1 ms sample period)
 MAX_DELAY_SAMPLES = 1000
 #: smallest sample period assumed when none is given (s): dropout means must be >= one sample
@@ -717,6 +721,8 @@ class FaultSet:
             return fs
         if isinstance(specs, (str, bytes, Mapping)) or not isinstance(specs, Iterable):
             raise ConfigError(f"faults must be a list of fault specs, got {type(specs).__name__}")
+        if isinstance(specs, Sized) and len(specs) > MAX_FAULTS:
+            raise ConfigError(f"{len(specs)} faults, at most {MAX_FAULTS}")
         for i, s in enumerate(specs):
             try:
                 fs._append(make_fault(s))

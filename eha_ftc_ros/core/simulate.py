@@ -80,6 +80,9 @@ class Scenario:
             if (v is not None or key == "windows_s" and key in doc) and not isinstance(v, kind):
                 raise ConfigError(f"scenario {where}: {key} must be a {'list' if kind is list else 'mapping'}"
                                   f"{' of [start_s, end_s] pairs' if key == 'windows_s' else ''}, got {v!r}")
+        from .faults import MAX_FAULTS
+        if isinstance(doc.get("faults"), list) and len(doc["faults"]) > MAX_FAULTS:
+            raise ConfigError(f"scenario {where}: {len(doc['faults'])} faults, at most {MAX_FAULTS}")
         w = doc.get("windows_s")
         if isinstance(w, list):
             for i, x in enumerate(w):

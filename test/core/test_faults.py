@@ -682,3 +682,29 @@ def test_faulted_readings_saturate_at_the_sensor_range_and_healthy_ones_pass():
     ramp = FaultSet.from_specs([{"kind": "ramp", "sensor": "head_pressure", "rate": 1e4}])
     assert ramp.apply_array(3600.0, (0.0, 5e6, 0.0))[1] == hi_h
     assert lo_h == 0.0
+
+
+def test_a_faults_list_is_bounded(tmp_path):
+    """A 250-kB faults file of 50000 aliases of one fault was accepted as scenario_faults: 4 s to
+    validate in the injector's parameter callback (its only thread) and 13.5 ms per sample after.
+    At most MAX_FAULTS, refused before any is built; a scenario likewise."""
+    import time
+
+    from eha_ftc_ros.core.faults import MAX_FAULTS
+    from eha_ftc_ros.core.params import ConfigError
+    from eha_ftc_ros.core.simulate import Scenario
+    p = tmp_path / "many.yaml"
+    p.write_text("a0: &a0 {kind: bias, sensor: rod_pressure, magnitude: 1.0}\nfaults: ["
+                 + ", ".join(["*a0"] * 50000) + "]\n")
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match="50000 faults, at most 100"):
+        FaultSet.from_yaml(p)
+    print(f"\nrefused in {time.monotonic() - t0:.2f} s (the YAML parse)")
+    ok = [{"kind": "bias", "sensor": "rod_pressure", "magnitude": 1.0, "onset_s": 0.01 * i} for i in range(MAX_FAULTS)]
+    assert len(FaultSet.from_specs(ok)) == MAX_FAULTS
+    with pytest.raises(ConfigError, match="101 faults"):
+        FaultSet.from_specs(ok + ok[:1])
+    doc = yaml.safe_load((SCENARIO_DIR / "paper.yaml").read_text())
+    doc["faults"] = ok + ok[:1]
+    with pytest.raises(ConfigError, match="scenario paper: 101 faults, at most 100"):
+        Scenario.from_dict(doc)
