@@ -214,6 +214,8 @@ def load_yaml(path: str | Path, label: str | None = None):
         raise ConfigError(f"{label}: cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ConfigError(f"{label}: not a text (UTF-8) file") from None
+    except RecursionError:  # '[[[[...' 20000 deep in 40 kB: it escaped every caller's except clause
+        raise ConfigError(f"{label}: not valid YAML: nested too deeply") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{label}: not valid YAML: {yaml_problem(exc)}") from None
 

@@ -193,6 +193,8 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
                                    {**self.param_faults, **self.pending}, self.st.T)
         except (ConfigError, ValueError, TypeError, OverflowError, OSError) as exc:
             return SetParametersResult(successful=False, reason=" ".join(str(exc).split()))
+        except Exception as exc:  # noqa: BLE001 - out of a parameter callback it stops the process
+            return SetParametersResult(successful=False, reason=f"{type(exc).__name__}: " + " ".join(str(exc).split()))
         if self.enabled and not enabled:  # lock-out: every active fault goes (pre_set cleared the kinds)
             self.pending_scenario = []
             new = {s: None for s in SENSORS}
@@ -217,6 +219,9 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
             self.pending_scenario = FP.scenario_faults(path, t0)
         except (ConfigError, ValueError, OSError) as exc:
             resp.success, resp.message = False, " ".join(str(exc).split())
+            return resp
+        except Exception as exc:  # noqa: BLE001 - out of a service callback it stops the process
+            resp.success, resp.message = False, f"{type(exc).__name__}: " + " ".join(str(exc).split())
             return resp
         resp.success = True
         resp.message = f"{len(self.pending_scenario)} fault(s) from {path}, onsets relative to t = {t0:.6f} s"

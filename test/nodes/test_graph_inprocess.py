@@ -196,11 +196,13 @@ def test_scenario_faults_is_checked_when_set_and_never_blocks(tmp_path):
     big.write_text("# " + "x" * 1_100_000 + "\n")
     bad = tmp_path / "bad.yaml"
     bad.write_text("faults: [unclosed\n")
+    deep = tmp_path / "deep.yaml"     # 40 kB nested 20000 deep: RecursionError out of the parameter
+    deep.write_text("faults: " + "[" * 20000 + "]" * 20000 + "\n")   # callback stopped the process
     seen = {}
 
     def check(g, node):
         for label, path in (("missing", tmp_path / "nope.yaml"), ("directory", tmp_path), ("fifo", fifo),
-                            ("big", big), ("malformed", bad)):
+                            ("big", big), ("malformed", bad), ("deep", deep)):
             t0 = time.monotonic()
             r = set_atomically(g, node, scenario_faults=str(path))
             seen[label] = (r.successful, r.reason, time.monotonic() - t0)
@@ -213,15 +215,20 @@ def test_scenario_faults_is_checked_when_set_and_never_blocks(tmp_path):
         t0 = time.monotonic()
         res = call(g, node, Trigger, "/fault_injector/start_scenario", Trigger.Request())
         seen["swapped"] = (res.success, res.message, time.monotonic() - t0)
+        good.unlink()
+        good.write_text(deep.read_text())
+        res = call(g, node, Trigger, "/fault_injector/start_scenario", Trigger.Request())
+        seen["swapped deep"] = (res.success, res.message, 0.0)
 
     run_graph(sc, before_start=check)
     print("\n" + "\n".join(f"{k}: {v}" for k, v in seen.items()))
-    for label in ("missing", "directory", "fifo", "big", "malformed", "swapped"):
+    for label in ("missing", "directory", "fifo", "big", "malformed", "swapped", "deep", "swapped deep"):
         ok, why, dt = seen[label]
         assert not ok and why and "\n" not in why and dt < 5.0, (label, why, dt)
     assert "not found" in seen["missing"][1] and "not a regular file" in seen["fifo"][1]
     assert "not a regular file" in seen["directory"][1] and "bytes" in seen["big"][1]
     assert "YAML" in seen["malformed"][1] and "not a regular file" in seen["swapped"][1]
+    assert "nested too deeply" in seen["deep"][1] and "nested too deeply" in seen["swapped deep"][1]
     assert seen["value after"] == ""
 
 
