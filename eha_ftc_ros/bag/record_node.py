@@ -86,6 +86,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from eha_ftc_ros.bag.errors import BagError
 from eha_ftc_ros.bag.writer import BagWriter
+from eha_ftc_ros.interfaces.topics import contract_type
 
 DEFAULT_PREFIXES = ("/eha/",)
 DEFAULT_EXACT = ("/diagnostics", "/clock")
@@ -320,6 +321,7 @@ class Recorder:
         self._stamped: Dict[str, bool] = {}
         self._sub_reliability: Dict[str, ReliabilityPolicy] = {}
         self._skipped: Dict[str, str] = {}
+        self._foreign_types: set = set()  # contract topics that also had another type (warned once)
         self.closed = False
         self.failed = ""  # set (one line) when the writer stopped early, e.g. on a full disk
 
@@ -394,10 +396,24 @@ class Recorder:
                 continue
             if not infos:
                 continue  # only subscribers so far: wait for a publisher's offer
-            type_name = types[0]
-            if len(types) > 1:
-                self.node.get_logger().warning(
-                    f"topic {topic} has several types {types}; recording {type_name}")
+            own = contract_type(topic, self.node.get_namespace())
+            if own is not None:  # a topic of the graph: its own type only (another one is a foreign publisher)
+                if types != [own] and topic not in self._foreign_types:
+                    self._foreign_types.add(topic)
+                    self.node.get_logger().warning(
+                        f"topic {topic} has types {types}; the graph publishes {own} there: "
+                        + ("recording that only" if own in types else "not recorded until it appears")
+                        + " (a foreign publisher of another type?)")
+                if own not in types:
+                    continue
+                type_name = own  # and its QoS: every graph topic is reliable (a best-effort one is foreign)
+                infos = [i for i in infos if getattr(i, "topic_type", own) == own
+                         and i.qos_profile.reliability == ReliabilityPolicy.RELIABLE] or infos
+            else:
+                type_name = types[0]
+                if len(types) > 1:
+                    self.node.get_logger().warning(
+                        f"topic {topic} has several types {types}; recording {type_name}")
             self._subscribe(topic, type_name, infos)
 
     def unmatched(self) -> list:
@@ -565,8 +581,13 @@ class Recorder:
         self.node.get_logger().info(f"recording {topic} [{sender.type_name}] (in-process)")
 
     def _maybe_downgrade(self, topic: str, infos) -> None:
-        """A best-effort publisher appeared on a topic subscribed reliably: resubscribe."""
+        """A best-effort publisher appeared on a topic subscribed reliably: resubscribe -- except on
+        a topic of the graph, which is reliable in every mode: there it is a foreign publisher, and
+        following it made the recorder a best-effort reader of the genuine stream (it may lose
+        samples)."""
         if self._sub_reliability.get(topic) != ReliabilityPolicy.RELIABLE:
+            return
+        if contract_type(topic, self.node.get_namespace()) is not None:
             return
         if all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos):
             return

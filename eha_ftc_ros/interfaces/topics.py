@@ -108,3 +108,13 @@ def resolve(name: str, namespace: str = "/") -> str:
         return name
     ns = "/" + namespace.strip("/")
     return (ns.rstrip("/") + "/" + name) if ns != "/" else "/" + name
+
+
+def contract_type(fq_name: str, namespace: str = "/"):
+    """The message type ('pkg/msg/Type') the graph publishes on ``fq_name`` (fully qualified, as
+    ``ros2 topic list`` shows it) for nodes in ``namespace``, or None for a topic outside the
+    graph's contract."""
+    for t in graph_topics(SENSORS):
+        if resolve(t.name, namespace) == fq_name:
+            return t.type
+    return None

@@ -413,3 +413,47 @@ def test_recorder_says_which_expected_topics_keep_it_from_ready(graph, tmp_path,
     assert graph.spin_until(lambda: rec.ready, 20.0), rec.unmatched()
     assert rec.unmatched() == []
     rec.close()
+
+
+def test_foreign_publishers_of_another_type_or_best_effort_do_not_take_a_graph_topic(tmp_path):
+    """A foreign node (its own participant) publishing builtin_interfaces/msg/Time on
+    /eha/pump/command: the topic had types [Time, JointState] and the recorder recorded Time (the
+    first), none of the controller's commands -- a realtime run's results are read from its bags.
+    A foreign best-effort JointState publisher then made it resubscribe best effort.  A topic of
+    the graph is recorded with the graph's type and reliably; the foreign type is said once."""
+    from builtin_interfaces.msg import Time
+    dom = _domain()
+    genuine, foreign, foreign2, recg = Graph(dom), Graph(dom), Graph(dom), Graph(dom)
+    try:
+        fn = foreign.node("foreign")
+        f_time = fn.create_publisher(Time, "/eha/pump/command", 10)
+        assert foreign.spin_until(lambda: False, timeout=0.5) is False  # let it be discovered first
+        rec = Recorder(context=recg.context, output=str(tmp_path / "rec"), topics=["/eha/pump/command"],
+                       discovery_period_s=0.1, flush_period_s=0.5)
+        recg.add(rec.node)
+        gn = genuine.node("controller_like")
+        cmd = gn.create_publisher(JointState, "/eha/pump/command", QoSProfile(depth=100))
+
+        def spin_all(cond, timeout=10.0):
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and not cond():
+                for g in (genuine, foreign, foreign2, recg):
+                    g.executor.spin_once(timeout_sec=0.01)
+            return cond()
+        assert spin_all(lambda: cmd.get_subscription_count() >= 1), "the recorder never subscribed JointState"
+        be = foreign2.node("foreign_best_effort").create_publisher(JointState, "/eha/pump/command",
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        spin_all(lambda: False, timeout=1.0)           # discovery of the best-effort one
+        for i in range(20):
+            cmd.publish(JointState(name=["pump"], velocity=[float(i)]))
+            f_time.publish(Time(sec=i))
+        assert spin_all(lambda: rec.counts.get("/eha/pump/command", 0) >= 20)
+        assert rec._sub_reliability["/eha/pump/command"] == ReliabilityPolicy.RELIABLE
+        path = rec.close()
+        reader = BagReader(path)
+        assert reader.topics()["/eha/pump/command"] == "sensor_msgs/msg/JointState"
+        assert [m.velocity[0] for _, _, m in reader.decoded("/eha/pump/command")] == [float(i) for i in range(20)]
+        del be
+    finally:
+        for g in (genuine, foreign, foreign2, recg):
+            g.shutdown()
