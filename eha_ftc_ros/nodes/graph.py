@@ -169,7 +169,7 @@ def main(args=None) -> int:
         return 1
     from .bus import LocalBus
     bus = LocalBus() if intra else None
-    return runtime.run_nodes(factories(nodes, actuators, over, bus=bus), None, prog="graph",
+    return runtime.run_nodes(factories(nodes, actuators, over, bus=bus), argv, prog="graph",
                              initialised=True, bus=bus)
 
 

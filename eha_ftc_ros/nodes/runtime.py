@@ -295,6 +295,47 @@ def attach_bus(bus, nodes) -> None:
                 ent.callback = bus.wrap(ent.callback)
 
 
+def cli_param_names(argv) -> list:
+    """The names given with ``-p NAME:=VALUE`` / ``--param`` inside ``--ros-args`` in ``argv``."""
+    out, inside, argv = [], False, list(argv or [])
+    for i, a in enumerate(argv):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a in ("-p", "--param") and i + 1 < len(argv):
+            out.append(argv[i + 1].partition(":=")[0])
+    return out
+
+
+#: the graph container's own parameters (read by its short-lived node 'graph')
+GRAPH_PARAMS = ("nodes", "actuators", "intra_process")
+
+
+def unknown_cli_params(argv, nodes, prefixed=False, own=()):
+    """One line naming the first ``-p`` parameter that none of ``nodes`` declares, or None: rcl
+    hands an undeclared one to no one, so a typo (``-p ftc_enable:=false``) ran the other way
+    without a word.  ``prefixed`` (the graph): also ``NODE.param`` and ``ACTUATOR.NODE.param``."""
+    import difflib
+    for name in cli_param_names(argv):
+        if name in own or any(n.has_parameter(name) for n in nodes):
+            continue
+        parts = name.split(".")
+        if prefixed:
+            alias = lambda x: "recorder" if x == "record" else x  # noqa: E731
+            if any(n.get_name() == alias(parts[0]) and n.has_parameter(".".join(parts[1:])) for n in nodes):
+                continue
+            if len(parts) >= 3 and any(n.get_namespace().strip("/") == parts[0] and n.get_name() == alias(parts[1])
+                                       and n.has_parameter(".".join(parts[2:])) for n in nodes):
+                continue
+        known = sorted({p for n in nodes for p in n._parameters} | set(own))
+        close = difflib.get_close_matches(parts[-1], known, n=1)
+        hosted = ", ".join(sorted({n.get_fully_qualified_name() for n in nodes}))
+        return (f"parameter {name} (-p): no node here declares it ({hosted})"
+                + (f"; did you mean {close[0]}?" if close else ""))
+    return None
+
+
 def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, doc=None) -> int:
     """Build nodes with ``factories`` (callables -> Node) after init, spin them on one executor
     until done or Ctrl-C.  ``bus``: the nodes.bus.LocalBus the factories gave the nodes.
@@ -313,6 +354,10 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, d
     try:
         for f in factories:
             nodes.append(f())
+        why = unknown_cli_params(sys.argv[1:] if args is None else args, nodes, prefixed=prog == "graph",
+                                 own=GRAPH_PARAMS if prog == "graph" else ())
+        if why:
+            raise ValueError(why)
         if bus is not None and nodes:
             attach_bus(bus, nodes)
         ex = make_executor()

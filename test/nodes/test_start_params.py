@@ -10,7 +10,7 @@ from rclpy.parameter import Parameter
 from eha_ftc_ros.core import simulate as S
 from eha_ftc_ros.core.params import ConfigError
 from eha_ftc_ros.nodes.fault_injector_node import FaultInjectorNode
-from graph_util import Graph, next_domain, temp_scenario
+from graph_util import REPO, Graph, next_domain, temp_scenario
 
 BIAS = {"faults.rod_pressure.kind": "bias", "faults.rod_pressure.magnitude": 6000.0,
         "faults.rod_pressure.onset_s": 0.5}
@@ -158,3 +158,40 @@ def test_a_refused_array_is_shown_as_the_user_wrote_it():
         FP.parse_request([("faults.rod_pressure.points", array.array("d", [1.0, 2.0, 3.0]), False)], True)
     assert str(err.value).startswith("faults.rod_pressure.points = [1.0, 2.0, 3.0]: points must be a flat list"), \
         str(err.value)
+
+
+def _run_exe(module, ros_args, timeout=120):
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "ROS_DOMAIN_ID": str(next_domain()), "PYTHONPATH": str(REPO)}
+    return subprocess.run([sys.executable, "-m", module, "--ros-args", *ros_args], env=env, cwd=str(REPO),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("module, args, words", [
+    ("eha_ftc_ros.nodes.graph", ["-p", "controller.ftc_enable:=false"],
+     ["parameter controller.ftc_enable (-p): no node here declares it", "did you mean ftc_enabled?"]),
+    ("eha_ftc_ros.nodes.graph", ["-p", "contrller.ftc_enabled:=false"], ["parameter contrller.ftc_enabled"]),
+    ("eha_ftc_ros.nodes.graph", ["-p", "nodes:=[estimator,controller]", "-p", "plant.rate_hz:=100.0"],
+     ["parameter plant.rate_hz", "(/controller, /estimator)"]),
+    ("eha_ftc_ros.nodes.controller_node", ["-p", "ftc_enable:=false"], ["controller: parameter ftc_enable"]),
+])
+def test_a_parameter_no_node_declares_stops_the_start_with_one_line(tmp_path, module, args, words):
+    """`graph --ros-args -p controller.ftc_enable:=false` (a typo) ran the paper scenario with FTC
+    on: rcl hands an undeclared parameter to no node, without a word."""
+    sc = temp_scenario(tmp_path, duration_s=0.05, faults=[])
+    r = _run_exe(module, ["-p", f"scenario:={sc}", *args])
+    prog = "graph" if module.endswith("graph") else "controller"
+    err = [ln for ln in r.stderr.splitlines() if ln.startswith(prog + ": ")]   # (node logs follow it)
+    print(f"\nexit {r.returncode}: {err}")
+    assert r.returncode == 1 and len(err) == 1 and all(w in err[0] for w in words), (r.returncode, r.stderr[-2000:])
+
+
+def test_parameters_the_hosted_nodes_declare_start_the_graph(tmp_path):
+    sc = temp_scenario(tmp_path, duration_s=0.05, faults=[])
+    r = _run_exe("eha_ftc_ros.nodes.graph", [
+        "-p", f"scenario:={sc}", "-p", "controller.ftc_enabled:=false", "-p", "plant.mass_kg:=40.0",
+        "-p", "faults.rod_pressure.magnitude:=1.0", "-p", "diagnostics_period_samples:=10",
+        "-p", "intra_process:=true", "-p", "use_sim_time:=false"])
+    assert r.returncode == 0, r.stderr[-2000:]
