@@ -20,9 +20,18 @@ Stamps are checked against the receiver's notion of now:
   before it was made, so a genuine stamp is never more than a sample or two ahead of that.  A
   stamp more than ``jump`` samples ahead (default max(5, 5 ms)) is taken only when the next
   message on that input confirms it (newer, and not further ahead than the wall time since
-  allows); until then it is refused with StampAhead.  So one stray sample stamped ahead
+  allows) and comes at least half a sample period after the jump's first message (two foreign
+  messages sent back to back no longer confirm each other); until then it is refused with StampAhead.
+  A confirmed jump is undone (``refuted``) when, within ``resync`` samples of wall time, a message
+  continues the stream from before it: that stream is alive, so the jump was a foreign one.  So one stray sample stamped ahead
   changes nothing, and a stream that really jumps (an upstream restarted later) is taken again
   from its second message.  A stream that resumes after a pause is behind now: taken at once.
+  An upstream that restarted from sample 0 (a restarted realtime plant re-sends sample 0 until
+  the loop closes) is behind the samples already acted on: when nothing was accepted for
+  ``resync`` samples of wall time, such a message restarts the joiner (buffers, held values
+  and the arrival bound forgotten, ``on_resync(old_next_k, k)`` called).  Without it the
+  receivers dropped the restarted stream as stale, no command ever came and the loop stayed
+  dead for good.
 * realtime without a clock: the newest sample accepted, with ``max_ahead``.
 A refused message changes nothing, so a run of far-future stamps never stops the loop.
 Buffers are bounded (``depth`` samples per input; the oldest is forgotten).
@@ -58,11 +67,15 @@ class SampleJoiner:
         clock (None: now() is the newest accepted sample).
     jump : realtime with a clock: samples ahead of now() beyond which a stamp needs confirmation
         (default max(5, 5 ms of samples)).
+    resync : realtime with a clock: samples of wall time without an accepted message after which a
+        message behind the samples acted on restarts the joiner (default max(50, 50 ms of samples)).
+    on_resync : called as on_resync(old_next_k, k) when that happens.
     """
 
     def __init__(self, inputs: Union[Mapping[str, Optional[int]], Iterable[str]], *, lockstep: bool,
                  max_ahead: int = 1000, depth: int = 64, redo_newest: bool = False, default: Any = None,
-                 period_s: Optional[float] = None, clock=None, jump: Optional[int] = None):
+                 period_s: Optional[float] = None, clock=None, jump: Optional[int] = None,
+                 resync: Optional[int] = None, on_resync=None):
         self.offsets: Dict[str, Optional[int]] = dict(inputs) if isinstance(inputs, Mapping) else {n: 0 for n in inputs}
         if not self.offsets:
             raise ValueError("SampleJoiner needs at least one input")
@@ -86,9 +99,17 @@ class SampleJoiner:
         self.jump = int(jump) if jump is not None else (max(5, math.ceil(0.005 / period_s)) if self.timed else 0)
         if self.timed and self.jump < 1:
             raise ValueError(f"jump must be >= 1, got {jump}")
+        self.resync = int(resync) if resync is not None else (max(50, math.ceil(0.05 / period_s)) if self.timed else 0)
+        if self.timed and self.resync < 1:
+            raise ValueError(f"resync must be >= 1, got {resync}")
+        self.on_resync, self.resyncs = on_resync, 0
+        self._default = default
+        self._t_acc: Optional[float] = None  # realtime with a clock: when a joined message was last accepted
+        self._pre: Optional[Tuple[int, int, float, float]] = None  # the state before a confirmed jump
+        self.refuted = 0
         self.single = len(self.offsets) == 1 and self.offsets[self.joined[0]] == 0
         self._c = math.inf       # realtime: min over accepted samples of (arrival - k period_s)
-        self._cand: Dict[str, Tuple[int, float]] = {}   # realtime: an unconfirmed jump per input
+        self._cand: Dict[str, Tuple[int, float, float]] = {}  # realtime: an unconfirmed jump per input (k, t, t first)
 
     def now(self) -> int:
         """The receiver's notion of now: newest accepted sample (lockstep: at least the one waited for)."""
@@ -110,13 +131,57 @@ class SampleJoiner:
             ref = self._now_at(t)
             if k > ref + self.jump:
                 c = self._cand.get(name)
-                if not (c is not None and c[0] < k <= c[0] + math.floor((t - c[1]) / self.period_s) + self.jump):
-                    self._cand[name] = (k, t)
+                follows = c is not None and c[0] < k <= c[0] + math.floor((t - c[1]) / self.period_s) + self.jump
+                # confirmed only by a successor at least half a sample period after the jump's first
+                # message: two foreign messages sent back to back (k, k + 1) confirmed each other, and a
+                # pair stamped 100000 ahead froze the loop (every genuine sample stale) for 100 s
+                if not (follows and t - c[2] >= 0.5 * self.period_s):
+                    self._cand[name] = (k, t, c[2] if follows else t)
                     self.rejected_ahead += 1
                     raise StampAhead(f"stamp of sample {k} is {k - ref} samples ahead of now (sample {ref}); "
                                      "taken only when the next message confirms it")
+            if k > ref + self.jump:  # a confirmed jump: undone if the stream it left goes on (_refuted)
+                self._pre = (self.next_k, self.newest, self._c, t)
         self._cand.pop(name, None)
         self._c = min(self._c, t - k * self.period_s)
+        self._t_acc = t
+
+    def _refuted(self, k: int) -> bool:
+        """Realtime with a clock, a message behind the samples acted on, less than ``resync`` samples
+        of wall time after a confirmed jump: if it continues the stream from before the jump, that
+        stream is alive and the jump was not one (a foreign pair of stamps ahead) -- back to it."""
+        if self._pre is None:
+            return False
+        old_next, old_newest, old_c, t_jump = self._pre
+        t = self.clock()
+        if t - t_jump >= self.resync * self.period_s:
+            self._pre = None
+            return False
+        old_ref = max(old_newest, math.floor((t - old_c) / self.period_s))
+        if k < old_next - (1 if self.redo else 0) or k > old_ref + self.jump:
+            return False
+        for b in self.buf.values():
+            for j in [j for j in b if j > old_ref + self.jump]:
+                del b[j]
+        self.next_k, self.newest, self._c, self._pre = old_next, old_newest, old_c, None
+        self.refuted += 1
+        return True
+
+    def _restarted(self, k: int) -> bool:
+        """Realtime with a clock, a message behind the samples acted on: after ``resync`` samples of
+        wall time without an accepted one, the upstream restarted -- forget everything and take it."""
+        if self._t_acc is None or self.clock() - self._t_acc < self.resync * self.period_s:
+            return False
+        old = self.next_k
+        for b in self.buf.values():  # in place: put() holds a reference
+            b.clear()
+        self.held = {n: self._default for n in self.held}
+        self.held_k = {n: -1 for n in self.held}
+        self.next_k, self.newest, self._c, self._cand, self._t_acc, self._pre = 0, -1, math.inf, {}, None, None
+        self.resyncs += 1
+        if self.on_resync is not None:
+            self.on_resync(old, k)
+        return True
 
     def put(self, name: str, stamp_k: int, value: Any) -> List[Tuple[int, Dict[str, Any]]]:
         """Accept input ``name`` stamped ``stamp_k``; return the samples to act on now, in
@@ -145,7 +210,7 @@ class SampleJoiner:
         k = stamp_k + d
         b = self.buf[name]
         if self.timed:
-            if k < self.next_k - (1 if self.redo else 0):
+            if k < self.next_k - (1 if self.redo else 0) and not (self._refuted(k) or self._restarted(k)):
                 return []  # stale
             self._check_timed(name, k)
         else:

@@ -105,10 +105,22 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
         self.srv_clear = self.create_service(Trigger, "~/clear", self.on_clear)
         self.srv_start = self.create_service(Trigger, "~/start_scenario", self.on_start_scenario)
 
+    def get_parameter_type(self, name):
+        """rclpy returns the Parameter.Type enum, not its int, for an undeclared name when undeclared
+        parameters are allowed (as here): its get_parameter_types service then raised TypeError in
+        the executor and a request naming an unknown parameter stopped the node (the whole process:
+        a composed graph with it).  The int, as for a declared one."""
+        t = super().get_parameter_type(name)
+        return t.value if isinstance(t, Parameter.Type) else t
+
     # ------------------------------------------------------------------ samples
     def on_raw(self, k, h):
         W.check_reading(h)
-        for k, v in self.join.put("raw", k, h):
+        n = self.join.resyncs + self.join.refuted
+        ready = self.join.put("raw", k, h)
+        if self.join.resyncs + self.join.refuted != n:  # realtime: time went back (the plant restarted from
+            self.faults.reset()                          # sample 0, or a foreign jump ahead was undone)
+        for k, v in ready:
             self.process(k, v["raw"])
 
     def process(self, k, h):
@@ -181,6 +193,8 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
                                    {**self.param_faults, **self.pending}, self.st.T)
         except (ConfigError, ValueError, TypeError, OverflowError, OSError) as exc:
             return SetParametersResult(successful=False, reason=" ".join(str(exc).split()))
+        except Exception as exc:  # noqa: BLE001 - out of a parameter callback it stops the process
+            return SetParametersResult(successful=False, reason=f"{type(exc).__name__}: " + " ".join(str(exc).split()))
         if self.enabled and not enabled:  # lock-out: every active fault goes (pre_set cleared the kinds)
             self.pending_scenario = []
             new = {s: None for s in SENSORS}
@@ -205,6 +219,9 @@ class FaultInjectorNode(c.UnsetReadsNotSet, Node):
             self.pending_scenario = FP.scenario_faults(path, t0)
         except (ConfigError, ValueError, OSError) as exc:
             resp.success, resp.message = False, " ".join(str(exc).split())
+            return resp
+        except Exception as exc:  # noqa: BLE001 - out of a service callback it stops the process
+            resp.success, resp.message = False, f"{type(exc).__name__}: " + " ".join(str(exc).split())
             return resp
         resp.success = True
         resp.message = f"{len(self.pending_scenario)} fault(s) from {path}, onsets relative to t = {t0:.6f} s"

@@ -11,6 +11,7 @@ import math
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..core.faults import SENSOR_NAMES, SENSOR_RANGES, full_scale, in_range
+from ..core.params import PUMP_COMMAND_LIMIT_RAD_S
 from ..interfaces import cdr
 from ..interfaces.topics import FRAME_ID
 from .guard import BadInput, joint_values
@@ -98,11 +99,17 @@ class Stamper:
 
 
 def realtime_clock(node) -> dict:
-    """SampleJoiner keywords that make a realtime node's notion of now advance with its wall clock."""
+    """SampleJoiner keywords that make a realtime node's notion of now advance with its wall clock,
+    and report (WARN) an upstream that restarted from an earlier sample (the joiner takes it again)."""
     import time
     if node.p["mode"] == "lockstep":
         return {}
-    return {"period_s": node.setup.plant_cfg.sample_period_s, "clock": time.monotonic}
+
+    def on_resync(old_k, k):
+        node.get_logger().warning(f"inputs restarted: sample {k} after sample {old_k - 1} and a silence (an "
+                                  "upstream node restarted, or a foreign publisher's stamps ran ahead); "
+                                  "following the stream that goes on")
+    return {"period_s": node.setup.plant_cfg.sample_period_s, "clock": time.monotonic, "on_resync": on_resync}
 
 
 def type_name(msg_type) -> str:
@@ -208,6 +215,8 @@ def pump_subscription(node, guard, st: Stamper, topic: str, cb, qos):
         k = st.k_checked(ns)
         if not math.isfinite(u):
             raise BadInput(f"non-finite pump velocity {u!r}")
+        if not abs(u) <= PUMP_COMMAND_LIMIT_RAD_S:  # (a foreign 1e308 was applied and fed to the observer)
+            raise BadInput(f"pump velocity {u!r} rad/s beyond any pump (|u| <= {PUMP_COMMAND_LIMIT_RAD_S:g})")
         cb(k, u)
     return _subscribe(node, JointState, topic, guard.wrap(topic, on_bytes), qos)
 
