@@ -127,7 +127,7 @@ class ControllerNode(Node):
         lvl, msg, vals = self.guard.status(lvl, msg, {
             "sample": k, "mode": self.ctrl.params.mode, "ftc_enabled": self.ftc, "pump_command_rad_s": u,
             "estimator": "silent" if self.silent.tripped else "ok",
-            **{key: last.get(key, float("nan")) for key in ("x_ref_m", "force_ref_n", "force_meas_n")}})
+            **{key: last.get(key, "n/a") for key in ("x_ref_m", "force_ref_n", "force_meas_n")}})  # n/a: no step yet
         d.status = [status("eha/controller", lvl, msg, vals, namespace=self.get_namespace())]
         self.pub_diag.publish(d)
 
