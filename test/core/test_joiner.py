@@ -5,6 +5,15 @@ import pytest
 from eha_ftc_ros.core.joiner import DuplicateSample, SampleJoiner, StampAhead
 
 
+def _on_time_stream(t, T, n=100, **kw):
+    """A realtime joiner on input y, clocked by t[0], fed samples 0..n-1 one period apart (each taken)."""
+    j = SampleJoiner(["y"], lockstep=False, period_s=T, clock=lambda: t[0], **kw)
+    for k in range(n):
+        t[0] += T
+        assert j.put("y", k, k) == [(k, {"y": k})]
+    return j
+
+
 def test_lockstep_acts_in_order_when_every_input_is_there():
     j = SampleJoiner(["y", "est"], lockstep=True)
     assert j.put("y", 1, "y1") == []            # sample 1 before sample 0: buffered
@@ -119,10 +128,8 @@ def test_realtime_one_stray_sample_far_ahead_changes_nothing():
     pump).  Now it is refused, and so is every later one of its kind that nothing confirms."""
     t = [10.0]
     T = 1e-3
-    j = SampleJoiner(["y"], lockstep=False, period_s=T, clock=lambda: t[0])
-    for k in range(100):
-        t[0] += T
-        assert j.put("y", k, k) == [(k, {"y": k})]
+    j = _on_time_stream(t, T)
+    k = 99
     for stray in (99 + 900, 99 + 9, 10 ** 9):
         with pytest.raises(StampAhead, match="ahead"):
             j.put("y", stray, "stray")
@@ -220,10 +227,7 @@ def test_realtime_two_foreign_messages_back_to_back_do_not_confirm_a_jump():
     A confirmation must come half a sample period after the jump's first message."""
     t = [1.0]
     T = 1e-3
-    j = SampleJoiner(["y"], lockstep=False, redo_newest=True, period_s=T, clock=lambda: t[0])
-    for k in range(100):
-        t[0] += T
-        j.put("y", k, k)
+    j = _on_time_stream(t, T, redo_newest=True)
     t[0] += 1e-5
     for stray in (100_100, 100_101, 100_102):       # back to back (10 us apart)
         with pytest.raises(StampAhead):
@@ -240,10 +244,7 @@ def test_realtime_a_false_jump_that_got_through_is_undone_by_the_stream_it_left(
     sample undoes it (refuted) and is taken.  A real jump leaves no stream behind and stays."""
     t = [1.0]
     T = 1e-3
-    j = SampleJoiner(["y"], lockstep=False, redo_newest=True, period_s=T, clock=lambda: t[0])
-    for k in range(100):
-        t[0] += T
-        j.put("y", k, k)
+    j = _on_time_stream(t, T, redo_newest=True)
     with pytest.raises(StampAhead):
         j.put("y", 100_100, "a")
     t[0] += T
