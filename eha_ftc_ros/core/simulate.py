@@ -503,19 +503,15 @@ def baseline_warnings(setup: Setup) -> list[str]:
     k = np.arange(math.ceil(lo / T - 1e-9), math.ceil(hi / T - 1e-9))
     ts = k[(k * T >= lo - 1e-12) & (k * T < hi - 1e-12) & (k * T <= setup.scenario.duration_s + 1e-12)] * T
     out = []
-    for i, f in enumerate(setup.scenario.faults):
-        on = float(f.get("onset_s", 0.0))
-        dur = f.get("duration_s")
-        end = on + float(dur) if dur is not None else math.inf
-        if on < hi and end > lo and f.get("kind") in PIECEWISE_LINEAR_KINDS:
-            fault = make_fault(f)
-            if not any(fault.apply(float(t), 0.0, 0.0) != 0.0 for t in ts):
-                continue
-        if on < hi and end > lo:
-            out.append(f"fault {i + 1} ({f.get('kind')} on {f.get('sensor')}, from {on:g} s) is active during the "
-                       f"estimator's healthy-baseline window {lo:g}-{hi:g} s: it is taken for model error, so it is "
-                       f"partly masked and its end looks like a fault of the opposite sign (faults must start at or "
-                       f"after arm_after_s = {hi:g} s; docs/method.md, 'Healthy baseline')")
+    for i, f in enumerate(map(make_fault, setup.scenario.faults)):
+        if not (f.onset_s < hi and f.end_s > lo):
+            continue
+        if f.kind in PIECEWISE_LINEAR_KINDS and not any(f.apply(float(t), 0.0, 0.0) != 0.0 for t in ts):
+            continue
+        out.append(f"fault {i + 1} ({f.kind} on {f.sensor}, from {f.onset_s:g} s) is active during the "
+                   f"estimator's healthy-baseline window {lo:g}-{hi:g} s: it is taken for model error, so it is "
+                   f"partly masked and its end looks like a fault of the opposite sign (faults must start at or "
+                   f"after arm_after_s = {hi:g} s; docs/method.md, 'Healthy baseline')")
     return out
 
 
