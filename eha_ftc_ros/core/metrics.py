@@ -216,21 +216,24 @@ def episode_detection_delays_s(t, fault_active, detected, merge_gap: int = 0) ->
     return out
 
 
-def alarm_at_onset(fault_active, detected, merge_gap: int = 0) -> list[bool]:
-    """Per fault episode: the alarm (``detected``) was already raised at the sample before its onset."""
+def _flags(fault_active, detected) -> tuple[np.ndarray, np.ndarray]:
+    """``fault_active`` and ``detected`` as bool arrays, checked 1-D and of equal length."""
     a = np.asarray(fault_active, dtype=bool)
     d = np.asarray(detected, dtype=bool)
     if a.shape != d.shape or a.ndim != 1:
         raise ConfigError("fault_active and detected must be 1-D of equal length")
+    return a, d
+
+
+def alarm_at_onset(fault_active, detected, merge_gap: int = 0) -> list[bool]:
+    """Per fault episode: the alarm (``detected``) was already raised at the sample before its onset."""
+    a, d = _flags(fault_active, detected)
     return [i0 > 0 and bool(d[i0 - 1]) for i0, _ in fault_episodes(a, merge_gap)]
 
 
 def missed_episodes(fault_active, detected, merge_gap: int = 0) -> int:
     """The number of fault episodes never detected while their fault was active."""
-    a = np.asarray(fault_active, dtype=bool)
-    d = np.asarray(detected, dtype=bool)
-    if a.shape != d.shape or a.ndim != 1:
-        raise ConfigError("fault_active and detected must be 1-D of equal length")
+    a, d = _flags(fault_active, detected)
     return sum(1 for i0, i1 in fault_episodes(a, merge_gap) if not np.any(a[i0:i1] & d[i0:i1]))
 
 
@@ -261,10 +264,7 @@ def missed_detection(fault_active, detected, merge_gap: int = 0) -> bool | None:
     """True when some fault episode (fault_episodes) was never detected while its fault was active;
     None when no fault was active.  Before, one detected episode hid every later missed one (a run
     with a detected 6 kPa fault and a missed one afterwards reported missed_detection False)."""
-    a = np.asarray(fault_active, dtype=bool)
-    d = np.asarray(detected, dtype=bool)
-    if a.shape != d.shape or a.ndim != 1:
-        raise ConfigError("fault_active and detected must be 1-D of equal length")
+    a, d = _flags(fault_active, detected)
     if not a.any():
         return None
     return missed_episodes(a, d, merge_gap) > 0
