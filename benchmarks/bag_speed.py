@@ -33,7 +33,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
+from eha_ftc_ros.cli.domains import free_domain_id  # noqa: E402
 
 
 def _cpu_s(pid: int) -> float:
@@ -73,7 +73,7 @@ def sustained(rate: float, n_topics: int, seconds: float, profile: str = "") -> 
     from eha_ftc_ros.bag.reader import BagReader
     from eha_ftc_ros.cli.run_scenario import node_env
     from eha_ftc_ros.nodes.common import RT_QOS
-    domain = random_domain_id()
+    domain = free_domain_id()
     out = Path(tempfile.mkdtemp(prefix="bag_speed_s_")) / "bag"
     topics = [f"/eha/bench/t{i}" for i in range(n_topics)]
     prof = ["-m", "cProfile", "-o", profile] if profile else []
@@ -133,7 +133,7 @@ def lockstep_cost(sc: Path, setup, tmp: Path, deployment: str) -> dict:
     rate, msgs = {}, 0
     for label, bag in (("without recorder", None), ("with recorder", tmp / f"bag_{deployment}")):
         work = tmp / f"{deployment}_{label.replace(' ', '_')}"
-        log, wall = run_graph(sc, setup, True, random_domain_id(), work, bag_dir=bag, deployment=deployment)
+        log, wall = run_graph(sc, setup, True, free_domain_id(), work, bag_dir=bag, deployment=deployment)
         loop = float(np.load(work / "plant.npz")["wall_s"])
         rate[label] = len(log.t) / loop
         extra = ""

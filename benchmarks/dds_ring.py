@@ -74,11 +74,11 @@ def main() -> int:
     if args.member is not None:
         member(args.member, args.extra_readers, args.samples)
         return 0
-    from eha_ftc_ros.cli.options import random_domain_id
+    from eha_ftc_ros.cli.domains import free_domain_id
     print(f"load before (1/5/15 min)  {' '.join(open('/proc/loadavg').read().split()[:3])}")
     for _ in range(args.rounds):
         for extra in ([True] if args.extra_readers else [False, True]):
-            env = dict(os.environ, ROS_DOMAIN_ID=str(random_domain_id()), PYTHONPATH=str(REPO))
+            env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), PYTHONPATH=str(REPO))
             cmd = [sys.executable, __file__, "--samples", str(args.samples), "--member"]
             flag = ["--extra-readers"] if extra else []
             procs = [subprocess.Popen(cmd + [str(i)] + flag, env=env) for i in (1, 2, 3, 0)]

@@ -27,7 +27,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
+from eha_ftc_ros.cli.domains import free_domain_id  # noqa: E402
 
 
 def scenario(tmp: Path, duration: float, name: str = "bench") -> Path:
@@ -46,7 +46,7 @@ def cpu_s(pid: int) -> float:
 def lockstep(sc, setup, tmp, n_ref, ref, deployment, record):
     from eha_ftc_ros.cli.run_scenario import run_graph
     work = tmp / f"ls_{deployment}_{record}"
-    log, wall = run_graph(sc, setup, True, random_domain_id(), work, deployment=deployment,
+    log, wall = run_graph(sc, setup, True, free_domain_id(), work, deployment=deployment,
                           bag_dir=(work / "bag") if record else None)
     loop = float(np.load(work / "plant.npz")["wall_s"])
     diff = float(np.max(np.abs(log.x - ref.x)))
@@ -62,7 +62,7 @@ def realtime(sc, tmp, seconds, rate_hz=1000.0, deployment="composed"):
     params = {n: {"scenario": str(sc), "mode": "realtime"} for n in NODES}
     params["plant"].update(rate_hz=rate_hz, log_path=str(work / "plant_rt.npz"))
     params["estimator"]["log_path"] = str(work / "estimator_rt.npz")
-    g = Graph(params, random_domain_id(), work, deployment=deployment)
+    g = Graph(params, free_domain_id(), work, deployment=deployment)
     pids = {n: p.pid for n, (p, _) in g.procs.items()}
     try:
         time.sleep(6.0)  # imports + discovery (the late joiner can take ~3 s)

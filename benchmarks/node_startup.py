@@ -20,7 +20,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
+from eha_ftc_ros.cli.domains import free_domain_id  # noqa: E402
 MODULES = {"plant": "eha_ftc_ros.nodes.plant_node", "fault_injector": "eha_ftc_ros.nodes.fault_injector_node",
            "estimator": "eha_ftc_ros.nodes.estimator_node", "controller": "eha_ftc_ros.nodes.controller_node",
            "graph": "eha_ftc_ros.nodes.graph"}
@@ -30,7 +30,7 @@ def env():
     e = os.environ.copy()
     e["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in e.get("PYTHONPATH", "").split(os.pathsep) if p])
     e.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_startup_"))
-    e["ROS_DOMAIN_ID"] = str(random_domain_id())
+    e["ROS_DOMAIN_ID"] = str(free_domain_id())
     e["PYTHONUNBUFFERED"] = "1"
     return e
 

@@ -103,7 +103,7 @@ def processes(args) -> int:
     sys.path[:0] = [str(tree)]
     os.environ["PYTHONPATH"] = os.pathsep.join([str(tree)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_rt_false_"))
-    from eha_ftc_ros.cli.options import random_domain_id
+    from eha_ftc_ros.cli.domains import free_domain_id
     import numpy as np
     import rclpy
     from rclpy.context import Context
@@ -116,7 +116,7 @@ def processes(args) -> int:
     doc.update(duration_s=3600.0, faults=[], windows_s=[[0.0, 3600.0]])
     sc = tmp / "nofault.yaml"
     sc.write_text(yaml.safe_dump(doc))
-    domain = random_domain_id()
+    domain = free_domain_id()
     params = {n: {"scenario": str(sc), "mode": "realtime"} for n in R.NODES}
     params["plant"].update(rate_hz=args.rate_hz, log_path=str(tmp / "plant_rt.npz"))
     params["estimator"]["log_path"] = str(tmp / "estimator_rt.npz")

@@ -193,7 +193,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
 
     Starts ``python -m eha_ftc_ros.nodes.estimator_node`` (lockstep, use_sim_time, the bag's
     scenario and config, the gains as ``--params-file``) on ``domain_id`` (default: random in
-    1-101, see options.random_domain_id), publishes the recorded estimator inputs sample by sample (k's /eha/sensors/all,
+    1-101 that no other run holds, see domains.claim_domain), publishes the recorded estimator inputs sample by sample (k's /eha/sensors/all,
     wait for its /eha/estimate/alpha of k, k's /eha/pump/command, ...), and reads back the
     estimates the node logs to its ``log_path`` .npz when it exits after the last sample.
 
@@ -216,11 +216,11 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
     from ..core.params import ConfigError
     from ..core.simulate import gains_file_for, gate_params_from
     from ..nodes import common as c
-    from .options import random_domain_id
+    from .domains import claim_domain
     from .processes import start_node, stop_process
 
     work = Path(tempfile.mkdtemp(prefix="eha_open_loop_node_"))
-    proc = None
+    proc = claim = None
     try:
         reader = open_bag(bag)
         setup, sc = setup_from_bag(reader, scenario, config_dir, workdir=work / "bag")
@@ -250,7 +250,8 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
             params_file = gains_file_for(setup.scenario, config_dir).resolve()
         sensors, commands, source = estimator_inputs(reader, log, T_ns)
 
-        domain = int(domain_id) if domain_id is not None else random_domain_id()
+        claim = claim_domain(None if domain_id is None else int(domain_id))  # held until we return
+        domain = claim.id
         npz = work / "estimator.npz"
         params = {"mode": "lockstep", "use_sim_time": True, "exit_at_end": True,
                   "scenario": str(scenario_path), "log_path": str(npz),
@@ -350,6 +351,8 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
     finally:
         if proc is not None:
             stop_process(proc)
+        if claim is not None:
+            claim.release()
         shutil.rmtree(work, ignore_errors=True)
 
 

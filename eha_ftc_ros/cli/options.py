@@ -1,6 +1,6 @@
 """Command-line value checks shared by the CLIs: argparse ``type=`` functions that reject a bad
 value when it is given (Parser then prints ``prog: error: argument --x: ...`` and exits 2),
-and the ROS domain id a run picks when none is given.
+and the ROS domain id range a run picks from when none is given (cli/domains.py claims one).
 
 ROS domain ids: Fast DDS computes its ports as 7400 + 250 x domain + ..., so 232 is the largest
 id it accepts. On Linux, ids above 101 can put those ports into the ephemeral port range
@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import random
 
 
 class Parser(argparse.ArgumentParser):
@@ -92,14 +91,3 @@ def domain_id(text: str) -> int:
         raise argparse.ArgumentTypeError(
             f"valid ROS domain ids are 0-{DOMAIN_ID_MAX} (Fast DDS limit), got {text!r}")
     return v
-
-
-def random_domain_id(rng=random) -> int:
-    """An isolated ROS domain id for a run: random in DEFAULT_DOMAIN_RANGE (1-101), never the
-    ROS_DOMAIN_ID of the environment (the user's own graph)."""
-    lo, hi = DEFAULT_DOMAIN_RANGE
-    mine = os.environ.get("ROS_DOMAIN_ID", "").strip()
-    while True:
-        d = rng.randint(lo, hi)
-        if str(d) != mine:
-            return d

@@ -35,7 +35,7 @@ Open-loop through a fresh estimator node (the ROS node, not just its core)::
 
 starts ``python -m eha_ftc_ros.nodes.estimator_node`` (lockstep, use_sim_time, the bag's
 attached scenario and config, the gains as ``--params-file``) on its own ROS domain (default
-random in 1-101), publishes the recorded /eha/sensors/all (built from the per-sensor
+a random one in 1-101 that no other eha_ftc_ros run holds), publishes the recorded /eha/sensors/all (built from the per-sensor
 /eha/sensors/* when the bag lacks it) and /eha/pump/command sample by sample -- k's reading,
 then wait for the node's /eha/estimate/alpha of k, then k's command -- so nothing is dropped,
 and compares the estimates the node logs at its end with the recorded ones (same outputs as
@@ -69,7 +69,8 @@ def main(argv=None) -> int:
                     help="open loop: feed the recorded inputs to a fresh estimator node process instead of "
                          "the offline core estimator")
     ap.add_argument("--domain-id", type=opts.domain_id, default=None,
-                    help="open loop --node: ROS_DOMAIN_ID of the estimator node (default: random in 1-101)")
+                    help="open loop --node: ROS_DOMAIN_ID of the estimator node (default: a random "
+                         "one in 1-101 that no other eha_ftc_ros run holds)")
     ap.add_argument("--gains", default=None, help="open loop: gains YAML (synthesize_gains output)")
     ap.add_argument("--scenario", default=None, help="open loop: scenario YAML (default: attached to the bag)")
     ap.add_argument("--config-dir", default=None, help="open loop: config dir (default: attached to the bag)")
@@ -104,6 +105,7 @@ def main(argv=None) -> int:
         ap.error("--loop-count: only with --loop")
     from ..bag.errors import BagError
     from ..core.params import ConfigError
+    from .domains import DomainInUse
     if args.ros_args is not None:
         args.ros_args = ["--ros-args"] + args.ros_args
     try:
@@ -113,7 +115,7 @@ def main(argv=None) -> int:
                 return 2
             return run_open_loop(args)
         return run_publish(args)
-    except (BagError, ConfigError, ValueError, OSError, KeyError) as exc:
+    except (BagError, ConfigError, DomainInUse, ValueError, OSError, KeyError) as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
     except TimeoutError as exc:

@@ -442,14 +442,14 @@ def realtime_timing_of(work: Path, setup) -> dict:
 
 
 def main(argv=None) -> int:
-    from ..core import metrics
-    from ..core.simulate import Scenario, load_setup, package_config_dir, results_for
+    from ..core.simulate import Scenario, load_setup, package_config_dir
     ap = opts.Parser(prog="run_scenario", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scenario", nargs="?", default=str(package_config_dir() / "scenarios" / "paper.yaml"))
     ap.add_argument("--out", default="results/graph", help="output directory")
     ap.add_argument("--domain-id", type=opts.domain_id, default=None,
-                    help=f"ROS_DOMAIN_ID, 0-{opts.DOMAIN_ID_MAX} (default: random in 1-101, not the environment's)")
+                    help=f"ROS_DOMAIN_ID, 0-{opts.DOMAIN_ID_MAX} (default: a random one in 1-101 that no other "
+                         "eha_ftc_ros run holds, not the environment's; a given id held by another run is refused)")
     ap.add_argument("--config-dir", default=None, help="config directory (default: the package's config/)")
     ap.add_argument("--console-scripts", action="store_true",
                     help="start the nodes as console scripts (plant, ...) instead of python -m")
@@ -496,6 +496,20 @@ def main(argv=None) -> int:
         if lacking:
             print(f"note: `analyze` cannot rebuild these runs from their bags: {len(lacking)} topic(s) it needs "
                   f"are not recorded ({' '.join(lacking)})")
+    from .domains import DomainInUse, claim_domain
+    try:  # before --out is touched: a refused run changes nothing
+        claim = claim_domain(args.domain_id)
+    except DomainInUse as exc:
+        print(f"run_scenario: error: {exc}", file=sys.stderr)
+        return 2
+    with claim:
+        return _run(args, sc, setup, topics, claim.id)
+
+
+def _run(args, sc, setup, topics, domain: int) -> int:
+    """main() after its checks: the two runs on the claimed ``domain``, the table, the files."""
+    from ..core import metrics
+    from ..core.simulate import results_for
     from .analyze import prepare_out_dir
     try:
         out = prepare_out_dir(args.out, "run_scenario")
@@ -505,7 +519,7 @@ def main(argv=None) -> int:
     removed = clear_previous_run(out)  # every option checked: a refused run changes nothing
     if removed:
         print(f"replacing the previous run in {out} ({', '.join(removed)})")
-    domain = args.domain_id if args.domain_id is not None else opts.random_domain_id()
+    # the domain is claimed (domains.claim_domain) for as long as this run uses it
 
     def on_term(signum, frame):
         raise KeyboardInterrupt

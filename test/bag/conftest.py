@@ -12,7 +12,8 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
-from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
+sys.path.insert(0, str(REPO / "test" / "nodes"))  # graph_util.next_domain
+from graph_util import next_domain  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_"))
 
 DURATION = 1.2
@@ -36,7 +37,7 @@ def run(work):
     from eha_ftc_ros.cli import run_scenario, simulate
     out = work / "graph"
     code = run_scenario.main([str(work / "scenario.yaml"), "--out", str(out), "--no-figures",
-                              "--domain-id", str(random_domain_id())])
+                              "--domain-id", str(next_domain())])
     assert code == 0
     assert simulate.main([str(work / "scenario.yaml"), "--out", str(work / "sim"), "--no-figures"]) == 0
     return out

@@ -16,7 +16,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
-from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
+from graph_util import next_domain  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_"))
 
 from eha_ftc_ros.bag.errors import BagError  # noqa: E402
@@ -79,7 +79,7 @@ def test_writer_bad_output_one_line_nothing_left(tmp_path, tmpfs):
 
 
 def test_record_bad_output_one_line_exit_nonzero(tmp_path, tmpfs):
-    domain = random_domain_id()
+    domain = next_domain()
     for path, cause in _bad_output_cases(tmp_path, tmpfs):
         proc = _record(path, domain)
         out, _ = proc.communicate(timeout=60)
@@ -103,7 +103,7 @@ def test_record_full_disk_closes_a_readable_bag(tmp_path, tmpfs):
 
     disk = tmpfs("3m")
     out = disk / "full_bag"
-    domain = random_domain_id()
+    domain = next_domain()
     proc = _record(out, domain, "-p", "topics:=['/eha/big']", "-p", "discovery_period_s:=0.1",
                    "-p", "flush_period_s:=0.2")
     ctx = Context()
@@ -269,7 +269,7 @@ def test_record_bad_parameter_is_one_line_exit_2_and_no_bag(tmp_path, param, nee
     """`record -p flush_period_s:=0.0` was a busy timer (90 % CPU) that SIGINT no longer stopped;
     a negative or NaN period, a wrong type or an rcl argument error was a traceback."""
     out = tmp_path / "bag"
-    proc = _record(out, random_domain_id(), "-p", param)
+    proc = _record(out, next_domain(), "-p", param)
     try:
         text, _ = proc.communicate(timeout=30)
     except subprocess.TimeoutExpired:
@@ -291,7 +291,7 @@ def test_record_parameters_are_read_only(tmp_path):
 
     from eha_ftc_ros.bag.record_node import Recorder
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=random_domain_id())
+    rclpy.init(context=ctx, domain_id=next_domain())
     node = Node("recorder", context=ctx, parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])
     rec = Recorder(node)
     try:

@@ -1,6 +1,5 @@
 """The recorder node: in-process with a publisher, late topics, QoS matching, SIGTERM."""
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -12,6 +11,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+from graph_util import next_domain  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_"))
 
 import rclpy  # noqa: E402
@@ -25,11 +25,8 @@ from std_msgs.msg import String  # noqa: E402
 from eha_ftc_ros.bag.record_node import Recorder  # noqa: E402
 from eha_ftc_ros.bag.reader import BagReader  # noqa: E402
 
-_DOMAINS = random.sample(range(100, 200), 10)
-
-
 def _domain():
-    return _DOMAINS.pop()
+    return next_domain()
 
 
 class Graph:

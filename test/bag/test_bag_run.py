@@ -17,7 +17,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
-from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
+from graph_util import next_domain  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_run_"))
 
 from eha_ftc_ros.bag.reader import BagReader  # noqa: E402
@@ -43,7 +43,7 @@ def env_for(domain):
 
 def run_cli(module, args, domain=None, timeout=120):
     return subprocess.run([sys.executable, "-m", module] + [str(a) for a in args], cwd=str(REPO),
-                          env=env_for(domain or random_domain_id()), capture_output=True, text=True,
+                          env=env_for(domain or next_domain()), capture_output=True, text=True,
                           timeout=timeout)
 
 
@@ -354,7 +354,7 @@ def test_replay_fast_remap_clock_offset_rate(run, n_samples):
     bag = run / "bags" / "ftc"
     recorded = [m.velocity[0] for _, _, m in BagReader(bag).decoded("/eha/pump/command")]
     rod = [m.fluid_pressure for _, _, m in BagReader(bag).decoded("/eha/sensors/rod_pressure")]
-    domain = random_domain_id()
+    domain = next_domain()
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     ex = SingleThreadedExecutor(context=ctx)

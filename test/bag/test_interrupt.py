@@ -121,10 +121,10 @@ def test_ctrl_c_during_bag_recover_is_one_line_and_leaves_no_destination(tmp_pat
 def test_ctrl_c_while_replay_fast_waits_for_subscribers(tmp_path):
     """--fast first waits for a subscriber on every topic; Ctrl-C there only set a flag, and the
     wait ran on to its timeout: 'replay: error: no matched subscriber within 30 s', exit 2."""
-    from eha_ftc_ros.cli.options import random_domain_id
+    from graph_util import next_domain
     logs = tmp_path / "roslog"
     logs.mkdir()
-    env = dict(_env(), ROS_DOMAIN_ID=str(random_domain_id()), ROS_LOG_DIR=str(logs))
+    env = dict(_env(), ROS_DOMAIN_ID=str(next_domain()), ROS_LOG_DIR=str(logs))
     proc = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.replay", str(ROOT / "bags" / "paper_ftc"),
                              "--fast", "--wait-timeout", "120"], cwd=tmp_path, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)

@@ -17,7 +17,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
-from eha_ftc_ros.cli.options import random_domain_id  # noqa: E402
+from graph_util import next_domain  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_bag_"))
 
 websockets = pytest.importorskip("websockets")
@@ -124,7 +124,7 @@ async def _client(port, wanted, n_each, timeout_s):
 
 
 def test_live_view_serves_the_graph(tmp_path):
-    domain = random_domain_id()
+    domain = next_domain()
     env = os.environ.copy()
     env["ROS_DOMAIN_ID"] = str(domain)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
@@ -187,7 +187,7 @@ def test_live_view_bad_parameter_is_one_line_exit_2(param, needle):
     """A parameter of the wrong type or a discovery period <= 0 / NaN was a traceback (or, 0.0, a busy
     timer that served forever): one ERROR line and exit 2 before the server listens."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
-    env["ROS_DOMAIN_ID"] = str(random_domain_id())
+    env["ROS_DOMAIN_ID"] = str(next_domain())
     try:
         any_port = [] if param.startswith("port") else ["-p", "port:=0"]  # should it listen: a free port
         r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.bag.live_view", "--ros-args", "-p", param] + any_port,
@@ -206,7 +206,7 @@ def test_live_view_parameters_are_read_only():
 
     from eha_ftc_ros.bag.live_view import LiveView
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=random_domain_id())
+    rclpy.init(context=ctx, domain_id=next_domain())
     node = Node("live_view", context=ctx, parameter_overrides=[Parameter("port", value=0)])
     view = LiveView(node)
     try:
@@ -228,7 +228,7 @@ def test_live_view_follows_its_namespace():
 
     from eha_ftc_ros.bag.live_view import LiveView
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=random_domain_id())
+    rclpy.init(context=ctx, domain_id=next_domain())
     try:
         for ns, mine, other in (("/", "/eha/sensors/all", "/left_aileron/eha/sensors/all"),
                                 ("/left_aileron", "/left_aileron/eha/sensors/all", "/eha/sensors/all")):

@@ -15,7 +15,6 @@ The recorded run is the session fixture of conftest.py, shared with test_bag_run
 """
 import json
 import os
-import random
 import subprocess
 import sys
 import tempfile
@@ -26,10 +25,9 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
+from graph_util import next_domain  # noqa: E402
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="roslog_open_loop_node_"))
 
-#: distinct ROS domains for the runs of this module
-DOMAINS = iter(random.sample(range(100, 231), 10))
 
 
 def env_for(domain):
@@ -40,12 +38,12 @@ def env_for(domain):
 
 def run_cli(module, args, timeout=120):
     return subprocess.run([sys.executable, "-m", module] + [str(a) for a in args], cwd=str(REPO),
-                          env=env_for(next(DOMAINS)), capture_output=True, text=True, timeout=timeout)
+                          env=env_for(next_domain()), capture_output=True, text=True, timeout=timeout)
 
 
 def test_node_same_gains_is_exactly_zero(run, n_samples):
     from eha_ftc_ros.cli.open_loop import open_loop_node
-    rep, log, new = open_loop_node(run / "bags" / "ftc", domain_id=next(DOMAINS))
+    rep, log, new = open_loop_node(run / "bags" / "ftc", domain_id=next_domain())
     assert rep["samples"] == n_samples
     assert rep["estimator"].startswith("estimator node")
     assert rep["node"]["samples_fed"] == n_samples
@@ -66,7 +64,7 @@ def test_node_other_gains_table_json_plot(run, work, other_gains, n_samples):
     from eha_ftc_ros.cli.open_loop import open_loop
     out = work / "open_loop_node_other"
     r = run_cli("eha_ftc_ros.cli.replay", ["--open-loop", "--node", run / "bags" / "ftc", "--gains", other_gains,
-                                           "--out", out, "--domain-id", next(DOMAINS)])
+                                           "--out", out, "--domain-id", next_domain()])
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "open_loop.json").read_text())
     assert rep["estimator"].startswith("estimator node")
@@ -113,7 +111,7 @@ def test_node_builds_sensors_all_from_per_sensor_topics(run, work):
     from eha_ftc_ros.cli.open_loop import open_loop_node
     bag = _copy_bag(run / "bags" / "ftc", work / "no_sensors_all", drop=("/eha/sensors/all", "/eha/sensors/raw/all"))
     assert "/eha/sensors/all" not in BagReader(bag).topics()
-    rep, log, new = open_loop_node(bag, domain_id=next(DOMAINS))
+    rep, log, new = open_loop_node(bag, domain_id=next_domain())
     assert rep["node"]["inputs"][0].startswith("/eha/sensors/{position,head_pressure,rod_pressure}")
     assert rep["max_abs_difference_whole_run"] == 0.0
     for k in ("xhat", "fhat", "alpha", "residual"):

@@ -276,19 +276,6 @@ def test_cli_numeric_options_are_checked_when_given(tmp_path, capsys):
         assert exc.value.code == 2 and last.startswith(f"run_scenario: error: argument {opt}: ") and needle in last, last
 
 
-def test_random_domain_stays_below_the_ephemeral_ports(monkeypatch):
-    """The default domain of run_scenario / replay --node: 1-101 (Fast DDS ports of higher ids can
-    fall into Linux's ephemeral range), never the environment's ROS_DOMAIN_ID."""
-    import random
-
-    from eha_ftc_ros.cli.options import random_domain_id
-    monkeypatch.setenv("ROS_DOMAIN_ID", "42")
-    rng = random.Random(0)
-    seen = {random_domain_id(rng) for _ in range(5000)}
-    assert seen == set(range(1, 102)) - {42}
-    assert 1 <= next_domain() <= 101
-
-
 def test_a_rerun_replaces_the_previous_runs_products_and_nothing_else(tmp_path):
     """Re-running into the same --out with --no-record / --no-figures used to leave the old
     bags and figures beside the new results.json, without a word."""

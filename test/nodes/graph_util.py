@@ -1,9 +1,8 @@
 """Helpers of the node tests: temp scenarios, an isolated rclpy context, the in-process graph."""
 from __future__ import annotations
 
-import itertools
+import collections
 import os
-import random
 import tempfile
 import time
 from pathlib import Path
@@ -13,17 +12,23 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 SCEN = REPO / "config" / "scenarios"
-_dom = itertools.count(random.randint(0, 20))
+#: the domains this test process holds (domains.claim_domain); the oldest is given back when more
+#: than this many are held: the tests of one process run one after another
+_HELD = collections.deque()
+KEEP_CLAIMS = 16
 
 
 def next_domain() -> int:
-    """Distinct ROS_DOMAIN_ID per test (pid-based block so parallel sessions do not collide):
-    1-100, the range of eha_ftc_ros.cli.options.random_domain_id (above 101 Fast DDS ports can
-    fall into Linux's ephemeral port range), never the environment's ROS_DOMAIN_ID."""
-    while True:
-        d = 1 + (os.getpid() % 5) * 20 + next(_dom) % 20
-        if str(d) != os.environ.get("ROS_DOMAIN_ID", "").strip():
-            return d
+    """A ROS_DOMAIN_ID no other eha_ftc_ros process on this machine holds (another test session,
+    a run_scenario): claimed for this process, in 1-101 (the range of domains.claim_domain's
+    random pick: above 101 Fast DDS ports can fall into Linux's ephemeral port range), never the
+    environment's ROS_DOMAIN_ID. A child started on it (run_scenario --domain-id D) may use it."""
+    from eha_ftc_ros.cli.domains import claim_domain
+    claim = claim_domain()
+    _HELD.append(claim)
+    while len(_HELD) > KEEP_CLAIMS:
+        _HELD.popleft().release()
+    return claim.id
 
 
 def temp_scenario(tmp: Path, base="paper.yaml", duration_s=2.0, **over) -> Path:

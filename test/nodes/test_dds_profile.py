@@ -10,7 +10,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from eha_ftc_ros.cli.options import random_domain_id
+from graph_util import next_domain
 from eha_ftc_ros.cli.run_scenario import node_env
 from eha_ftc_ros.nodes import runtime
 
@@ -82,7 +82,7 @@ def test_replay_fast_profile_parses(tmp_path, monkeypatch):
     """Fast DDS reads config/fastdds_replay_fast.xml without a parser error (a malformed profile
     is only an error line on stdout, and the participant falls back to the defaults)."""
     _clean_env(monkeypatch, tmp_path)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random_domain_id()), PYTHONPATH=str(REPO),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), PYTHONPATH=str(REPO),
                FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds_replay_fast.xml"))
     code = ("import rclpy; from std_msgs.msg import Int64; rclpy.init(); n = rclpy.create_node('p'); "
             "n.create_publisher(Int64, 'probe', 10); n.destroy_node(); rclpy.shutdown(); print('ok')")
@@ -101,7 +101,7 @@ def test_a_writer_is_acknowledged_within_its_heartbeat_period(tmp_path, monkeypa
     acknowledges only in answer to a heartbeat: with Fast DDS's default period (3 s) each of these
     waits took 2.8-3.0 s (SKIP_DEFAULT_XML=1), with the profile's 100 ms 0.1 s at most."""
     _clean_env(monkeypatch, tmp_path)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random_domain_id()), PYTHONPATH=str(REPO))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), PYTHONPATH=str(REPO))
     env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     reader = subprocess.Popen([sys.executable, "-c", READER], env={**env, "SKIP_DEFAULT_XML": "1"},
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

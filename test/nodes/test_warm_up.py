@@ -12,7 +12,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from eha_ftc_ros.cli.options import random_domain_id
+from graph_util import next_domain
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -58,7 +58,7 @@ NODES = KERNELS + textwrap.dedent("""
 
 def _run(code):
     scenario = str(REPO / "config" / "scenarios" / "paper.yaml")
-    env = dict(os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID=str(random_domain_id()))
+    env = dict(os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID=str(next_domain()))
     r = subprocess.run([sys.executable, "-c", f"sys_argv_scenario = {scenario!r}\n" + code], env=env,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
