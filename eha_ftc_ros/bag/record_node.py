@@ -86,7 +86,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from eha_ftc_ros.bag.errors import BagError
 from eha_ftc_ros.bag.writer import BagWriter
-from eha_ftc_ros.interfaces.topics import contract_type
+from eha_ftc_ros.interfaces.topics import contract_type, topic_counts
 
 DEFAULT_PREFIXES = ("/eha/",)
 DEFAULT_EXACT = ("/diagnostics", "/clock")
@@ -164,21 +164,6 @@ def _starts_with_stamp(type_name: str) -> bool:
         result = False
     _stamp_cache[type_name] = result
     return result
-
-
-def _parse_counts(items) -> Dict[str, int]:
-    """['topic', 'topic:count', ...] -> {topic: count}."""
-    out: Dict[str, int] = {}
-    for item in items or []:
-        item = str(item).strip()
-        if not item:
-            continue
-        topic, sep, count = item.rpartition(":")
-        if sep and count.isdigit():
-            out[topic] = int(count)
-        else:
-            out[item] = 1
-    return out
 
 
 def _import_type(type_name: str):
@@ -266,8 +251,11 @@ class Recorder:
         self.log_time = str(log_time or p_logt or "receive")
         if self.log_time not in ("receive", "header"):
             raise BagError(f"log_time must be 'receive' or 'header', got {self.log_time!r}")
-        self.expect = _parse_counts(expect_topics if expect_topics is not None
-                                    else (p_expect or []))
+        try:
+            self.expect = dict(topic_counts(expect_topics if expect_topics is not None else (p_expect or []),
+                                            "expect_topics", "/eha/sensors/all:1"))
+        except ValueError as exc:
+            raise BagError(str(exc)) from None
         self.ready_topic = str(ready_topic if ready_topic is not None else (p_ready or ""))
         self.ready_grace_s = float(p_grace)
         self.ready = False

@@ -118,3 +118,23 @@ def contract_type(fq_name: str, namespace: str = "/"):
         if resolve(t.name, namespace) == fq_name:
             return t.type
     return None
+
+
+def topic_counts(items, param: str, example: str) -> list:
+    """A topic-count list parameter (the plant's ``wait_for_subscribers``, the recorder's
+    ``expect_topics``) as [(topic, count)]: 'topic:count' (count an integer >= 0) or 'topic'
+    (= 1); '' entries are skipped. ValueError for anything else, naming ``param``: 'foo:x' used to
+    hang the lockstep plant in its start timer, and the recorder waited for a topic 'foo:x'."""
+    out = []
+    for item in items or []:
+        item = str(item).strip()
+        if not item:
+            continue
+        topic, sep, cnt = item.rpartition(":")
+        if not sep:
+            topic, cnt = item, "1"
+        if not topic or not cnt.strip().isdigit():
+            raise ValueError(f"parameter {param}: {item!r} is not 'topic:count' "
+                             f"(count an integer >= 0, e.g. {example!r})")
+        out.append((topic, int(cnt)))
+    return out

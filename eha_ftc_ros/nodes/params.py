@@ -188,23 +188,9 @@ def declare_plant_params(node, setup: Setup, true_plant: bool, estimator: bool =
 
 
 def subscriber_counts(items) -> list:
-    """The plant's ``wait_for_subscribers`` entries as [(topic, count)]: 'topic:count' (count an
-    integer >= 0) or 'topic' (= 1, as the recorder's expect_topics); '' entries are skipped.
-    ValueError for anything else: an entry such as 'foo:x' used to raise in the start timer at
-    every tick, and the lockstep plant waited for ever without a word."""
-    out = []
-    for item in items or []:
-        item = str(item).strip()
-        if not item:
-            continue
-        topic, sep, cnt = item.rpartition(":")
-        if not sep:
-            topic, cnt = item, "1"
-        if not topic or not cnt.strip().isdigit():
-            raise ValueError(f"parameter wait_for_subscribers: {item!r} is not 'topic:count' "
-                             "(count an integer >= 0, e.g. '/eha_ftc_ros/recorder_ready:1')")
-        out.append((topic, int(cnt)))
-    return out
+    """The plant's ``wait_for_subscribers`` entries as [(topic, count)] (topics.topic_counts)."""
+    from ..interfaces.topics import topic_counts
+    return topic_counts(items, "wait_for_subscribers", "/eha_ftc_ros/recorder_ready:1")
 
 
 def n_samples(setup: Setup) -> int:

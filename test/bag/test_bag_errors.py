@@ -263,6 +263,7 @@ def test_record_help_prints_parameters_and_records_nothing(tmp_path):
     ("expect_samples:=-5", "parameter 'expect_samples' must be >= 0"),
     ("discovery_period_s:=1", "parameter 'discovery_period_s': Trying to set parameter 'discovery_period_s' "
                               "to '1' of type 'INTEGER', expecting type 'DOUBLE'"),
+    ("expect_topics:=['/a:b']", "parameter expect_topics: '/a:b' is not 'topic:count' (count an integer >= 0"),
     ("expect_topics:=[/a:b]", "record: ROS initialisation failed: failed to initialize rcl: Couldn't parse "
                               "parameter override rule")])
 def test_record_bad_parameter_is_one_line_exit_2_and_no_bag(tmp_path, param, needle):
