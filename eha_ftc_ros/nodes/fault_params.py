@@ -116,6 +116,12 @@ def pre_set(params: Iterable[tuple[str, str, Any]], enabled: bool, active_kinds:
 DUMPED_UNSET = "null"
 
 
+def is_dumped_unset(type_name: str, value) -> bool:
+    """True for an override that ``ros2 param dump`` wrote for an unset parameter ('null', read
+    back by rcl as a string): it means unset, not a string of the wrong type."""
+    return type_name == "STRING" and value == DUMPED_UNSET
+
+
 def start_items(params: Iterable[tuple[str, str, Any]]) -> list:
     """The fault overrides a node was started with (``params``: (name, type name, value) of every
     ``faults.*`` override), before the node declares them: a dumped ``null`` is dropped (unset),
@@ -125,7 +131,7 @@ def start_items(params: Iterable[tuple[str, str, Any]]) -> list:
     out = []
     for name, tname, value in params:
         sf = _field_of(name)
-        if sf is not None and sf[1] != "kind" and tname == "STRING" and value == DUMPED_UNSET:
+        if sf is not None and sf[1] != "kind" and is_dumped_unset(tname, value):
             continue
         out.append((name, tname, value))
     rewritten = pre_set(out, True, {})

@@ -105,11 +105,11 @@ def drop_dumped_unset(node, names) -> None:
     """Before ``names`` (parameters with a type but no value) are declared: an override that is
     the string 'null' is what ``ros2 param dump`` wrote for an unset one (rcl reads YAML's null back
     as that string), so it means unset, not a value of the wrong type that stops the node."""
-    from .fault_params import DUMPED_UNSET
+    from .fault_params import is_dumped_unset
     over = getattr(node, "_parameter_overrides", {})  # rclpy's: -p, --params-file, parameter_overrides
     for name in names:
         q = over.get(name)
-        if q is not None and q.type_ == Parameter.Type.STRING and q.value == DUMPED_UNSET:
+        if q is not None and is_dumped_unset(q.type_.name, q.value):
             del over[name]
 
 
