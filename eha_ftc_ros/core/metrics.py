@@ -194,26 +194,38 @@ def fault_episodes(fault_active, merge_gap: int = 0) -> list[tuple[int, int]]:
     return [(int(a0), int(b0)) for a0, b0 in zip(starts, stops)]
 
 
-def episode_detection_delays_s(t, fault_active, detected, merge_gap: int = 0) -> list[float]:
-    """Per fault episode (fault_episodes): the time (s) from its first sample to the first sample
-    of it where the fault is active and ``detected``; NaN for an episode that was never detected
-    while its fault was active (a missed episode), and NaN for an episode whose onset found the
-    alarm already raised (``detected`` at the sample before it: a false alarm or another fault's
-    release; alarm_at_onset), whose delay cannot be measured -- before, that was a delay of 0.0 s.
-    A detection after the fault has ended is not a detection of it (in fault-free samples it is a
-    false alarm, false_alarm_rate)."""
+def detection_summary(t, fault_active, detected, merge_gap: int = 0) -> dict:
+    """The detection figures of a run, from one pass over its fault episodes (fault_episodes):
+
+    * ``detection_delays_s``: per episode, the time (s) from its first sample to the first sample
+      of it where the fault is active and ``detected``; NaN for an episode never detected while
+      its fault was active (a missed episode), and NaN for an episode whose onset found the alarm
+      already raised (``detected`` at the sample before it: a false alarm or another fault's
+      release), whose delay cannot be measured -- before, that was a delay of 0.0 s. A detection
+      after the fault has ended is not a detection of it (in fault-free samples it is a false
+      alarm, false_alarm_rate);
+    * ``detection_delay_s``: that of the first episode (NaN without one). Before, any alpha > 0
+      after the onset counted, so a fault missed while it was active got the delay of a later
+      false alarm (a power-up fault: 'delay 3.006 s', missed_detection True);
+    * ``fault_episodes``, ``missed_episodes`` (never detected while active),
+      ``alarm_at_onset_episodes`` (alarm raised at the sample before the onset);
+    * ``missed_detection``: True when some episode was missed, None when no fault was active.
+      Before, one detected episode hid every later missed one.
+
+    ``t`` (s), ``fault_active`` and ``detected`` (bool): 1-D arrays of equal length."""
     tv = _vec("t", t)
-    a = np.asarray(fault_active, dtype=bool)
-    d = np.asarray(detected, dtype=bool)
-    if a.ndim != 1 or d.ndim != 1:
-        raise ConfigError("fault_active and detected must be 1-D")
+    a, d = _flags(fault_active, detected)
     _same_len(t=tv, fault_active=a, detected=d)
-    out = []
+    delays, at_onset, missed = [], 0, 0
     for i0, i1 in fault_episodes(a, merge_gap):
         hit = np.nonzero(a[i0:i1] & d[i0:i1])[0]
         raised = i0 > 0 and bool(d[i0 - 1])
-        out.append(float(tv[i0 + int(hit[0])] - tv[i0]) if hit.size and not raised else math.nan)
-    return out
+        at_onset += raised
+        missed += hit.size == 0
+        delays.append(float(tv[i0 + int(hit[0])] - tv[i0]) if hit.size and not raised else math.nan)
+    return {"detection_delay_s": delays[0] if delays else math.nan, "detection_delays_s": delays,
+            "fault_episodes": len(delays), "missed_episodes": missed, "alarm_at_onset_episodes": at_onset,
+            "missed_detection": (missed > 0) if delays else None}
 
 
 def _flags(fault_active, detected) -> tuple[np.ndarray, np.ndarray]:
@@ -225,6 +237,11 @@ def _flags(fault_active, detected) -> tuple[np.ndarray, np.ndarray]:
     return a, d
 
 
+def episode_detection_delays_s(t, fault_active, detected, merge_gap: int = 0) -> list[float]:
+    """Per fault episode: its detection delay (s), NaN if missed or raised at onset (detection_summary)."""
+    return detection_summary(t, fault_active, detected, merge_gap)["detection_delays_s"]
+
+
 def alarm_at_onset(fault_active, detected, merge_gap: int = 0) -> list[bool]:
     """Per fault episode: the alarm (``detected``) was already raised at the sample before its onset."""
     a, d = _flags(fault_active, detected)
@@ -232,21 +249,15 @@ def alarm_at_onset(fault_active, detected, merge_gap: int = 0) -> list[bool]:
 
 
 def missed_episodes(fault_active, detected, merge_gap: int = 0) -> int:
-    """The number of fault episodes never detected while their fault was active."""
+    """The number of fault episodes never detected while their fault was active (detection_summary)."""
     a, d = _flags(fault_active, detected)
-    return sum(1 for i0, i1 in fault_episodes(a, merge_gap) if not np.any(a[i0:i1] & d[i0:i1]))
+    return detection_summary(np.zeros(a.size), a, d, merge_gap)["missed_episodes"]
 
 
 def detection_delay_s(t, fault_active, detected, merge_gap: int = 0) -> float:
-    """Time (s) from the first sample of the first fault episode to its first detection while the
-    fault is active (episode_detection_delays_s); NaN if no fault is active, that episode was
-    missed, or its onset found the alarm already raised.  ``t`` (s), ``fault_active`` and ``detected`` (bool): 1-D arrays of equal length.
-    Detections before the onset or after the fault ended are not counted here: in fault-free
-    samples they are false alarms (false_alarm_rate).  Before, any alpha > 0 after the onset
-    counted, so a fault missed while it was active got the delay of a later false alarm
-    (a power-up fault: 'delay 3.006 s', missed_detection True)."""
-    d = episode_detection_delays_s(t, fault_active, detected, merge_gap)
-    return d[0] if d else math.nan
+    """The detection delay (s) of the first fault episode; NaN if no fault is active, that episode
+    was missed, or its onset found the alarm already raised (detection_summary)."""
+    return detection_summary(t, fault_active, detected, merge_gap)["detection_delay_s"]
 
 
 def false_alarm_rate(fault_free, detected) -> float:
@@ -261,13 +272,10 @@ def false_alarm_rate(fault_free, detected) -> float:
 
 
 def missed_detection(fault_active, detected, merge_gap: int = 0) -> bool | None:
-    """True when some fault episode (fault_episodes) was never detected while its fault was active;
-    None when no fault was active.  Before, one detected episode hid every later missed one (a run
-    with a detected 6 kPa fault and a missed one afterwards reported missed_detection False)."""
+    """True when some fault episode was never detected while its fault was active; None when no
+    fault was active (detection_summary)."""
     a, d = _flags(fault_active, detected)
-    if not a.any():
-        return None
-    return missed_episodes(a, d, merge_gap) > 0
+    return detection_summary(np.zeros(a.size), a, d, merge_gap)["missed_detection"]
 
 
 def run_metrics(t, x, x_ref, windows=PAPER_WINDOWS_S) -> dict:

@@ -448,13 +448,7 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> 
     active, fault_free = fault_masks(log, settle_s, fault_specs)
     detected = np.any(log.alpha > 0, axis=1)
     gap = recovery_samples(log)
-    delays = metrics.episode_detection_delays_s(log.t, active, detected, gap)
-    out["detection_delay_s"] = delays[0] if delays else float("nan")
-    out["detection_delays_s"] = delays
-    out["fault_episodes"] = len(delays)
-    out["missed_episodes"] = metrics.missed_episodes(active, detected, gap)
-    out["alarm_at_onset_episodes"] = sum(metrics.alarm_at_onset(active, detected, gap))
-    out["missed_detection"] = metrics.missed_detection(active, detected, gap)
+    out.update(metrics.detection_summary(log.t, active, detected, gap))
     out["false_alarm_rate"] = metrics.false_alarm_rate(fault_free, detected)
     out["max_alpha"] = float(np.max(log.alpha)) if log.alpha.size else 0.0
     out["observer_resets"] = int(log.resets)
