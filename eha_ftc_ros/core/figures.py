@@ -23,6 +23,12 @@ def _focus(ax, t, arrays, note: str) -> None:
     ax.text(0.01, 0.02, note, transform=ax.transAxes, fontsize=7, color="gray")
 
 
+def _legend(ax) -> None:
+    """The legend right of the axes: inside, it hid the curves' last peak (the traces fill the
+    whole time axis, so no corner of it is free)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0, fontsize=8)
+
+
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -74,7 +80,7 @@ def figure(log, kind: str, title_suffix: str, path: Path) -> Path:
         raise ValueError(f"unknown figure kind {kind!r}; known: {FIGURES}")
     ax.set_xlabel("time [s]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    _legend(ax)
     return _save(fig, path)
 
 
@@ -87,7 +93,7 @@ def comparison_figure(no_ftc, ftc, path: Path, title: str) -> Path:
     ax.set_ylabel("position error [mm]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    _legend(ax)
     return _save(fig, path)
 
 
