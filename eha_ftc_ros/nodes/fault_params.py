@@ -297,8 +297,11 @@ def build_request(touched: Mapping[str, Mapping], current: Callable[[str, str], 
     return out
 
 
-#: a faults file larger than this is not one (and is never read whole into the node)
-MAX_FAULTS_FILE_BYTES = 1_000_000
+#: a faults file larger than this is not one (and is never read whole into the node). MAX_FAULTS
+#: faults take ~9 kB (24 ms to read and check); a file is read in the injector's parameter
+#: callback, on the executor of every node it shares a process with: 1 MB of YAML held it ~3 s
+#: (the realtime loop, and its watchdog, with it), 64 KiB of the densest YAML ~0.2 s
+MAX_FAULTS_FILE_BYTES = 64 * 1024
 
 
 def scenario_faults(path: str, t0: float) -> list:

@@ -192,7 +192,7 @@ def test_scenario_faults_is_checked_when_set_and_never_blocks(tmp_path):
     fifo = tmp_path / "fifo.yaml"
     os.mkfifo(fifo)
     big = tmp_path / "big.yaml"
-    big.write_text("# " + "x" * 1_100_000 + "\n")
+    big.write_text("# " + "x" * 100_000 + "\n")   # 100 kB: more than 64 KiB (1 MB used to be accepted)
     bad = tmp_path / "bad.yaml"
     bad.write_text("faults: [unclosed\n")
     deep = tmp_path / "deep.yaml"     # 40 kB nested 20000 deep: RecursionError out of the parameter
