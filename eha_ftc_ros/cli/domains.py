@@ -100,13 +100,26 @@ class DomainClaim:
         return f"DomainClaim({self.id}{'' if self._fd is not None else ', not held'})"
 
 
+#: _try_lock's answer when no claim can be made here at all (no writable temp directory)
+_UNLOCKABLE = -1
+
+
 def _try_lock(domain: int) -> int | None:
-    """The open, locked fd of domain's claim file, or None if another process holds it."""
-    path = _lock_path(domain)
+    """The open, locked fd of domain's claim file; None if another process holds it; _UNLOCKABLE
+    if the claim directory cannot be made (then the run goes on unclaimed, as before claims)."""
+    try:
+        path = _lock_path(domain)
+    except OSError:
+        return _UNLOCKABLE
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-    except PermissionError:  # another user's file we may not open: theirs
-        return None
+    except PermissionError:  # another user's file, not writable to us: a read-only fd locks too
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except OSError:
+            return None
+    except OSError:
+        return _UNLOCKABLE
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -114,10 +127,10 @@ def _try_lock(domain: int) -> int | None:
         return None
     try:
         os.fchmod(fd, 0o666)
-    except OSError:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+    except OSError:  # read-only: held, but the holder's pid stays the old one
         pass
-    os.ftruncate(fd, 0)
-    os.write(fd, f"{os.getpid()}\n".encode())
     return fd
 
 
@@ -126,7 +139,7 @@ def claim_domain(domain: int | None = None, rng=random) -> DomainClaim:
     if domain is not None:
         fd = _try_lock(domain)
         if fd is not None:
-            return DomainClaim(domain, fd)
+            return DomainClaim(domain, None if fd == _UNLOCKABLE else fd)
         path = _lock_path(domain)
         holder = _holder(path)
         try:
@@ -144,7 +157,7 @@ def claim_domain(domain: int | None = None, rng=random) -> DomainClaim:
     for d in ids:
         fd = _try_lock(d)
         if fd is not None:
-            return DomainClaim(d, fd)
+            return DomainClaim(d, None if fd == _UNLOCKABLE else fd)
     raise DomainInUse(f"every ROS domain id {lo}-{hi} is in use by other eha_ftc_ros runs on this machine "
                       f"(claims in {LOCK_DIR}); wait for one to end")
 

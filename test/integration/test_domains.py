@@ -108,3 +108,14 @@ def test_run_scenario_refuses_a_domain_another_run_holds_and_touches_nothing(tmp
     assert err[0].startswith(f"run_scenario: error: ROS_DOMAIN_ID {d} is in use by another eha_ftc_ros run "
                              f"(pid {p.pid}"), err
     assert not out.exists()
+
+
+def test_without_a_claim_directory_a_run_goes_on_unclaimed(tmp_path, monkeypatch):
+    """No writable temp directory (here: the claim directory's parent is a file) must not stop
+    a run with a traceback: it goes on as before claims existed."""
+    (tmp_path / "file").write_text("")
+    monkeypatch.setattr(domains, "LOCK_DIR", tmp_path / "file" / "locks")
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    c = claim_domain(rng=random.Random(3))
+    assert 1 <= c.id <= 101 and "not held" in repr(c)
+    assert claim_domain(7).id == 7
