@@ -54,7 +54,8 @@ class LiveView:
     """
 
     def __init__(self, node: Node, *, host: Optional[str] = None, port: Optional[int] = None,
-                 topics: Optional[List[str]] = None, discovery_period_s: Optional[float] = None):
+                 topics: Optional[List[str]] = None, discovery_period_s: Optional[float] = None,
+                 cli_args: Optional[List[str]] = None):
         import foxglove
         self._foxglove = foxglove
         self.node = node
@@ -77,6 +78,11 @@ class LiveView:
                            "topics to serve; empty = eha/* in the node's namespace and /diagnostics")
         p_disc = declare("discovery_period_s", 0.5, ParameterType.PARAMETER_DOUBLE,
                          "period of the topic discovery")
+        if cli_args is not None:  # the live_view executable: a -p typo (prot:=8766) served on 8765
+            from eha_ftc_ros.nodes.runtime import unknown_cli_params
+            why = unknown_cli_params(cli_args, [node])
+            if why:
+                raise BagError(f"live_view: {why}")
         period = float(discovery_period_s or p_disc)
         if not (math.isfinite(period) and period > 0):  # 0 spins a busy timer, < 0 / NaN were tracebacks
             raise BagError(f"live_view: parameter 'discovery_period_s' must be a finite number > 0, got {period!r}")
@@ -177,7 +183,7 @@ def main(args: Optional[List[str]] = None) -> int:
     view = None
     try:
         try:
-            view = LiveView(node)
+            view = LiveView(node, cli_args=sys.argv[1:] if args is None else args)
         except BagError as err:
             node.get_logger().error(str(err))
             return 2

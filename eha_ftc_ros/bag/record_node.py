@@ -222,7 +222,7 @@ class Recorder:
                  ready_topic: Optional[str] = None, attachments: Optional[Sequence[str]] = None,
                  custom_data: Optional[Dict[str, str]] = None, message_info: bool = True,
                  bus=None, expect_samples: Optional[int] = None,
-                 stop_timeout_s: Optional[float] = None):
+                 stop_timeout_s: Optional[float] = None, cli_args: Optional[Sequence[str]] = None):
         self._own_node = node is None
         self._bus = bus            # nodes.bus.LocalBus of a graph process: record its publishers by tap
         self._tapped: Dict[str, object] = {}
@@ -261,6 +261,11 @@ class Recorder:
                              "stop, keep recording until every one has them")
         p_stop = _declare(n, "stop_timeout_s", STOP_TIMEOUT_S, ParameterType.PARAMETER_DOUBLE,
                           "at the stop, longest wait for the expect_samples counts")
+        if cli_args is not None:  # the record executable: a -p typo (outptu:=...) recorded with the defaults
+            from eha_ftc_ros.nodes.runtime import unknown_cli_params
+            why = unknown_cli_params(cli_args, [n])
+            if why:
+                raise BagError(why)
         self.expect_samples = int(expect_samples if expect_samples is not None else (p_samples or 0))
         self.stop_timeout_s = float(stop_timeout_s if stop_timeout_s is not None else p_stop)
         self.log_time = str(log_time or p_logt or "receive")
@@ -683,8 +688,9 @@ class Recorder:
                 taken += 1
         return taken
 
-    def close(self) -> Path:
-        """Stop recording and finalise the bag (idempotent). Returns the bag directory."""
+    def close(self, discard: bool = False) -> Path:
+        """Stop recording and finalise the bag (idempotent). Returns the bag directory.
+        ``discard``: remove the bag instead (a start-up error: nothing is left behind)."""
         with self._lock:
             if self.closed:
                 return self.writer.path
@@ -707,12 +713,17 @@ class Recorder:
         except Exception:
             pass
         with self._lock:
-            path = self.writer.close()
-        try:
-            self.node.get_logger().info(
-                f"bag closed: {path} ({self.writer.message_count} messages)")
-        except Exception:
-            pass
+            if discard:
+                self.writer.discard()
+                path = self.writer.path
+            else:
+                path = self.writer.close()
+        if not discard:
+            try:
+                self.node.get_logger().info(
+                    f"bag closed: {path} ({self.writer.message_count} messages)")
+            except Exception:
+                pass
         if self._own_node:
             try:
                 self.node.destroy_node()
@@ -852,7 +863,8 @@ def main(args: Optional[List[str]] = None) -> int:
     try:
         node = Node("recorder", context=context)
         try:
-            recorder = Recorder(node, message_info=not _is_events(executor))
+            recorder = Recorder(node, message_info=not _is_events(executor),
+                                cli_args=sys.argv[1:] if args is None else args)
         except BagError as err:
             node.get_logger().error(str(err))
             node.destroy_node()

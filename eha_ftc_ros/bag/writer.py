@@ -351,6 +351,7 @@ class BagWriter:
             raise BagError(f"cannot create bag {str(self.path)!r}: "
                            f"{err.strerror or err}{where}") from None
         self.failed = ""  # why writing stopped early (disk full, I/O error), '' if it did not
+        self._created = created  # removed again by discard()
         self._lock = threading.RLock()
         self._schemas: Dict[str, int] = {}
         self._channels: Dict[str, int] = {}
@@ -620,6 +621,22 @@ class BagWriter:
                     self.closed = True
                 self._stop_worker()
             return self.path
+
+    def discard(self) -> None:
+        """Close the bag and remove it again: its files and the directories this writer made (a
+        start-up error after the bag was opened leaves nothing behind, so the same command can be
+        run again once it is fixed).  Files someone else put there are left alone."""
+        self.close()
+        for name in (self.mcap_path.name, "metadata.yaml", "metadata.yaml.tmp", RESERVE_NAME):
+            try:
+                (self.path / name).unlink()
+            except OSError:
+                pass
+        for d in reversed(self._created):
+            try:
+                d.rmdir()
+            except OSError:
+                pass
 
     def _stop_worker(self) -> None:
         worker = self._append.worker if self._append is not None else None

@@ -95,6 +95,7 @@ class RecordNode:
             rec.drain()   # what DDS delivered (diagnostics, other processes' topics), then close
             rec.close()
         node.finish = finish
+        node.discard = lambda: rec.close(discard=True)  # a start-up error: no bag is left behind
         node.recorder = rec
         return node
 

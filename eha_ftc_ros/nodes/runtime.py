@@ -252,11 +252,17 @@ def spin(ex, nodes, ok, bus=None) -> None:
             pass
 
 
-def shutdown(ex, nodes) -> None:
+def shutdown(ex, nodes, started: bool = True) -> None:
+    """Finish (logs, bag) and destroy the nodes.  ``started`` False (a start-up error before the
+    loop ran): no node writes its log or reports a run, and a hosted recorder removes its bag, so
+    the failed command leaves nothing behind and can be run again as it is once fixed."""
     import rclpy
     for n in nodes:
         try:
-            n.finish()
+            if started:
+                n.finish()
+            elif hasattr(n, "discard"):
+                n.discard()
         except Exception:  # noqa: BLE001
             pass
     if ex is not None:  # release the nodes from the executor before destroying them
@@ -350,7 +356,7 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, d
         except StartupError as exc:
             print(f"{prog}: {exc}", file=sys.stderr)
             return 1
-    nodes, ex, code = [], None, 0
+    nodes, ex, code, started = [], None, 0, False
     try:
         for f in factories:
             nodes.append(f())
@@ -366,6 +372,7 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, d
         t = since_process_start()
         for n in nodes:
             n.get_logger().info(f"ready ({t:.2f} s after process start)")
+        started = True
         spin(ex, nodes, rclpy.ok, bus)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -374,7 +381,7 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, d
             print(f"{prog}: {' '.join(str(exc).split())}", file=sys.stderr)
             code = 1
     finally:
-        shutdown(ex, nodes)
+        shutdown(ex, nodes, started)
     return code
 
 

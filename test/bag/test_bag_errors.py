@@ -264,10 +264,13 @@ def test_record_help_prints_parameters_and_records_nothing(tmp_path):
     ("discovery_period_s:=1", "parameter 'discovery_period_s': Trying to set parameter 'discovery_period_s' "
                               "to '1' of type 'INTEGER', expecting type 'DOUBLE'"),
     ("expect_topics:=[/a:b]", "record: ROS initialisation failed: failed to initialize rcl: Couldn't parse "
-                              "parameter override rule")])
+                              "parameter override rule"),
+    ("flush_perod_s:=1.0", "parameter flush_perod_s (-p): no node here declares it (/recorder); "
+                           "did you mean flush_period_s?")])
 def test_record_bad_parameter_is_one_line_exit_2_and_no_bag(tmp_path, param, needle):
     """`record -p flush_period_s:=0.0` was a busy timer (90 % CPU) that SIGINT no longer stopped;
-    a negative or NaN period, a wrong type or an rcl argument error was a traceback."""
+    a negative or NaN period, a wrong type or an rcl argument error was a traceback.  A name the
+    recorder does not declare (a typo) was ignored: it recorded with the default."""
     out = tmp_path / "bag"
     proc = _record(out, random_domain_id(), "-p", param)
     try:

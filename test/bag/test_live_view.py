@@ -182,10 +182,12 @@ def test_live_view_serves_the_graph(tmp_path):
     ("topics:=abc", "parameter 'topics': Trying to set parameter 'topics' to 'abc'"),
     ("discovery_period_s:=-1.0", "parameter 'discovery_period_s' must be a finite number > 0, got -1.0"),
     ("discovery_period_s:=0.0", "parameter 'discovery_period_s' must be a finite number > 0, got 0.0"),
-    ("discovery_period_s:=.nan", "parameter 'discovery_period_s' must be a finite number > 0, got nan")])
+    ("discovery_period_s:=.nan", "parameter 'discovery_period_s' must be a finite number > 0, got nan"),
+    ("prot:=8766", "parameter prot (-p): no node here declares it (/live_view); did you mean port?")])
 def test_live_view_bad_parameter_is_one_line_exit_2(param, needle):
     """A parameter of the wrong type or a discovery period <= 0 / NaN was a traceback (or, 0.0, a busy
-    timer that served forever): one ERROR line and exit 2 before the server listens."""
+    timer that served forever): one ERROR line and exit 2 before the server listens.  A name it does
+    not declare (`-p prot:=8766`, a typo) was ignored: it served on the default port 8765."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     env["ROS_DOMAIN_ID"] = str(random_domain_id())
     try:

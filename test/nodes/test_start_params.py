@@ -188,6 +188,22 @@ def test_a_parameter_no_node_declares_stops_the_start_with_one_line(tmp_path, mo
     assert r.returncode == 1 and len(err) == 1 and all(w in err[0] for w in words), (r.returncode, r.stderr[-2000:])
 
 
+def test_a_start_up_error_of_the_graph_leaves_no_bag_and_no_log(tmp_path):
+    """A graph with the recorder that stops at start (a -p typo) used to leave an empty bag
+    (metadata.yaml + an .mcap of 0 messages) and every node's log_path .npz: the same command,
+    fixed, was then refused ("refusing to overwrite existing path"), and the plant reported "the
+    loop never started (its readers ... were never all matched)" for a run that never began."""
+    sc = temp_scenario(tmp_path, duration_s=0.05, faults=[])
+    out = tmp_path / "out"
+    r = _run_exe("eha_ftc_ros.nodes.graph", [
+        "-p", f"scenario:={sc}", "-p", "nodes:=[plant,fault_injector,estimator,controller,record]",
+        "-p", f"recorder.output:={out / 'bags' / 'run1'}", "-p", f"log_path:={out / 'log.npz'}",
+        "-p", "controller.ftc_enable:=false"])
+    assert r.returncode == 1 and "did you mean ftc_enabled?" in r.stderr, r.stderr[-2000:]
+    assert not out.exists(), sorted(str(p.relative_to(tmp_path)) for p in out.rglob("*"))
+    assert "loop never started" not in r.stderr, r.stderr[-2000:]
+
+
 def test_parameters_the_hosted_nodes_declare_start_the_graph(tmp_path):
     sc = temp_scenario(tmp_path, duration_s=0.05, faults=[])
     r = _run_exe("eha_ftc_ros.nodes.graph", [
