@@ -24,8 +24,11 @@ CAL_KEYS = ("runs", "duration_s", "threshold_margin", "threshold_floor_pa", "thr
 
 
 def progress_bar(label: str):
-    """A progress callback (done, total): tqdm on a terminal, a line every 10 % otherwise."""
-    state = {"bar": None, "last": -1, "t0": time.monotonic()}
+    """A progress callback (done, total): tqdm on a terminal, a line every 10 % otherwise.  Time
+    and ETA count from the first call, the start of the phase: the verification grid's callback is
+    made only after the LMI solve, whose 10-40 s used to be taken for the first point ("1/4900, 40 s,
+    ETA 196062 s")."""
+    state = {"bar": None, "last": -1, "t0": None, "d0": 0}
 
     def cb(done, total):
         if sys.stderr.isatty():
@@ -36,12 +39,16 @@ def progress_bar(label: str):
             if done >= total:
                 state["bar"].close()
         else:
+            now = time.monotonic()
+            if state["t0"] is None:
+                state["t0"], state["d0"] = now, done
             pct = int(100 * done / total) // 10
             if pct != state["last"]:
                 state["last"] = pct
-                el = time.monotonic() - state["t0"]
-                eta = el / done * (total - done) if done else float("nan")
-                print(f"{label}: {done}/{total} ({100 * done / total:.0f} %), {el:.0f} s, ETA {eta:.0f} s",
+                el = now - state["t0"]
+                rate_done = done - state["d0"]
+                eta = f"{el / rate_done * (total - done):.0f} s" if rate_done > 0 and el > 0 else "?"
+                print(f"{label}: {done}/{total} ({100 * done / total:.0f} %), {el:.0f} s, ETA {eta}",
                       file=sys.stderr, flush=True)
     return cb
 

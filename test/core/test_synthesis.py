@@ -109,3 +109,21 @@ def test_bad_configs_get_clear_errors(tmp_path):
     p.write_text("plant: [1, 2")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_plant_config(p)
+
+
+def test_progress_lines_count_from_the_phase_start_not_from_before_it(capsys):
+    """synthesize_gains printed `verification grid: 1/4900 (0 %), 40 s, ETA 196062 s`: the bar's
+    clock started before the LMI solve, and the solve's time was taken for the first point."""
+    import re
+    import time
+
+    from eha_ftc_ros.cli.synthesize_gains import progress_bar
+    cb = progress_bar("verification grid")
+    time.sleep(0.5)                       # the solve before the first point
+    for done in range(1, 101):
+        time.sleep(0.001)                 # ~1 ms a point: the whole grid takes ~0.1 s
+        cb(done, 100)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == "verification grid: 1/100 (1 %), 0 s, ETA ?", lines
+    etas = [float(m.group(1)) for ln in lines if (m := re.search(r"ETA (\d+) s$", ln))]
+    assert len(etas) == len(lines) - 1 and max(etas) <= 1, lines
