@@ -447,7 +447,8 @@ def main(argv=None) -> int:
     ap = opts.Parser(prog="run_scenario", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scenario", nargs="?", default=str(package_config_dir() / "scenarios" / "paper.yaml"))
-    ap.add_argument("--out", default="results/graph", help="output directory")
+    ap.add_argument("--out", default=None,
+                    help="output directory (default: results/<the scenario file's name>, e.g. results/paper_noise)")
     ap.add_argument("--domain-id", type=opts.domain_id, default=None,
                     help=f"ROS_DOMAIN_ID, 0-{opts.DOMAIN_ID_MAX} (default: random in 1-101, not the environment's)")
     ap.add_argument("--config-dir", default=None, help="config directory (default: the package's config/)")
@@ -498,7 +499,9 @@ def main(argv=None) -> int:
                   f"are not recorded ({' '.join(lacking)})")
     from .analyze import prepare_out_dir
     try:
-        out = prepare_out_dir(args.out, "run_scenario")
+        # a fixed default (results/graph): a second scenario's run removed the first one's results
+        out = prepare_out_dir(str(Path("results") / Path(args.scenario).stem) if args.out is None else args.out,
+                              "run_scenario")
     except ValueError as exc:
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 2

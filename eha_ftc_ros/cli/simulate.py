@@ -16,7 +16,8 @@ def main(argv=None) -> int:
     ap = Parser(prog="simulate", description=__doc__)
     ap.add_argument("scenario", nargs="?", default=str(package_config_dir() / "scenarios" / "paper.yaml"),
                     help="scenario YAML (default: the paper scenario)")
-    ap.add_argument("--out", default="results/paper", help="output directory")
+    ap.add_argument("--out", default=None,
+                    help="output directory (default: results/<the scenario file's name>, e.g. results/paper_noise)")
     ap.add_argument("--config-dir", default=None, help="directory with eha_params.yaml, estimator.yaml, "
                     "controller.yaml and uio_gains.yaml (default: the package's config/)")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -29,7 +30,9 @@ def main(argv=None) -> int:
         return 2
     from .analyze import prepare_out_dir
     try:
-        out = prepare_out_dir(args.out, "simulate")
+        # a fixed default (results/paper) put every scenario's results over the paper's
+        out = prepare_out_dir(str(Path("results") / Path(args.scenario).stem) if args.out is None else args.out,
+                              "simulate")
     except ValueError as exc:
         print(f"simulate: error: {exc}", file=sys.stderr)
         return 2

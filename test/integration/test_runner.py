@@ -341,3 +341,25 @@ def test_cli_usage_error_is_one_line(capsys, module, argv, prog, needle):
     assert exc.value.code == 2, err
     assert err == [err[0]] and err[0].startswith(f"{prog}: error: ") and needle in err[0] \
         and err[0].endswith(f"(see {prog} --help)"), err
+
+
+def test_without_out_each_scenario_gets_its_own_results_directory(tmp_path, capsys, monkeypatch):
+    """Without --out, simulate wrote every scenario to results/paper (a noise or fault scenario's
+    results replaced the paper's) and run_scenario every scenario to results/graph (a second
+    scenario's run removed the first one's results, bags and logs). Now results/<scenario file>."""
+    from eha_ftc_ros.cli import run_scenario, simulate
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    a = temp_scenario(tmp_path, duration_s=0.3)
+    b = a.with_name("other_scenario.yaml")
+    b.write_text(a.read_text())
+    assert simulate.main([str(a), "--no-figures"]) == 0
+    assert simulate.main([str(b), "--no-figures"]) == 0
+    assert (cwd / "results" / a.stem / "results.json").is_file()
+    assert (cwd / "results" / "other_scenario" / "results.json").is_file()
+    assert run_scenario.main([str(b), "--no-figures", "--no-record", "--domain-id", str(next_domain())]) == 0
+    assert sorted(p.name for p in (cwd / "results").iterdir()) == sorted([a.stem, "other_scenario"])
+    assert (cwd / "results" / "other_scenario" / "ftc.npz").is_file()      # run_scenario's, beside simulate's
+    assert (cwd / "results" / a.stem / "results.json").is_file()           # the other scenario's are untouched
+    capsys.readouterr()
