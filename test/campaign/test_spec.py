@@ -78,6 +78,18 @@ BAD = [
     ({"sampling": {"method": "grid", "runs": 5}}, "the grid has 2 points"),
     ({"uncertainty": {"pump_displacement_m3_per_rad": {"scale": "wide"}}}, "range must be"),
     ({"base": {"duration_s": -1.0}}, "duration_s"),
+    # a value twice: its runs doubled (grid) or its share (lhs) without a word
+    ({"axes": {"fault.magnitude": {"values": [100.0, 100.0]}}}, "more than once"),
+    ({"axes": {"fault.kind": {"values": ["bias", "none", "bias"]}}}, "more than once"),
+    # steps where they do not act: ignored before
+    ({"sampling": {"method": "lhs", "runs": 4}, "axes": {"fault.magnitude": {"range": [1.0, 2.0], "steps": 3}}},
+     "'steps' is for a grid"),
+    ({"axes": {"fault.magnitude": {"values": [1.0, 2.0], "steps": 3}}}, "'steps' is for a range"),
+    # 8 million runs: accepted before, then no progress and no result after a minute
+    ({"axes": {"fault.magnitude": {"range": [100.0, 2000.0], "steps": 200},
+               "fault.onset_s": {"range": [1.0, 3.0], "steps": 200},
+               "reference.amplitude_m": {"range": [0.005, 0.02], "steps": 200}}}, "runs is more than 1000000"),
+    ({"sampling": {"method": "lhs", "runs": 9000000}}, "runs is more than 1000000"),
 ]
 
 

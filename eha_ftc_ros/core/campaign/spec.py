@@ -55,6 +55,12 @@ DEFAULT_FAULT_FIELDS = {
     "delay": {"samples": 20},
     "piecewise": {"points": [[0.0, 0.0], [1.0, 1.0]]},     # scaled so that max |value| = magnitude
 }
+#: the largest campaign accepted: above it the design alone takes gigabytes (an 8-million-run grid was
+#: accepted before, and showed no progress and no result after a minute)
+MAX_RUNS = 1_000_000
+#: wall time of one simulated second of one simulation (no FTC or FTC), for the refusal message above:
+#: ~0.29 s per 5-s run pair on a quiet core (docs/campaign.md, Performance)
+SIM_COST_S_PER_S = 0.03
 #: kinds whose size is not a magnitude (fault.magnitude is recorded but does not act)
 KINDS_WITHOUT_MAGNITUDE = ("stuck", "dropout", "delay")
 
@@ -158,6 +164,8 @@ def _axis(name: str, d: Any) -> Axis:
     if steps is not None:
         steps = _num(f"{where}.steps", steps, integer=True, minimum=1)
     if "values" in d:
+        if steps is not None:
+            raise _err(f"{where}: 'steps' is for a range, not a list of values")
         vals = d["values"]
         if isinstance(vals, (str, bytes)) or not isinstance(vals, (list, tuple)):
             raise _err(f"{where}.values must be a list, got {type(vals).__name__} {vals!r}")
@@ -167,6 +175,9 @@ def _axis(name: str, d: Any) -> Axis:
             if not (isinstance(v, str) or _is_num(v)) or (_is_num(v) and not math.isfinite(float(v))):
                 raise _err(f"{where}.values[{i}] must be a finite number or a name, got {v!r}")
         vals = tuple(v if isinstance(v, str) else float(v) for v in vals)
+        dup = sorted({str(v) for v in vals if vals.count(v) > 1})
+        if dup:   # a value given twice doubled its runs (grid) or its share (random, lhs) without a word
+            raise _err(f"{where}.values has {', '.join(dup)} more than once (repetitions: sampling.repeats)")
         return Axis(name, values=vals, scale=scale, steps=steps)
     rng = d["range"]
     if isinstance(rng, (str, bytes)) or not isinstance(rng, (list, tuple)) or len(rng) != 2:
@@ -394,6 +405,9 @@ class CampaignSpec:
         for name, ax in self.axes.items():
             if name not in ("fault.kind", "fault.sensor") and ax.values is not None and ax.categorical:
                 raise _err(f"axes.{name}: values must be numbers")
+        stepped = [n for n, a in self.axes.items() if a.steps is not None]
+        if stepped and self.method != "grid":   # ignored before: the axis was sampled continuously
+            raise _err(f"{where}: axes {stepped}: 'steps' is for a grid design, not {self.method}")
         # runs
         if self.method == "grid":
             n = self.repeats
@@ -408,8 +422,10 @@ class CampaignSpec:
             if "repeats" in samp:
                 raise _err(f"{where}: sampling.repeats is only for grids")
             self.runs = _num(f"{where}: sampling.runs", samp["runs"], integer=True, minimum=1)
-        if self.runs > 10_000_000:
-            raise _err(f"{where}: {self.runs} runs is more than 1e7")
+        if self.runs > MAX_RUNS:
+            hours = self.runs * 2 * self.duration_s * SIM_COST_S_PER_S / 3600.0
+            raise _err(f"{where}: {self.runs} runs is more than {MAX_RUNS} (about {hours:.3g} core-hours, and the "
+                       f"design alone gigabytes): split it into campaigns of other seeds, or use fewer grid steps")
         self.doc = {"name": self.name, "description": str(doc.get("description", "")), "seed": self.seed,
                     "base": self.base, "sampling": ({"method": self.method, "runs": self.runs, "repeats": self.repeats}
                                                 if self.method == "grid" else {"method": self.method, "runs": self.runs}),
