@@ -32,6 +32,9 @@ def main_run(argv) -> int:
     ap.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:8786) "
                     "or its scheduler file (.json); default: a LocalCluster on this machine")
     ap.add_argument("--scheduler-timeout", type=opts.positive_float, default=10.0, help="seconds to wait for the scheduler (default 10)")
+    ap.add_argument("--worker-timeout", type=opts.positive_float, default=30.0,
+                    help="give up (finished batches kept for --resume) after this many seconds without any "
+                    "Dask worker (default 30)")
     ap.add_argument("--workers", type=opts.local_workers, default=None, help="LocalCluster worker processes (default: one per core)")
     ap.add_argument("--resume", action="store_true", help="skip the runs already recorded in --out")
     ap.add_argument("--batch-size", type=opts.positive_int, default=None, help="runs per Dask task (default: from the spec or automatic)")
@@ -50,7 +53,8 @@ def main_run(argv) -> int:
         spec = CampaignSpec.from_yaml(args.spec, args.config_dir)
         prepare_out_dir(args.out, "campaign")
         st = run_campaign(spec, args.out, args.scheduler, args.workers, args.resume, args.batch_size,
-                          progress=not args.no_progress, scheduler_timeout_s=args.scheduler_timeout)
+                          progress=not args.no_progress, scheduler_timeout_s=args.scheduler_timeout,
+                          worker_wait_s=args.worker_timeout)
     except (ConfigError, IllPosedError, ValueError) as exc:
         remove_empty(made)  # refused (an unreachable scheduler, gains of another configuration): no empty --out
         return _fail(exc)
@@ -60,7 +64,9 @@ def main_run(argv) -> int:
     rate = st.runs_run / st.wall_s if st.wall_s > 0 else math.nan
     print(f"campaign {spec.name}: {st.runs_run} runs in {st.wall_s:.1f} s ({rate:.2f} runs/s, {st.workers} workers, "
           f"{st.tasks} tasks of <= {st.batch_size} runs); {st.runs_done_before} already done; "
-          f"{st.failures} failed ({st.failures_total} in the table); table {Path(args.out) / 'runs.parquet'}")
+          f"{st.failures} failed ({st.failures_total} in the table)"
+          + (f", {st.lost} of them lost with their worker (--resume runs them again)" if st.lost else "")
+          + f"; table {Path(args.out) / 'runs.parquet'}")
     if not args.no_report:
         from ..core.campaign.report import write_report
         print(f"wrote {write_report(args.out)}")

@@ -160,3 +160,24 @@ def test_resume_after_a_kill_gives_the_uninterrupted_table(smoke_result, tmp_pat
     a, b = rows_by_index(out / "runs.parquet"), rows_by_index(out_full / "runs.parquet")
     assert sorted(a) == sorted(b) == list(range(20))
     assert {i: same(a[i], b[i]) for i in a if same(a[i], b[i])} == {}
+
+
+def test_resume_runs_the_runs_of_lost_tasks_again_and_their_new_rows_win(tmp_path):
+    """A task lost with its worker is recorded as error rows 'task failed: ...' (the report lists them),
+    but they are no result of the run: done_indices leaves them out, so --resume runs them again, and
+    the re-run's part wins over the lost one.  Before, --resume skipped them for good, and parts were
+    named by first index + a random suffix, so which of the two rows won was a coin toss."""
+    from eha_ftc_ros.core.campaign.execute import error_row
+    from eha_ftc_ros.core.campaign.store import ResultDir
+    spec = CampaignSpec.from_yaml(SMOKE)
+    rd = ResultDir(tmp_path / "out")
+    rd.start(spec, resume=False)
+    rd.write_part(spec, [error_row(spec, i, "task failed: KilledWorker: worker died") for i in range(8)])
+    rd.write_part(spec, [error_row(spec, 9, "scenario: ValueError: a genuine failure of the run")])
+    assert rd.done_indices() == {9}       # the genuine error is a result; the lost ones are to run again
+    for i in range(8):                    # the re-runs (here: a result row per index, as run_batch returns)
+        rd.write_part(spec, [error_row(spec, i, f"re-run {i}")])
+    rows = rd.read().to_pylist()
+    assert {r["index"]: r["message"] for r in rows} == {**{i: f"re-run {i}" for i in range(8)},
+                                                        9: "scenario: ValueError: a genuine failure of the run"}
+    assert rd.done_indices() == set(range(8)) | {9}

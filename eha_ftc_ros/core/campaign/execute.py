@@ -17,7 +17,11 @@ from pathlib import Path
 from ..params import ConfigError
 from .run import run_batch
 from .spec import CampaignSpec
-from .store import ResultDir
+from .store import LOST_TASK, ResultDir  # LOST_TASK: rows of a lost task, run again by --resume
+
+
+#: how often the client checks that the cluster still has workers while it waits for results (s)
+WORKER_POLL_S = 2.0
 
 
 class SchedulerError(ConfigError):
@@ -38,6 +42,7 @@ class CampaignStats:
     workers: int
     batch_size: int
     tasks: int
+    lost: int = 0              # of the runs run now: their task was lost (worker died); --resume runs them again
 
 
 @contextlib.contextmanager
@@ -47,8 +52,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, timeou
     from distributed import Client, LocalCluster
     logging.getLogger("distributed").setLevel(logging.ERROR)
     if scheduler:
+        if scheduler.endswith(".json") and not Path(scheduler).is_file():   # was: "missing port number in address"
+            raise SchedulerError(f"Dask scheduler file {scheduler!r} does not exist")
         try:
-            if scheduler.endswith(".json") and Path(scheduler).is_file():
+            if scheduler.endswith(".json"):
                 client = Client(scheduler_file=scheduler, timeout=f"{timeout_s}s")
             else:
                 client = Client(scheduler, timeout=f"{timeout_s}s")
@@ -85,9 +92,13 @@ def default_batch_size(n_runs: int, n_workers: int) -> int:
 
 def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = None, workers: int | None = None,
                  resume: bool = False, batch_size: int | None = None, progress: bool = True,
-                 max_runs: int | None = None, scheduler_timeout_s: float = 10.0) -> CampaignStats:
+                 max_runs: int | None = None, scheduler_timeout_s: float = 10.0,
+                 worker_wait_s: float | None = None) -> CampaignStats:
     """Run every run of ``spec`` not yet in ``out`` and write the table; returns the statistics.
-    ``max_runs``: stop after that many new runs (the table is still consolidated)."""
+    ``max_runs``: stop after that many new runs (the table is still consolidated).  When the cluster
+    has had no worker for ``worker_wait_s`` (default 30 s), SchedulerError: the finished batches are
+    kept for ``resume`` (before, the campaign waited for ever, or every task left failed at once)."""
+    worker_wait_s = 30.0 if worker_wait_s is None else worker_wait_s
     rd = ResultDir(out)
     rd.check(spec, resume)
     # the setup every run shares (the spec's estimator and controller mode): gains that do not belong to
@@ -107,43 +118,67 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
         t_up = time.perf_counter()
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
         bs = batch_size or spec.batch_size or default_batch_size(len(todo), n_workers)
-        from distributed import as_completed
+        from distributed import wait
         from tqdm import tqdm
         bar = tqdm(total=spec.runs, initial=len(done), unit="run", desc=spec.name, disable=not progress,
                    file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
-        doc_f = client.scatter(spec.doc, broadcast=True) if todo else None
-        futures, meta = [], {}
-        for k in range(0, len(todo), bs):
-            idx = todo[k:k + bs]
-            items = [(i, design[i] if design is not None else spec.point(i)) for i in idx]
-            fut = client.submit(run_batch, doc_f, spec.config_dir_arg, items, pure=False,
-                                key=f"campaign-{spec.name}-{idx[0]}-{len(idx)}-{os.getpid()}-{int(t0)}")
-            futures.append(fut)
-            meta[fut.key] = idx
+        batches = [todo[k:k + bs] for k in range(0, len(todo), bs)]
+        # submitted a few at a time (enough to keep every worker busy), not all at once: submitting every
+        # task first, an 8-million-run grid showed no progress and no result after a minute.
+        # The spec mapping goes with each task (a few kB): scattered once, it was lost with the last
+        # worker that held it, and every task not yet run failed at once as "already forgotten".
+        in_flight = max(64, 4 * n_workers)
+        pending, meta, n_tasks, lost = set(), {}, 0, 0
+        no_workers_since = None
         try:
-            for fut in as_completed(futures):
+            nxt = 0
+            while nxt < len(batches) or pending:
+                while nxt < len(batches) and len(pending) < in_flight:
+                    idx = batches[nxt]
+                    nxt += 1
+                    items = [(i, design[i] if design is not None else spec.point(i)) for i in idx]
+                    fut = client.submit(run_batch, spec.doc, spec.config_dir_arg, items, pure=False,
+                                        key=f"campaign-{spec.name}-{idx[0]}-{len(idx)}-{os.getpid()}-{int(t0)}")
+                    pending.add(fut)
+                    meta[fut.key] = idx
+                    n_tasks += 1
                 try:
-                    rows = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker: record its runs as errors
-                    msg = " ".join(f"task failed: {type(exc).__name__}: {exc}".split())[:500]
-                    rows = [error_row(spec, i, msg) for i in meta[fut.key]]
-                rd.write_part(spec, rows)
-                failures += sum(r["status"] != "ok" for r in rows)
-                run_sum += sum(r["wall_time_s"] or 0.0 for r in rows)
-                n_run += len(rows)
-                bar.update(len(rows))
-                bar.set_postfix(failures=failures, refresh=False)
-                fut.release()
+                    finished = wait(list(pending), timeout=WORKER_POLL_S, return_when="FIRST_COMPLETED").done
+                except TimeoutError:
+                    if client.scheduler_info().get("workers"):
+                        no_workers_since = None
+                        continue
+                    no_workers_since = no_workers_since or time.perf_counter()
+                    if time.perf_counter() - no_workers_since >= worker_wait_s:
+                        raise SchedulerError(
+                            f"no Dask worker left for {worker_wait_s:g} s ({n_run} runs of this session done): "
+                            "the finished batches are kept; continue with --resume once there are workers") from None
+                    continue
+                for fut in finished:
+                    pending.discard(fut)
+                    try:
+                        rows = fut.result()
+                    except Exception as exc:  # noqa: BLE001 - a lost task (its worker died): --resume runs it again
+                        msg = " ".join(f"{LOST_TASK}: {type(exc).__name__}: {exc}".split())[:500]
+                        rows = [error_row(spec, i, msg) for i in meta[fut.key]]
+                        lost += len(rows)
+                    rd.write_part(spec, rows)
+                    failures += sum(r["status"] != "ok" for r in rows)
+                    run_sum += sum(r["wall_time_s"] or 0.0 for r in rows)
+                    n_run += len(rows)
+                    bar.update(len(rows))
+                    bar.set_postfix(failures=failures, refresh=False)
+                    fut.release()
             t_end = time.perf_counter()
         finally:
             bar.close()
-            for f in futures:
+            for f in pending:
                 f.cancel()
     wall = time.perf_counter() - t0
     table = rd.consolidate(spec)
     not_ok = sum(s != "ok" for s in table.column("status").to_pylist())
     return CampaignStats(spec.runs, len(done), n_run, failures, not_ok, wall, run_sum, t_up - t0, t_end - t_up,
-                         n_workers, bs, len(futures))
+                         n_workers, bs, n_tasks, lost)
 
 
 def error_row(spec: CampaignSpec, index: int, message: str) -> dict:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import time
 import uuid
 from pathlib import Path
 from typing import Iterable
@@ -25,6 +26,8 @@ from .run import columns
 from .spec import CampaignSpec
 
 TABLE = "runs.parquet"
+#: message prefix of the rows of a lost task (execute.LOST_TASK)
+LOST_TASK = "task failed"
 PARTS = "parts"
 _ARROW = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "str": pa.string(),
           "list_int": pa.list_(pa.int64())}
@@ -104,9 +107,11 @@ class ResultDir:
                                               "runs": spec.runs}, indent=2) + "\n").encode())
 
     def write_part(self, spec: CampaignSpec, rows: list[dict]) -> Path:
-        """One finished batch as its own Parquet file."""
+        """One finished batch as its own Parquet file, named so that the names sort in the order the
+        parts were written (``read``: the last written row of an index wins; named by first index and a
+        random suffix, a lost task's error rows could win over the rows of its re-run)."""
         first = min(r["index"] for r in rows)
-        p = self.path / PARTS / f"part-{first:08d}-{len(rows)}-{uuid.uuid4().hex[:8]}.parquet"
+        p = self.path / PARTS / f"part-{time.time_ns():020d}-{first:08d}-{len(rows)}-{uuid.uuid4().hex[:8]}.parquet"
         atomic_write_table(p, rows_to_table(spec, rows))
         return p
 
@@ -130,9 +135,14 @@ class ResultDir:
         return t.take(keep)
 
     def done_indices(self) -> set:
+        """The indices recorded with a result of the run: every row but those of lost tasks (worker
+        died; message LOST_TASK...), which ``--resume`` runs again -- before, they stayed errors for good."""
         if not self.has_results():
             return set()
-        return set(self.read().column("index").to_pylist())  # a damaged table: ConfigError, not "nothing done"
+        t = self.read()  # a damaged table: ConfigError, not "nothing done"
+        return {i for i, s, m in zip(t.column("index").to_pylist(), t.column("status").to_pylist(),
+                                     t.column("message").to_pylist())
+                if not (s == "error" and (m or "").startswith(LOST_TASK + ":"))}
 
     def consolidate(self, spec: CampaignSpec | None = None) -> pa.Table:
         """Merge the parts into runs.parquet (atomically), then remove the parts."""
