@@ -181,3 +181,37 @@ def test_resume_runs_the_runs_of_lost_tasks_again_and_their_new_rows_win(tmp_pat
     assert {r["index"]: r["message"] for r in rows} == {**{i: f"re-run {i}" for i in range(8)},
                                                         9: "scenario: ValueError: a genuine failure of the run"}
     assert rd.done_indices() == set(range(8)) | {9}
+
+
+EXTREME = {"name": "ext", "seed": 3,
+           "base": {"duration_s": 3.0, "windows_s": [[0.0, 1.0], [1.0, 3.0]],
+                    "reference": {"amplitude_m": 0.015, "frequency_rad_s": 1.25},
+                    "faults": [{"kind": "bias", "sensor": "rod_pressure", "onset_s": 1.0, "magnitude": 3000.0}]},
+           "sampling": {"method": "grid"},
+           "axes": {"plant.bulk_modulus_pa.scale": {"values": [0.1]},
+                    "plant.pump_displacement_m3_per_rad.scale": {"values": [0.8]},
+                    "plant.mass_kg.scale": {"values": [0.2, 5.0]}}}
+
+
+def test_a_run_where_both_simulations_diverge_names_both():
+    """A plant 10x softer than the model: the observer resets in both runs.  Before, the row said
+    only 'ftc: observer reset 1 time(s)', as if the no-FTC run had been fine."""
+    row = run_one(CampaignSpec(EXTREME), 1)
+    assert row["status"] == "diverged"
+    assert row["message"].startswith("no_ftc: observer reset") and "; ftc: observer reset" in row["message"], row["message"]
+
+
+def test_an_ftc_run_diverging_alone_counts_as_ftc_worse():
+    """The FTC simulation diverged, the no-FTC one did not: FTC made things worse.  Before, the row was
+    only 'diverged' and 'runs where FTC is worse' was taken over the ok runs alone (0 of 1 here)."""
+    import pyarrow as pa
+    spec = CampaignSpec(EXTREME)
+    ok = run_one(spec, 0)
+    assert ok["status"] == "ok" and ok["ftc_worse"] is True   # 0.1 x bulk modulus: FTC worse, ok
+    better = dict(ok, index=1, ftc_worse=False, ftc_worse_windows=[])
+    alone = dict(ok, index=2, status="diverged", message="ftc: state estimate not finite from t = 2.100 s")
+    both = dict(ok, index=3, status="diverged", message="no_ftc: observer reset 1 time(s); ftc: observer reset 1 time(s)")
+    st = statistics(Table(pa.Table.from_pylist([better, alone, both])))
+    assert st["ftc_diverged_alone_runs"] == 1
+    assert st["ftc_worse_runs"][0] == 0.5        # the diverged-alone run of the 2 judged (better, alone)
+    assert st["per_kind"]["bias"]["ftc_worse_fraction"] == 0.5

@@ -86,6 +86,13 @@ def fault_kind_of(t: Table) -> np.ndarray:
     return np.array(out, dtype=object)
 
 
+def ftc_diverged_alone(t: Table) -> np.ndarray:
+    """Runs whose FTC simulation diverged (or blew up) while the no-FTC one did not: the message of
+    such a row starts with 'ftc:' (run.run_one names 'no_ftc: ...; ftc: ...' when both did)."""
+    msg = t.obj("message")
+    return (t.obj("status") == "diverged") & np.array([str(m or "").startswith("ftc:") for m in msg], dtype=bool)
+
+
 def statistics(t: Table) -> dict:
     """The headline numbers and per-kind table of a campaign (plain types)."""
     status = t.obj("status")
@@ -100,6 +107,11 @@ def statistics(t: Table) -> dict:
     worse = t.obj("ftc_worse")
     imp = t.num("rmse_improvement_percent")
     clean = faulty & (fa == 0)          # no alarm in the fault-free part: detection is not inherited
+    # FTC worse: some window, or the FTC run diverged where no FTC did not (before, such a run was only
+    # "diverged", and the share of runs where FTC is worse was taken over the ok runs alone)
+    alone = ftc_diverged_alone(t)
+    worse_b = np.array([bool(w) for w in worse], dtype=bool) & ok | alone
+    judged = ok | alone
     out: dict[str, Any] = {
         "runs": t.n, "ok": int(ok.sum()), "diverged": int((status == "diverged").sum()),
         "error": int((status == "error").sum()),
@@ -107,11 +119,18 @@ def statistics(t: Table) -> dict:
         "detection_probability": wilson(int(detected.sum()), int(faulty.sum())),
         "detection_probability_without_false_alarm": wilson(int((detected & clean).sum()), int(clean.sum())),
         "median_detection_delay_s": median_ci(delay[detected]),
-        "p90_detection_delay_s": float(np.nanpercentile(delay[detected], 90)) if detected.any() else math.nan,
+        "p90_detection_delay_s": (float(np.percentile(delay[detected & np.isfinite(delay)], 90))
+                                  if (detected & np.isfinite(delay)).any() else math.nan),
         "false_alarm_rate_mean": float(np.nanmean(fa[ok])) if np.isfinite(fa[ok]).any() else math.nan,
         "fault_free_runs_with_false_alarm": wilson(int(np.sum(fa[free] > 0)), int(np.isfinite(fa[free]).sum())),
-        "ftc_worse_runs": wilson(int(sum(bool(w) for w in worse[ok])), int(ok.sum())),
+        "ftc_worse_runs": wilson(int(worse_b.sum()), int(judged.sum())),
+        "ftc_diverged_alone_runs": int(alone.sum()),
         "median_rmse_improvement_percent": median_ci(imp[ok & (kinds != NO_FAULT)]),
+        # the worst case next to each mean / median: a mean of 0.1 % can be one run at 100 %
+        "false_alarm_rate_max": float(np.nanmax(fa[ok])) if np.isfinite(fa[ok]).any() else math.nan,
+        "runs_with_false_alarm": wilson(int(np.sum(fa[ok] > 0)), int(np.isfinite(fa[ok]).sum())),
+        "worst_rmse_improvement_percent": (float(np.nanmin(imp[ok & (kinds != NO_FAULT)]))
+                                           if np.isfinite(imp[ok & (kinds != NO_FAULT)]).any() else math.nan),
         "wall_time_s_mean": float(np.nanmean(t.num("wall_time_s"))) if t.n else math.nan,
         "standin_metrics": sorted({s for v in t.cols.get("standin_metrics", []) if v for s in v.split(",")}),
     }
@@ -123,7 +142,7 @@ def statistics(t: Table) -> dict:
                        "detection_probability": wilson(int(dk.sum()), int(fk.sum())),
                        "median_detection_delay_s": median_ci(delay[dk])[0],
                        "median_rmse_improvement_percent": median_ci(imp[ok & m])[0],
-                       "ftc_worse_fraction": wilson(int(sum(bool(w) for w in worse[ok & m])), int((ok & m).sum()))[0],
+                       "ftc_worse_fraction": wilson(int((worse_b & m).sum()), int((judged & m).sum()))[0],
                        "false_alarm_rate_mean": float(np.nanmean(fa[ok & m])) if np.isfinite(fa[ok & m]).any() else math.nan}
     out["per_kind"] = per_kind
     return out
@@ -188,7 +207,8 @@ def fig_detection_vs_magnitude(t: Table, path: Path, bins: int = 8) -> Path:
     ax.set_ylabel("detection probability (alpha > 0 after onset)")
     ax.set_title("Detection probability vs fault magnitude, per kind (Wilson 95 %)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=2, title="fault kind")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, ncol=2, title="fault kind")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -213,7 +233,10 @@ def fig_delay_histogram(t: Table, path: Path) -> Path:
     ax.set_xlabel("detection delay [ms]")
     ax.set_ylabel("runs")
     ax.set_title(f"Detection delay of detected faults (FTC run, {int(sel.sum())} runs)")
-    ax.legend(fontsize=8, title="fault kind")
+    if sel.any():   # no detection: no legend (matplotlib warned on stderr for an empty one)
+        ax.legend(fontsize=8, title="fault kind")
+    else:
+        ax.text(0.5, 0.5, "no fault detected with a measurable delay", ha="center", va="center", transform=ax.transAxes)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -257,7 +280,8 @@ def fig_false_alarm_vs_noise(t: Table, path: Path, bins: int = 10) -> Path | Non
     ax.set_ylim(-0.05, 1.05)
     ax.set_title("False-alarm rate vs sensor noise level")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -494,9 +518,14 @@ def write_report(out: str | Path) -> Path:
            f"| false-alarm rate (mean over runs, fraction of fault-free samples with alpha > 0) | "
            f"{_fmt(st['false_alarm_rate_mean'] * 100 if math.isfinite(st['false_alarm_rate_mean']) else math.nan, '.2f')} % |",
            f"| fault-free runs with any false alarm ({st['fault_free_runs']}) | {_pci(st['fault_free_runs_with_false_alarm'])} |",
-           f"| runs where FTC is worse than no FTC in some window | {_pci(st['ftc_worse_runs'])} |",
+           f"| worst false-alarm rate of one run; runs with any false alarm (all ok runs) | "
+           f"{_fmt(st['false_alarm_rate_max'] * 100 if math.isfinite(st['false_alarm_rate_max']) else math.nan, '.2f')} %; "
+           f"{_pci(st['runs_with_false_alarm'])} |",
+           f"| runs where FTC is worse than no FTC in some window, or diverged alone | {_pci(st['ftc_worse_runs'])} |",
+           f"| runs where the FTC run diverged and the no-FTC run did not | {st['ftc_diverged_alone_runs']} |",
            f"| median RMSE improvement by FTC (faulty runs) | {_fmt(st['median_rmse_improvement_percent'][0], '.1f')} % "
-           f"[{_fmt(st['median_rmse_improvement_percent'][1], '.1f')}, {_fmt(st['median_rmse_improvement_percent'][2], '.1f')}] |",
+           f"[{_fmt(st['median_rmse_improvement_percent'][1], '.1f')}, {_fmt(st['median_rmse_improvement_percent'][2], '.1f')}]; "
+           f"worst run {_fmt(st['worst_rmse_improvement_percent'], '.1f')} % |",
            ]
     far = st["false_alarm_rate_mean"]
     if math.isfinite(far) and far > 0.2:

@@ -163,8 +163,9 @@ def run_one(spec: CampaignSpec, index: int, point: Mapping | None = None) -> dic
             msg = diverged(logs[r])
             if msg is None and (rr.get("observer_resets") or 0) > 0:
                 msg = f"observer reset {rr['observer_resets']} time(s)"
-            if msg is not None:
-                row["status"], row["message"] = "diverged", f"{r}: {msg}"
+            if msg is not None:   # both diverged: both named (the FTC run's message hid the no-FTC one)
+                prev = row["message"] + "; " if row["status"] == "diverged" else ""
+                row["status"], row["message"] = "diverged", f"{prev}{r}: {msg}"
         eta, worse = _signed_eta(res)
         for i, v in enumerate(eta):
             row[f"eta_pos_percent.w{i}"] = v
