@@ -9,6 +9,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ..core.analysis import IllPosedError
 from ..core.calibration import CalibrationError, calibrate, load_envelope, load_uncertainty
 from ..core.controller import load_controller_config
@@ -24,8 +26,10 @@ CAL_KEYS = ("runs", "duration_s", "threshold_margin", "threshold_floor_pa", "thr
 
 
 def progress_bar(label: str):
-    """A progress callback (done, total): tqdm on a terminal, a line every 10 % otherwise."""
-    state = {"bar": None, "last": -1, "t0": time.monotonic()}
+    """A progress callback (done, total): tqdm on a terminal, a line every 10 % otherwise.  The clock
+    starts at the first call (the bar is made before the LMI solve: counted from there, the first line
+    of the verification said '1/4900 (0 %), 20 s, ETA 95924 s' for a 20-s verification)."""
+    state = {"bar": None, "last": -1, "t0": None, "done0": 0}
 
     def cb(done, total):
         if sys.stderr.isatty():
@@ -36,12 +40,15 @@ def progress_bar(label: str):
             if done >= total:
                 state["bar"].close()
         else:
+            if state["t0"] is None:
+                state["t0"], state["done0"] = time.monotonic(), done
             pct = int(100 * done / total) // 10
             if pct != state["last"]:
                 state["last"] = pct
                 el = time.monotonic() - state["t0"]
-                eta = el / done * (total - done) if done else float("nan")
-                print(f"{label}: {done}/{total} ({100 * done / total:.0f} %), {el:.0f} s, ETA {eta:.0f} s",
+                rate_n = done - state["done0"]
+                eta = f"{el / rate_n * (total - done):.0f} s" if rate_n > 0 else "n/a"
+                print(f"{label}: {done}/{total} ({100 * done / total:.0f} %), {el:.0f} s, ETA {eta}",
                       file=sys.stderr, flush=True)
     return cb
 
@@ -106,12 +113,18 @@ def main(argv=None) -> int:
         print(design.analysis.summary())
         if args.analyze_only:
             return 0
+        r = est.region
+        print(f"solving the LMI over {int(np.prod(r['design_points']))} design grid points (Clarabel; no progress "
+              f"until it ends, ~10-30 s here), then verifying on {int(np.prod(r['verify_points']))} points ...",
+              file=sys.stderr, flush=True)
         gains = solve_lmi(design, progress=progress_bar("verification grid"))
         c = gains.certificate
         print(f"LMI: {c['solver']} {c['status']} in {c['solve_time_s']:.1f} s over {c['design_grid_points']} grid "
               f"points; verified on {c['verify_grid_points']} points: max eig(N'PN - P) = "
               f"{c['quadratic_stability_max_eig']:.3e} < 0 (worst at {c['worst_margin_state']}), worst rho(N) = "
-              f"{c['worst_rho_N']:.4f}, nominal rho(N) = {c['rho_N']:.4f}, min eig(P) = {c['p_min_eig']:.3g}")
+              f"{c['worst_rho_N']:.4f}, nominal rho(N) = {c['rho_N']:.4f}, min eig(P) = {c['p_min_eig']:.3g}; rate: max "
+              f"eig(N'PN - rho_max^2 P) = {c['rate_max_eig']:.3e} < 0; H2 of the weighted error <= "
+              f"{c['h2_verified_max']:.4g} (numpy) <= {c['h2_bound_scaled']:.4g} (solver bound)")
         g = steady_fault_noise_gain(design, gains.K)
         print(f"fault estimate: noise gain {g:.3f} (RMS error per unit RMS noise), bandwidth "
               f"{est.fault_bandwidth_hz} Hz; phi covered {c['lipschitz_phi_covered']:.2e}")

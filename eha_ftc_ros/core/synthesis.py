@@ -328,10 +328,10 @@ def solve_lmi(design: Design, margin: float = 1e-7, progress=None) -> Gains:
     Pv = 0.5 * (P.value + P.value.T)
     Pv = Pv / float(np.min(np.linalg.eigvalsh(Pv)))        # normalise: min eig P = 1 (margins comparable)
     Ks = np.linalg.solve(P.value, R.value)
-    cert = verify(design, Pv, Ks, progress=progress)
+    h2_bound = math.sqrt(max(float(prob.value), 0.0))
+    cert = verify(design, Pv, Ks, progress=progress, h2_bound=h2_bound)
     cert.update({"solver": "CLARABEL", "status": prob.status, "solve_time_s": round(solve_time, 6),
-                 "setup_time_s": round(t1 - t0, 6),
-                 "h2_bound_scaled": math.sqrt(max(float(prob.value), 0.0))})
+                 "setup_time_s": round(t1 - t0, 6), "h2_bound_scaled": h2_bound})
     if not cert["verified"]:
         raise SynthesisError("solver reported '%s' but verification failed: %s" % (prob.status, cert["reasons"]))
     K = design.Tx @ Ks @ np.diag(1.0 / design.sy)
@@ -344,10 +344,13 @@ def closed_error_matrix(design: Design, K_scaled: np.ndarray, A_scaled: np.ndarr
     return (np.eye(C.shape[1]) - K_scaled @ C) @ A_scaled
 
 
-def verify(design: Design, P: np.ndarray, K_scaled: np.ndarray, progress=None) -> dict:
+def verify(design: Design, P: np.ndarray, K_scaled: np.ndarray, progress=None, h2_bound: float | None = None) -> dict:
     """Independent numpy check on the verification grid (>= 10x the design grid): P > 0 and
-    N_i' P N_i - P < 0 at every point (quadratic stability), worst frozen rho(N_i) < 1, plus the
-    H2 bound of the fault estimate at the nominal point and the Lipschitz margin phi covered."""
+    N_i' P N_i - P < 0 at every point (quadratic stability), N_i' P N_i - rho_max^2 P < 0 (the
+    contraction rate the LMI asked for), worst frozen rho(N_i) < 1, the weighted error's H2 norm at
+    every point (discrete Lyapunov equation) below the solver's ``h2_bound`` when given, plus the
+    Lipschitz margin phi covered.  Before, the rate and the H2 bound were the solver's word only."""
+    from scipy.linalg import solve_discrete_lyapunov
     states, mats = design.grid_jacobians("verify")
     p_min = float(np.min(np.linalg.eigvalsh(P)))
     worst, worst_i, worst_rho, worst_rho_i, phi = -math.inf, 0, 0.0, 0, math.inf
@@ -357,9 +360,24 @@ def verify(design: Design, P: np.ndarray, K_scaled: np.ndarray, progress=None) -
     Linv = np.linalg.inv(np.linalg.cholesky(P))     # P-norm: ||M||_P = ||L' M L^-T||
     Lt = np.linalg.cholesky(P).T
     h_norm = float(np.linalg.norm(Lt @ H, 2))
+    rho2 = design.est.rho_max ** 2
+    Bw, Sv, W = noise_channels(design)
+    IKC = np.eye(nb) - K_scaled @ C
+    Bc = np.hstack([IKC @ Bw, -K_scaled @ Sv])
+    rate, rate_i, h2, h2_i = -math.inf, 0, 0.0, 0
     for i, A in enumerate(mats):
         N = closed_error_matrix(design, K_scaled, A)
-        e = float(np.max(np.linalg.eigvalsh(N.T @ P @ N - P)))
+        NPN = N.T @ P @ N
+        e = float(np.max(np.linalg.eigvalsh(NPN - P)))
+        er = float(np.max(np.linalg.eigvalsh(NPN - rho2 * P)))
+        if er > rate:
+            rate, rate_i = er, i
+        if h2_bound is not None:
+            with np.errstate(all="ignore"):
+                X = solve_discrete_lyapunov(N, Bc @ Bc.T)
+            hv = math.sqrt(max(float(np.trace(W @ X @ W.T)), 0.0))
+            if not math.isfinite(hv) or hv > h2:
+                h2, h2_i = (hv if math.isfinite(hv) else math.inf), i
         r = float(np.max(np.abs(np.linalg.eigvals(N))))
         if e > worst:
             worst, worst_i = e, i
@@ -378,11 +396,19 @@ def verify(design: Design, P: np.ndarray, K_scaled: np.ndarray, progress=None) -
         reasons.append(f"N'PN - P not negative definite at {_state_str(states[worst_i])} (max eig {worst:.3e})")
     if not worst_rho < 1:
         reasons.append(f"spectral radius of N = {worst_rho:.6f} >= 1 at {_state_str(states[worst_rho_i])}")
+    if not rate < 0:
+        reasons.append(f"N'PN - rho_max^2 P not negative definite at {_state_str(states[rate_i])} (max eig "
+                       f"{rate:.3e}): e'Pe does not contract at the rate rho_max = {design.est.rho_max} there")
+    if h2_bound is not None and not h2 <= h2_bound * (1.0 + 1e-6):
+        reasons.append(f"H2 norm of the weighted error {h2:.6g} at {_state_str(states[h2_i])} exceeds the "
+                       f"solver's bound {h2_bound:.6g}")
     r = design.est.region
     return {"verified": not reasons, "reasons": reasons, "p_min_eig": p_min,
             "quadratic_stability_max_eig": worst, "worst_margin_state": _state_str(states[worst_i]),
             "worst_rho_N": worst_rho, "worst_rho_state": _state_str(states[worst_rho_i]),
             "rho_N": rho_nom, "rho_max": design.est.rho_max, "lipschitz_phi_covered": float(max(phi, 0.0)),
+            "rate_max_eig": rate, "worst_rate_state": _state_str(states[rate_i]),
+            **({"h2_verified_max": h2, "h2_worst_state": _state_str(states[h2_i])} if h2_bound is not None else {}),
             "region": {k: [float(a) for a in r[k]] for k in REGION_KEYS},
             "design_grid_points": int(np.prod(r["design_points"])),
             "verify_grid_points": len(mats)}

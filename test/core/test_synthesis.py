@@ -109,3 +109,35 @@ def test_bad_configs_get_clear_errors(tmp_path):
     p.write_text("plant: [1, 2")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_plant_config(p)
+
+
+def test_verification_checks_the_contraction_rate_and_the_h2_bound_in_numpy(plant_cfg):
+    """The LMI asks for e'Pe to contract at rho_max and bounds the H2 norm (trace Z); the numpy
+    verification checked neither (only N'PN < P).  Gains solved for rho_max = 0.9995, verified
+    against a design asking for 0.95 (their worst frozen rho(N) is above it), must fail; and the H2
+    norm computed in numpy must be below the solver's bound."""
+    import dataclasses
+    from eha_ftc_ros.core.synthesis import verify
+    d = build_design(plant_cfg, EstimatorConfig(region=SMALL))
+    g = solve_lmi(d)
+    c = g.certificate
+    assert c["verified"] and c["rate_max_eig"] < 0
+    assert 0 < c["h2_verified_max"] <= c["h2_bound_scaled"]
+    assert c["worst_rho_N"] > 0.95
+    strict = dataclasses.replace(d, est=dataclasses.replace(d.est, rho_max=0.95))
+    bad = verify(strict, g.P, g.K_scaled)
+    assert not bad["verified"] and any("rho_max = 0.95" in r for r in bad["reasons"]), bad["reasons"]
+    tight = verify(d, g.P, g.K_scaled, h2_bound=0.5 * c["h2_verified_max"])
+    assert not tight["verified"] and any("exceeds the solver's bound" in r for r in tight["reasons"])
+
+
+def test_progress_lines_count_from_the_first_point_not_from_the_bar_creation(capsys):
+    """The verification's progress callback is made before the LMI solve (10-30 s); the ETA was taken
+    from there: '1/4900 (0 %), 20 s, ETA 95924 s'.  The first line has no ETA yet now."""
+    import time
+    from eha_ftc_ros.cli.synthesize_gains import progress_bar
+    cb = progress_bar("verification grid")
+    time.sleep(0.6)                      # the solve, between making the bar and its first point
+    cb(1, 100)
+    first = capsys.readouterr().err.strip().splitlines()
+    assert first == ["verification grid: 1/100 (1 %), 0 s, ETA n/a"], first
