@@ -204,7 +204,7 @@ def fig_detection_vs_magnitude(t: Table, path: Path, bins: int = 8) -> Path:
         ax.set_xticks(range(len(ks)), ks)
         ax.set_xlabel("fault kind")
     ax.set_ylim(-0.05, 1.05)
-    ax.set_ylabel("detection probability (alpha > 0 after onset)")
+    ax.set_ylabel("detection probability (alpha > 0 while the fault is active)")
     ax.set_title("Detection probability vs fault magnitude, per kind (Wilson 95 %)")
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
@@ -275,7 +275,8 @@ def fig_false_alarm_vs_noise(t: Table, path: Path, bins: int = 10) -> Path | Non
                     cx.append(0.5 * (lo + hi))
                     cy.append(float(np.mean(fa[m])))
             ax.plot(cx, cy, "k-", lw=2, label=f"{a}: binned mean")
-    ax.set_xlabel("sensor noise amplitude [Pa] (uniform half-width / gaussian std)")
+    units = sorted({"m" if axis_kind(a)[1] == "position" else "Pa" for a in axes})   # was [Pa] for position noise too
+    ax.set_xlabel(f"sensor noise amplitude [{' or '.join(units)}] (uniform half-width / gaussian std)")
     ax.set_ylabel("false-alarm rate [fraction of fault-free samples]")
     ax.set_ylim(-0.05, 1.05)
     ax.set_title("False-alarm rate vs sensor noise level")
