@@ -90,6 +90,11 @@ BAD = [
                "fault.onset_s": {"range": [1.0, 3.0], "steps": 200},
                "reference.amplitude_m": {"range": [0.005, 0.02], "steps": 200}}}, "runs is more than 1000000"),
     ({"sampling": {"method": "lhs", "runs": 9000000}}, "runs is more than 1000000"),
+    # run 1 cannot be built (a zero-length fault): refused, not an error row with exit 1
+    ({"axes": {"fault.duration_s": {"values": [1.0, 0.0]}}}, "run 1: scenario t_000001: faults[0]"),
+    # the gate arms at 0.5 s: a 0.2-s run can neither detect nor raise a false alarm (was: 0 % detected)
+    ({"base": {**BASE, "duration_s": 0.2, "windows_s": [[0.0, 0.2]],
+               "faults": [{**BASE["faults"][0], "onset_s": 0.1}]}}, "ends before the residual gate arms"),
 ]
 
 

@@ -105,7 +105,11 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
     # the configuration are refused once, here, instead of as an error row for every run
     from ..simulate import Scenario
     from .run import setup_for
-    setup_for(Scenario.from_dict(spec.scenario_doc(0)), spec.config_dir)
+    setup = setup_for(Scenario.from_dict(spec.scenario_doc(0)), spec.config_dir)
+    arm = float(setup.gate_params.arm_after_s)
+    if spec.duration_s <= arm:   # before: every fault 'missed' (detection 0 %), every false-alarm rate n/a
+        raise ConfigError(f"base duration_s = {spec.duration_s:g} s ends before the residual gate arms "
+                          f"(arm_after_s = {arm:g} s): no run could detect a fault or raise a false alarm")
     done = rd.done_indices()
     todo = [i for i in range(spec.runs) if i not in done]
     if max_runs is not None:

@@ -505,12 +505,20 @@ class CampaignSpec:
                        f"velocity envelope [{vlo:g}, {vhi:g}] m/s")
 
     def _check_scenarios(self, where: str, n: int = 64) -> None:
-        """Build and validate the scenario of a sample of runs (first, last, spread), so that a spec
-        whose runs cannot be built is refused before anything runs."""
+        """Build and validate the scenario of a sample of runs (first, last, spread) as the run does
+        (run.setup_for: the reference within the simulated plant's limits, every fault active at some
+        sample), so that a spec whose runs cannot be built is refused before anything runs.  Before,
+        only Scenario.from_dict was checked here: a zero-length fault in run 1 became an error row
+        (exit 1, 'failed'), the same in run 0 was refused as bad input."""
+        from ..simulate import check_fault_samples, check_reference, scenario_overrides
+        cfg = load_plant_config(self.config_dir / "eha_params.yaml")
         idx = sorted({int(i) for i in np.linspace(0, self.runs - 1, min(n, self.runs))})
         for i in idx:
             try:
-                Scenario.from_dict(self.scenario_doc(i))
+                sc = Scenario.from_dict(self.scenario_doc(i))
+                true_plant = cfg.plant.replace(**scenario_overrides(cfg.plant, sc.plant_overrides))
+                check_reference(sc, true_plant)
+                check_fault_samples(sc, cfg.sample_period_s)
             except ConfigError as exc:
                 raise _err(f"{where}: run {i}: {exc}") from None
 
