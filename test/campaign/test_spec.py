@@ -92,6 +92,10 @@ BAD = [
     ({"sampling": {"method": "lhs", "runs": 9000000}}, "runs is more than 1000000"),
     # run 1 cannot be built (a zero-length fault): refused, not an error row with exit 1
     ({"axes": {"fault.duration_s": {"values": [1.0, 0.0]}}}, "run 1: scenario t_000001: faults[0]"),
+    # fields the campaign computes with: ZeroDivisionError traceback, a sign flipped silently, 'max() arg is an empty sequence'
+    ({"fault_defaults": {"ramp": {"ramp_time_s": 0.0}}}, "ramp_time_s must be > 0"),
+    ({"fault_defaults": {"ramp": {"ramp_time_s": -1.0}}}, "ramp_time_s must be > 0"),
+    ({"fault_defaults": {"piecewise": {"points": []}}}, "piecewise.points must be a non-empty list"),
     # the gate arms at 0.5 s: a 0.2-s run can neither detect nor raise a false alarm (was: 0 % detected)
     ({"base": {**BASE, "duration_s": 0.2, "windows_s": [[0.0, 0.2]],
                "faults": [{**BASE["faults"][0], "onset_s": 0.1}]}}, "ends before the residual gate arms"),

@@ -381,6 +381,19 @@ class CampaignSpec:
             if k not in DEFAULT_FAULT_FIELDS or not isinstance(v, Mapping):
                 raise _err(f"{where}: fault_defaults.{k}: expected a known kind with a mapping of fields")
             self.fault_defaults[k].update(v)
+        # the fields the campaign itself computes with (fault_for): a zero ramp time raised
+        # ZeroDivisionError (a traceback), a negative one flipped the ramp's sign silently, empty
+        # points said 'max() arg is an empty sequence'
+        _num(f"{where}: fault_defaults.ramp.ramp_time_s", self.fault_defaults["ramp"].get("ramp_time_s", 1.0))
+        if not self.fault_defaults["ramp"].get("ramp_time_s", 1.0) > 0:
+            raise _err(f"{where}: fault_defaults.ramp.ramp_time_s must be > 0, got "
+                       f"{self.fault_defaults['ramp']['ramp_time_s']!r}")
+        pts = self.fault_defaults["piecewise"].get("points")
+        if (not isinstance(pts, (list, tuple)) or not pts
+                or not all(isinstance(q, (list, tuple)) and len(q) == 2 and all(_is_num(a) and math.isfinite(float(a)) for a in q)
+                           for q in pts)):
+            raise _err(f"{where}: fault_defaults.piecewise.points must be a non-empty list of [t, value] pairs "
+                       f"of finite numbers, got {pts!r}")
         self.gain_reference_pa = _num(f"{where}: gain_reference_pa", doc.get("gain_reference_pa", 1.0e6), minimum=1e-12)
         self.batch_size = doc.get("batch_size")
         if self.batch_size is not None:
