@@ -231,7 +231,16 @@ class Design:
         axes = [np.linspace(r[k][0], r[k][1], c) for k, c in zip(REGION_KEYS, counts)]
         out = []
         for x, v in itertools.product(axes[0], axes[1]):
-            base = self.model.operating_point(float(x), float(v))[0]
+            try:
+                base = self.model.operating_point(float(x), float(v))[0]
+            except RuntimeError as exc:   # e.g. a pump too small for the region's speed: was a traceback
+                m = self.plant_cfg.plant
+                vmax = m.pump_displacement_m3_per_rad * m.pump_speed_limit_rad_s / m.area_head_m2
+                raise SynthesisError(
+                    f"estimator.design.region: the plant has no steady state at x = {x * 1e3:+.1f} mm, v = "
+                    f"{v * 1e3:+.1f} mm/s ({' '.join(str(exc).split()).split(': ', 1)[-1]}); the pump-limited speed "
+                    f"of this plant is {vmax * 1e3:.1f} mm/s (displacement x speed limit / head area): shrink "
+                    f"region.velocity_m_s (now {r['velocity_m_s']})") from None
             for dh, dr in itertools.product(axes[2], axes[3]):
                 out.append(base + np.array([0.0, 0.0, dh, dr]))
         return out

@@ -141,3 +141,14 @@ def test_progress_lines_count_from_the_first_point_not_from_the_bar_creation(cap
     cb(1, 100)
     first = capsys.readouterr().err.strip().splitlines()
     assert first == ["verification grid: 1/100 (1 %), 0 s, ETA n/a"], first
+
+
+def test_a_region_faster_than_the_pump_is_one_synthesis_error(plant_cfg):
+    """Half the pump displacement (an off-nominal plant): the region's 45 mm/s has no steady state.
+    Before: a RuntimeError traceback from the equilibrium solver out of synthesize_gains."""
+    import dataclasses
+    half = dataclasses.replace(plant_cfg, plant=plant_cfg.plant.replace(
+        pump_displacement_m3_per_rad=0.5 * plant_cfg.plant.pump_displacement_m3_per_rad))
+    est = EstimatorConfig.from_params(yaml.safe_load((CONFIG / "estimator.yaml").read_text())["estimator"]["ros__parameters"])
+    with pytest.raises(SynthesisError, match=r"no steady state at x = -28.0 mm, v = -45.0 mm/s.*pump-limited speed"):
+        solve_lmi(build_design(half, est))
