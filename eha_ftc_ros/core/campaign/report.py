@@ -232,6 +232,8 @@ def fig_delay_histogram(t: Table, path: Path) -> Path:
         ax.axvline(med, color="k", ls="--", label=f"median {med:.1f} ms")
     ax.set_xlabel("detection delay [ms]")
     ax.set_ylabel("runs")
+    from matplotlib.ticker import MaxNLocator
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))   # a count: no 0.25 runs
     ax.set_title(f"Detection delay of detected faults (FTC run, {int(sel.sum())} runs)")
     if sel.any():   # no detection: no legend (matplotlib warned on stderr for an empty one)
         ax.legend(fontsize=8, title="fault kind")
@@ -299,7 +301,9 @@ def fig_improvement_per_kind(t: Table, path: Path) -> Path:
     ks = sorted(set(kinds[ok].tolist()))
     data = [imp[ok & (kinds == k) & np.isfinite(imp)] for k in ks]
     if ks:
-        ax.boxplot(data, tick_labels=ks, showfliers=True, flierprops={"markersize": 3})
+        # n per box: a box of 2 runs looked like a distribution
+        ax.boxplot(data, tick_labels=[f"{k}\n(n={d.size})" for k, d in zip(ks, data)], showfliers=True,
+                   flierprops={"markersize": 3})
     else:  # every run failed (matplotlib refuses an empty box plot): say so on the figure
         ax.text(0.5, 0.5, "no run finished ok", ha="center", va="center", transform=ax.transAxes)
     ax.axhline(0.0, color="r", ls="--", label="no improvement (FTC = no FTC)")
