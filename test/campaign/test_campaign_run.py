@@ -215,3 +215,16 @@ def test_an_ftc_run_diverging_alone_counts_as_ftc_worse():
     assert st["ftc_diverged_alone_runs"] == 1
     assert st["ftc_worse_runs"][0] == 0.5        # the diverged-alone run of the 2 judged (better, alone)
     assert st["per_kind"]["bias"]["ftc_worse_fraction"] == 0.5
+
+
+def test_a_report_of_part_of_a_campaign_says_it_is_incomplete(tmp_path):
+    """3 of the smoke campaign's 20 runs (a campaign stopped early, then `campaign report DIR`): the
+    report said '3 runs ...' with its headline as if that were the campaign."""
+    from eha_ftc_ros.core.campaign.execute import run_campaign
+    from eha_ftc_ros.core.campaign.report import write_report
+    out = tmp_path / "part"
+    run_campaign(CampaignSpec.from_yaml(SMOKE), out, workers=1, progress=False, max_runs=3)
+    text = write_report(out).read_text()
+    assert "**INCOMPLETE:** 3 of 20 runs recorded" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["runs_planned"] == 20

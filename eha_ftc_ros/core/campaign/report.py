@@ -18,7 +18,7 @@ import yaml
 
 from ..params import ConfigError, load_yaml
 from .spec import KINDS_WITHOUT_MAGNITUDE, NO_FAULT, axis_kind
-from .store import ResultDir, atomic_write_bytes
+from .store import LOST_TASK, ResultDir, atomic_write_bytes
 
 Z95 = 1.959963984540054
 WORST_N = 10
@@ -509,6 +509,15 @@ def write_report(out: str | Path) -> Path:
     if spec_doc.get("description"):
         md += [str(spec_doc["description"]).strip(), ""]
     sm = spec_doc.get("sampling", {})
+    planned = sm.get("runs") if isinstance(sm, Mapping) else None
+    lost = sum(1 for r in range(t.n) if t.cols["status"][r] == "error"
+               and str(t.cols["message"][r] or "").startswith(LOST_TASK + ":"))
+    st["runs_planned"], st["lost_task_runs"] = planned, lost
+    st["complete"] = isinstance(planned, int) and t.n >= planned and not lost
+    if not st["complete"]:   # a report of part of a campaign looked like the whole campaign's
+        md += [f"**INCOMPLETE:** {t.n} of {planned if planned is not None else '?'} runs recorded"
+               + (f", {lost} of them lost with their worker" if lost else "")
+               + ": the numbers below are of these runs only; `campaign SPEC --out DIR --resume` runs the rest.", ""]
     md += [f"{st['runs']} runs ({sm.get('method', '?')} design, campaign seed {spec_doc.get('seed', '?')}): "
            f"{st['ok']} ok, {st['diverged']} diverged, {st['error']} error. "
            f"Mean wall time per run (both simulations): {_fmt(st['wall_time_s_mean'], '.3f')} s.", "",
