@@ -89,13 +89,17 @@ def main_rerun(argv) -> int:
     ap = opts.Parser(prog="campaign rerun", description="re-run one run alone and compare with its row")
     ap.add_argument("dir", help="campaign results directory")
     ap.add_argument("index", type=opts.nonneg_int, help="run index")
-    ap.add_argument("--config-dir", default=None)
+    ap.add_argument("--config-dir", default=None, help="configuration directory (default: the campaign's own, "
+                    "from DIR/campaign.json)")
     args = ap.parse_args(argv)
     from ..core.campaign.run import run_one
     from ..core.campaign.store import ResultDir
     try:
         rd = ResultDir(args.dir)
-        spec = rd.spec(args.config_dir)
+        # the campaign's own --config-dir by default (without it, a campaign run with --config-dir was
+        # compared with the package config/'s runs: 'equal: false'), and a directory whose files differ refused
+        spec = rd.spec(args.config_dir or rd.meta().get("config_dir"))
+        rd.check_config(spec)
         t = rd.read()
         rows = [r for r in t.to_pylist() if r["index"] == args.index]
         if not rows:

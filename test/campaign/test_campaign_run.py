@@ -228,3 +228,31 @@ def test_a_report_of_part_of_a_campaign_says_it_is_incomplete(tmp_path):
     assert "**INCOMPLETE:** 3 of 20 runs recorded" in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and summary["runs_planned"] == 20
+
+
+def test_resume_and_rerun_keep_the_campaigns_configuration(tmp_path, capsys):
+    """The spec hash does not cover config/: --resume with another --config-dir mixed runs of two
+    configurations in one table, and `campaign rerun` without --config-dir compared a campaign run
+    with --config-dir against the package config/ ('equal: false', as if not reproducible).  Now
+    campaign.json records the directory and a hash of its files: rerun uses it, a differing one is refused."""
+    import shutil
+    from eha_ftc_ros.cli.campaign import main
+    cfg = tmp_path / "cfg"
+    shutil.copytree(ROOT / "config", cfg)
+    with open(cfg / "envelope.yaml", "a") as fh:
+        fh.write("# a local copy: same limits, other bytes\n")
+    doc = yaml.safe_load(SMOKE.read_text())
+    doc.update(name="cfgdir", sampling={"method": "grid"}, axes={"fault.kind": {"values": ["bias", "none"]}})
+    doc.pop("uncertainty")
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "out"
+    assert main([str(p), "--out", str(out), "--config-dir", str(cfg), "--workers", "1", "--no-progress", "--no-report"]) == 0
+    capsys.readouterr()
+    assert main(["rerun", str(out), "1"]) == 0                      # the campaign's own config dir
+    assert json.loads(capsys.readouterr().out)["equal"] is True
+    assert main([str(p), "--out", str(out), "--resume", "--workers", "1", "--no-progress", "--no-report"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "was run with another configuration" in err[0] and str(cfg) in err[0], err
+    assert main(["rerun", str(out), "1", "--config-dir", str(ROOT / "config")]) == 2
+    assert "another configuration" in capsys.readouterr().err

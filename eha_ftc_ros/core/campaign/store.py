@@ -9,6 +9,7 @@ a half-written file.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -66,6 +67,16 @@ def atomic_write_table(path: Path, table: pa.Table) -> None:
         raise
 
 
+def config_fingerprint(config_dir: str | Path) -> str:
+    """sha256 of the configuration files a run depends on (every top-level *.yaml of ``config_dir``:
+    plant, estimator, controller, gains, envelope, uncertainty).  The spec hash does not cover them: a
+    --resume or a rerun with another --config-dir mixed, or compared, runs of two configurations."""
+    h = hashlib.sha256()
+    for p in sorted(Path(config_dir).glob("*.yaml")):
+        h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def rows_to_table(spec: CampaignSpec, rows: list[dict]) -> pa.Table:
     return pa.Table.from_pylist(rows, schema=schema(spec))
 
@@ -94,8 +105,26 @@ class ResultDir:
                 old = None
             if old != spec.hash():
                 raise ConfigError(f"{self.path} holds the results of another campaign spec (use another --out)")
+            self.check_config(spec)
         if self.has_results() and not resume:
             raise ConfigError(f"{self.path} already holds results: pass --resume to continue, or use another --out")
+
+    def meta(self) -> dict:
+        """campaign.json ({} when absent or unreadable)."""
+        try:
+            d = json.loads((self.path / "campaign.json").read_text())
+        except (OSError, ValueError):
+            return {}
+        return d if isinstance(d, dict) else {}
+
+    def check_config(self, spec: CampaignSpec) -> None:
+        """Refuse (ConfigError) a configuration directory whose files differ from the campaign's."""
+        m = self.meta()
+        want = m.get("config_sha256")
+        if want and want != config_fingerprint(spec.config_dir):
+            where = m.get("config_dir") or "the package's config/"
+            raise ConfigError(f"{self.path} was run with another configuration ({where}; its *.yaml files differ from "
+                              f"those of {spec.config_dir}): pass --config-dir {where}, or use another --out")
 
     def start(self, spec: CampaignSpec, resume: bool) -> None:
         """Claim the directory for ``spec`` (after :meth:`check`): spec.yaml and campaign.json."""
@@ -103,8 +132,11 @@ class ResultDir:
         meta = self.path / "campaign.json"
         self.path.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(self.path / "spec.yaml", yaml.safe_dump(spec.doc, sort_keys=False).encode())
-        atomic_write_bytes(meta, (json.dumps({"campaign": spec.name, "spec_sha256": spec.hash(),
-                                              "runs": spec.runs}, indent=2) + "\n").encode())
+        atomic_write_bytes(meta, (json.dumps({"campaign": spec.name, "spec_sha256": spec.hash(), "runs": spec.runs,
+                                              "config_dir": (str(Path(spec.config_dir_arg).resolve())
+                                                             if spec.config_dir_arg else None),
+                                              "config_sha256": config_fingerprint(spec.config_dir)},
+                                             indent=2) + "\n").encode())
 
     def write_part(self, spec: CampaignSpec, rows: list[dict]) -> Path:
         """One finished batch as its own Parquet file, named so that the names sort in the order the
