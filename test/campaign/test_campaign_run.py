@@ -160,3 +160,99 @@ def test_resume_after_a_kill_gives_the_uninterrupted_table(smoke_result, tmp_pat
     a, b = rows_by_index(out / "runs.parquet"), rows_by_index(out_full / "runs.parquet")
     assert sorted(a) == sorted(b) == list(range(20))
     assert {i: same(a[i], b[i]) for i in a if same(a[i], b[i])} == {}
+
+
+def test_resume_runs_the_runs_of_lost_tasks_again_and_their_new_rows_win(tmp_path):
+    """A task lost with its worker is recorded as error rows 'task failed: ...' (the report lists them),
+    but they are no result of the run: done_indices leaves them out, so --resume runs them again, and
+    the re-run's part wins over the lost one.  Before, --resume skipped them for good, and parts were
+    named by first index + a random suffix, so which of the two rows won was a coin toss."""
+    from eha_ftc_ros.core.campaign.execute import error_row
+    from eha_ftc_ros.core.campaign.store import ResultDir
+    spec = CampaignSpec.from_yaml(SMOKE)
+    rd = ResultDir(tmp_path / "out")
+    rd.start(spec, resume=False)
+    rd.write_part(spec, [error_row(spec, i, "task failed: KilledWorker: worker died") for i in range(8)])
+    rd.write_part(spec, [error_row(spec, 9, "scenario: ValueError: a genuine failure of the run")])
+    assert rd.done_indices() == {9}       # the genuine error is a result; the lost ones are to run again
+    for i in range(8):                    # the re-runs (here: a result row per index, as run_batch returns)
+        rd.write_part(spec, [error_row(spec, i, f"re-run {i}")])
+    rows = rd.read().to_pylist()
+    assert {r["index"]: r["message"] for r in rows} == {**{i: f"re-run {i}" for i in range(8)},
+                                                        9: "scenario: ValueError: a genuine failure of the run"}
+    assert rd.done_indices() == set(range(8)) | {9}
+
+
+EXTREME = {"name": "ext", "seed": 3,
+           "base": {"duration_s": 3.0, "windows_s": [[0.0, 1.0], [1.0, 3.0]],
+                    "reference": {"amplitude_m": 0.015, "frequency_rad_s": 1.25},
+                    "faults": [{"kind": "bias", "sensor": "rod_pressure", "onset_s": 1.0, "magnitude": 3000.0}]},
+           "sampling": {"method": "grid"},
+           "axes": {"plant.bulk_modulus_pa.scale": {"values": [0.1]},
+                    "plant.pump_displacement_m3_per_rad.scale": {"values": [0.8]},
+                    "plant.mass_kg.scale": {"values": [0.2, 5.0]}}}
+
+
+def test_a_run_where_both_simulations_diverge_names_both():
+    """A plant 10x softer than the model: the observer resets in both runs.  Before, the row said
+    only 'ftc: observer reset 1 time(s)', as if the no-FTC run had been fine."""
+    row = run_one(CampaignSpec(EXTREME), 1)
+    assert row["status"] == "diverged"
+    assert row["message"].startswith("no_ftc: observer reset") and "; ftc: observer reset" in row["message"], row["message"]
+
+
+def test_an_ftc_run_diverging_alone_counts_as_ftc_worse():
+    """The FTC simulation diverged, the no-FTC one did not: FTC made things worse.  Before, the row was
+    only 'diverged' and 'runs where FTC is worse' was taken over the ok runs alone (0 of 1 here)."""
+    import pyarrow as pa
+    spec = CampaignSpec(EXTREME)
+    ok = run_one(spec, 0)
+    assert ok["status"] == "ok" and ok["ftc_worse"] is True   # 0.1 x bulk modulus: FTC worse, ok
+    better = dict(ok, index=1, ftc_worse=False, ftc_worse_windows=[])
+    alone = dict(ok, index=2, status="diverged", message="ftc: state estimate not finite from t = 2.100 s")
+    both = dict(ok, index=3, status="diverged", message="no_ftc: observer reset 1 time(s); ftc: observer reset 1 time(s)")
+    st = statistics(Table(pa.Table.from_pylist([better, alone, both])))
+    assert st["ftc_diverged_alone_runs"] == 1
+    assert st["ftc_worse_runs"][0] == 0.5        # the diverged-alone run of the 2 judged (better, alone)
+    assert st["per_kind"]["bias"]["ftc_worse_fraction"] == 0.5
+
+
+def test_a_report_of_part_of_a_campaign_says_it_is_incomplete(tmp_path):
+    """3 of the smoke campaign's 20 runs (a campaign stopped early, then `campaign report DIR`): the
+    report said '3 runs ...' with its headline as if that were the campaign."""
+    from eha_ftc_ros.core.campaign.execute import run_campaign
+    from eha_ftc_ros.core.campaign.report import write_report
+    out = tmp_path / "part"
+    run_campaign(CampaignSpec.from_yaml(SMOKE), out, workers=1, progress=False, max_runs=3)
+    text = write_report(out).read_text()
+    assert "**INCOMPLETE:** 3 of 20 runs recorded" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["runs_planned"] == 20
+
+
+def test_resume_and_rerun_keep_the_campaigns_configuration(tmp_path, capsys):
+    """The spec hash does not cover config/: --resume with another --config-dir mixed runs of two
+    configurations in one table, and `campaign rerun` without --config-dir compared a campaign run
+    with --config-dir against the package config/ ('equal: false', as if not reproducible).  Now
+    campaign.json records the directory and a hash of its files: rerun uses it, a differing one is refused."""
+    import shutil
+    from eha_ftc_ros.cli.campaign import main
+    cfg = tmp_path / "cfg"
+    shutil.copytree(ROOT / "config", cfg)
+    with open(cfg / "envelope.yaml", "a") as fh:
+        fh.write("# a local copy: same limits, other bytes\n")
+    doc = yaml.safe_load(SMOKE.read_text())
+    doc.update(name="cfgdir", sampling={"method": "grid"}, axes={"fault.kind": {"values": ["bias", "none"]}})
+    doc.pop("uncertainty")
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "out"
+    assert main([str(p), "--out", str(out), "--config-dir", str(cfg), "--workers", "1", "--no-progress", "--no-report"]) == 0
+    capsys.readouterr()
+    assert main(["rerun", str(out), "1"]) == 0                      # the campaign's own config dir
+    assert json.loads(capsys.readouterr().out)["equal"] is True
+    assert main([str(p), "--out", str(out), "--resume", "--workers", "1", "--no-progress", "--no-report"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "was run with another configuration" in err[0] and str(cfg) in err[0], err
+    assert main(["rerun", str(out), "1", "--config-dir", str(ROOT / "config")]) == 2
+    assert "another configuration" in capsys.readouterr().err

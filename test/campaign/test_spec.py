@@ -78,6 +78,27 @@ BAD = [
     ({"sampling": {"method": "grid", "runs": 5}}, "the grid has 2 points"),
     ({"uncertainty": {"pump_displacement_m3_per_rad": {"scale": "wide"}}}, "range must be"),
     ({"base": {"duration_s": -1.0}}, "duration_s"),
+    # a value twice: its runs doubled (grid) or its share (lhs) without a word
+    ({"axes": {"fault.magnitude": {"values": [100.0, 100.0]}}}, "more than once"),
+    ({"axes": {"fault.kind": {"values": ["bias", "none", "bias"]}}}, "more than once"),
+    # steps where they do not act: ignored before
+    ({"sampling": {"method": "lhs", "runs": 4}, "axes": {"fault.magnitude": {"range": [1.0, 2.0], "steps": 3}}},
+     "'steps' is for a grid"),
+    ({"axes": {"fault.magnitude": {"values": [1.0, 2.0], "steps": 3}}}, "'steps' is for a range"),
+    # 8 million runs: accepted before, then no progress and no result after a minute
+    ({"axes": {"fault.magnitude": {"range": [100.0, 2000.0], "steps": 200},
+               "fault.onset_s": {"range": [1.0, 3.0], "steps": 200},
+               "reference.amplitude_m": {"range": [0.005, 0.02], "steps": 200}}}, "runs is more than 1000000"),
+    ({"sampling": {"method": "lhs", "runs": 9000000}}, "runs is more than 1000000"),
+    # run 1 cannot be built (a zero-length fault): refused, not an error row with exit 1
+    ({"axes": {"fault.duration_s": {"values": [1.0, 0.0]}}}, "run 1: scenario t_000001: faults[0]"),
+    # fields the campaign computes with: ZeroDivisionError traceback, a sign flipped silently, 'max() arg is an empty sequence'
+    ({"fault_defaults": {"ramp": {"ramp_time_s": 0.0}}}, "ramp_time_s must be > 0"),
+    ({"fault_defaults": {"ramp": {"ramp_time_s": -1.0}}}, "ramp_time_s must be > 0"),
+    ({"fault_defaults": {"piecewise": {"points": []}}}, "piecewise.points must be a non-empty list"),
+    # the gate arms at 0.5 s: a 0.2-s run can neither detect nor raise a false alarm (was: 0 % detected)
+    ({"base": {**BASE, "duration_s": 0.2, "windows_s": [[0.0, 0.2]],
+               "faults": [{**BASE["faults"][0], "onset_s": 0.1}]}}, "ends before the residual gate arms"),
 ]
 
 

@@ -127,3 +127,34 @@ def test_progress_lines_count_from_the_phase_start_not_from_before_it(capsys):
     assert lines[0] == "verification grid: 1/100 (1 %), 0 s, ETA ?", lines
     etas = [float(m.group(1)) for ln in lines if (m := re.search(r"ETA (\d+) s$", ln))]
     assert len(etas) == len(lines) - 1 and max(etas) <= 1, lines
+
+
+def test_verification_checks_the_contraction_rate_and_the_h2_bound_in_numpy(plant_cfg):
+    """The LMI asks for e'Pe to contract at rho_max and bounds the H2 norm (trace Z); the numpy
+    verification checked neither (only N'PN < P).  Gains solved for rho_max = 0.9995, verified
+    against a design asking for 0.95 (their worst frozen rho(N) is above it), must fail; and the H2
+    norm computed in numpy must be below the solver's bound."""
+    import dataclasses
+    from eha_ftc_ros.core.synthesis import verify
+    d = build_design(plant_cfg, EstimatorConfig(region=SMALL))
+    g = solve_lmi(d)
+    c = g.certificate
+    assert c["verified"] and c["rate_max_eig"] < 0
+    assert 0 < c["h2_verified_max"] <= c["h2_bound_scaled"]
+    assert c["worst_rho_N"] > 0.95
+    strict = dataclasses.replace(d, est=dataclasses.replace(d.est, rho_max=0.95))
+    bad = verify(strict, g.P, g.K_scaled)
+    assert not bad["verified"] and any("rho_max = 0.95" in r for r in bad["reasons"]), bad["reasons"]
+    tight = verify(d, g.P, g.K_scaled, h2_bound=0.5 * c["h2_verified_max"])
+    assert not tight["verified"] and any("exceeds the solver's bound" in r for r in tight["reasons"])
+
+
+def test_a_region_faster_than_the_pump_is_one_synthesis_error(plant_cfg):
+    """Half the pump displacement (an off-nominal plant): the region's 45 mm/s has no steady state.
+    Before: a RuntimeError traceback from the equilibrium solver out of synthesize_gains."""
+    import dataclasses
+    half = dataclasses.replace(plant_cfg, plant=plant_cfg.plant.replace(
+        pump_displacement_m3_per_rad=0.5 * plant_cfg.plant.pump_displacement_m3_per_rad))
+    est = EstimatorConfig.from_params(yaml.safe_load((CONFIG / "estimator.yaml").read_text())["estimator"]["ros__parameters"])
+    with pytest.raises(SynthesisError, match=r"no steady state at x = -28.0 mm, v = -45.0 mm/s.*pump-limited speed"):
+        solve_lmi(build_design(half, est))

@@ -55,6 +55,12 @@ DEFAULT_FAULT_FIELDS = {
     "delay": {"samples": 20},
     "piecewise": {"points": [[0.0, 0.0], [1.0, 1.0]]},     # scaled so that max |value| = magnitude
 }
+#: the largest campaign accepted: above it the design alone takes gigabytes (an 8-million-run grid was
+#: accepted before, and showed no progress and no result after a minute)
+MAX_RUNS = 1_000_000
+#: wall time of one simulated second of one simulation (no FTC or FTC), for the refusal message above:
+#: ~0.29 s per 5-s run pair on a quiet core (docs/campaign.md, Performance)
+SIM_COST_S_PER_S = 0.03
 #: kinds whose size is not a magnitude (fault.magnitude is recorded but does not act)
 KINDS_WITHOUT_MAGNITUDE = ("stuck", "dropout", "delay")
 
@@ -158,6 +164,8 @@ def _axis(name: str, d: Any) -> Axis:
     if steps is not None:
         steps = _num(f"{where}.steps", steps, integer=True, minimum=1)
     if "values" in d:
+        if steps is not None:
+            raise _err(f"{where}: 'steps' is for a range, not a list of values")
         vals = d["values"]
         if isinstance(vals, (str, bytes)) or not isinstance(vals, (list, tuple)):
             raise _err(f"{where}.values must be a list, got {type(vals).__name__} {vals!r}")
@@ -167,6 +175,9 @@ def _axis(name: str, d: Any) -> Axis:
             if not (isinstance(v, str) or _is_num(v)) or (_is_num(v) and not math.isfinite(float(v))):
                 raise _err(f"{where}.values[{i}] must be a finite number or a name, got {v!r}")
         vals = tuple(v if isinstance(v, str) else float(v) for v in vals)
+        dup = sorted({str(v) for v in vals if vals.count(v) > 1})
+        if dup:   # a value given twice doubled its runs (grid) or its share (random, lhs) without a word
+            raise _err(f"{where}.values has {', '.join(dup)} more than once (repetitions: sampling.repeats)")
         return Axis(name, values=vals, scale=scale, steps=steps)
     rng = d["range"]
     if isinstance(rng, (str, bytes)) or not isinstance(rng, (list, tuple)) or len(rng) != 2:
@@ -370,6 +381,19 @@ class CampaignSpec:
             if k not in DEFAULT_FAULT_FIELDS or not isinstance(v, Mapping):
                 raise _err(f"{where}: fault_defaults.{k}: expected a known kind with a mapping of fields")
             self.fault_defaults[k].update(v)
+        # the fields the campaign itself computes with (fault_for): a zero ramp time raised
+        # ZeroDivisionError (a traceback), a negative one flipped the ramp's sign silently, empty
+        # points said 'max() arg is an empty sequence'
+        _num(f"{where}: fault_defaults.ramp.ramp_time_s", self.fault_defaults["ramp"].get("ramp_time_s", 1.0))
+        if not self.fault_defaults["ramp"].get("ramp_time_s", 1.0) > 0:
+            raise _err(f"{where}: fault_defaults.ramp.ramp_time_s must be > 0, got "
+                       f"{self.fault_defaults['ramp']['ramp_time_s']!r}")
+        pts = self.fault_defaults["piecewise"].get("points")
+        if (not isinstance(pts, (list, tuple)) or not pts
+                or not all(isinstance(q, (list, tuple)) and len(q) == 2 and all(_is_num(a) and math.isfinite(float(a)) for a in q)
+                           for q in pts)):
+            raise _err(f"{where}: fault_defaults.piecewise.points must be a non-empty list of [t, value] pairs "
+                       f"of finite numbers, got {pts!r}")
         self.gain_reference_pa = _num(f"{where}: gain_reference_pa", doc.get("gain_reference_pa", 1.0e6), minimum=1e-12)
         self.batch_size = doc.get("batch_size")
         if self.batch_size is not None:
@@ -394,6 +418,9 @@ class CampaignSpec:
         for name, ax in self.axes.items():
             if name not in ("fault.kind", "fault.sensor") and ax.values is not None and ax.categorical:
                 raise _err(f"axes.{name}: values must be numbers")
+        stepped = [n for n, a in self.axes.items() if a.steps is not None]
+        if stepped and self.method != "grid":   # ignored before: the axis was sampled continuously
+            raise _err(f"{where}: axes {stepped}: 'steps' is for a grid design, not {self.method}")
         # runs
         if self.method == "grid":
             n = self.repeats
@@ -408,8 +435,10 @@ class CampaignSpec:
             if "repeats" in samp:
                 raise _err(f"{where}: sampling.repeats is only for grids")
             self.runs = _num(f"{where}: sampling.runs", samp["runs"], integer=True, minimum=1)
-        if self.runs > 10_000_000:
-            raise _err(f"{where}: {self.runs} runs is more than 1e7")
+        if self.runs > MAX_RUNS:
+            hours = self.runs * 2 * self.duration_s * SIM_COST_S_PER_S / 3600.0
+            raise _err(f"{where}: {self.runs} runs is more than {MAX_RUNS} (about {hours:.3g} core-hours, and the "
+                       f"design alone gigabytes): split it into campaigns of other seeds, or use fewer grid steps")
         self.doc = {"name": self.name, "description": str(doc.get("description", "")), "seed": self.seed,
                     "base": self.base, "sampling": ({"method": self.method, "runs": self.runs, "repeats": self.repeats}
                                                 if self.method == "grid" else {"method": self.method, "runs": self.runs}),
@@ -489,12 +518,20 @@ class CampaignSpec:
                        f"velocity envelope [{vlo:g}, {vhi:g}] m/s")
 
     def _check_scenarios(self, where: str, n: int = 64) -> None:
-        """Build and validate the scenario of a sample of runs (first, last, spread), so that a spec
-        whose runs cannot be built is refused before anything runs."""
+        """Build and validate the scenario of a sample of runs (first, last, spread) as the run does
+        (run.setup_for: the reference within the simulated plant's limits, every fault active at some
+        sample), so that a spec whose runs cannot be built is refused before anything runs.  Before,
+        only Scenario.from_dict was checked here: a zero-length fault in run 1 became an error row
+        (exit 1, 'failed'), the same in run 0 was refused as bad input."""
+        from ..simulate import check_fault_samples, check_reference, scenario_overrides
+        cfg = load_plant_config(self.config_dir / "eha_params.yaml")
         idx = sorted({int(i) for i in np.linspace(0, self.runs - 1, min(n, self.runs))})
         for i in idx:
             try:
-                Scenario.from_dict(self.scenario_doc(i))
+                sc = Scenario.from_dict(self.scenario_doc(i))
+                true_plant = cfg.plant.replace(**scenario_overrides(cfg.plant, sc.plant_overrides))
+                check_reference(sc, true_plant)
+                check_fault_samples(sc, cfg.sample_period_s)
             except ConfigError as exc:
                 raise _err(f"{where}: run {i}: {exc}") from None
 

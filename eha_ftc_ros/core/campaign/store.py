@@ -9,9 +9,11 @@ a half-written file.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
+import time
 import uuid
 from pathlib import Path
 from typing import Iterable
@@ -25,6 +27,8 @@ from .run import columns
 from .spec import CampaignSpec
 
 TABLE = "runs.parquet"
+#: message prefix of the rows of a lost task (execute.LOST_TASK)
+LOST_TASK = "task failed"
 PARTS = "parts"
 _ARROW = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "str": pa.string(),
           "list_int": pa.list_(pa.int64())}
@@ -63,6 +67,16 @@ def atomic_write_table(path: Path, table: pa.Table) -> None:
         raise
 
 
+def config_fingerprint(config_dir: str | Path) -> str:
+    """sha256 of the configuration files a run depends on (every top-level *.yaml of ``config_dir``:
+    plant, estimator, controller, gains, envelope, uncertainty).  The spec hash does not cover them: a
+    --resume or a rerun with another --config-dir mixed, or compared, runs of two configurations."""
+    h = hashlib.sha256()
+    for p in sorted(Path(config_dir).glob("*.yaml")):
+        h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def rows_to_table(spec: CampaignSpec, rows: list[dict]) -> pa.Table:
     return pa.Table.from_pylist(rows, schema=schema(spec))
 
@@ -91,8 +105,26 @@ class ResultDir:
                 old = None
             if old != spec.hash():
                 raise ConfigError(f"{self.path} holds the results of another campaign spec (use another --out)")
+            self.check_config(spec)
         if self.has_results() and not resume:
             raise ConfigError(f"{self.path} already holds results: pass --resume to continue, or use another --out")
+
+    def meta(self) -> dict:
+        """campaign.json ({} when absent or unreadable)."""
+        try:
+            d = json.loads((self.path / "campaign.json").read_text())
+        except (OSError, ValueError):
+            return {}
+        return d if isinstance(d, dict) else {}
+
+    def check_config(self, spec: CampaignSpec) -> None:
+        """Refuse (ConfigError) a configuration directory whose files differ from the campaign's."""
+        m = self.meta()
+        want = m.get("config_sha256")
+        if want and want != config_fingerprint(spec.config_dir):
+            where = m.get("config_dir") or "the package's config/"
+            raise ConfigError(f"{self.path} was run with another configuration ({where}; its *.yaml files differ from "
+                              f"those of {spec.config_dir}): pass --config-dir {where}, or use another --out")
 
     def start(self, spec: CampaignSpec, resume: bool) -> None:
         """Claim the directory for ``spec`` (after :meth:`check`): spec.yaml and campaign.json."""
@@ -100,13 +132,18 @@ class ResultDir:
         meta = self.path / "campaign.json"
         self.path.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(self.path / "spec.yaml", yaml.safe_dump(spec.doc, sort_keys=False).encode())
-        atomic_write_bytes(meta, (json.dumps({"campaign": spec.name, "spec_sha256": spec.hash(),
-                                              "runs": spec.runs}, indent=2) + "\n").encode())
+        atomic_write_bytes(meta, (json.dumps({"campaign": spec.name, "spec_sha256": spec.hash(), "runs": spec.runs,
+                                              "config_dir": (str(Path(spec.config_dir_arg).resolve())
+                                                             if spec.config_dir_arg else None),
+                                              "config_sha256": config_fingerprint(spec.config_dir)},
+                                             indent=2) + "\n").encode())
 
     def write_part(self, spec: CampaignSpec, rows: list[dict]) -> Path:
-        """One finished batch as its own Parquet file."""
+        """One finished batch as its own Parquet file, named so that the names sort in the order the
+        parts were written (``read``: the last written row of an index wins; named by first index and a
+        random suffix, a lost task's error rows could win over the rows of its re-run)."""
         first = min(r["index"] for r in rows)
-        p = self.path / PARTS / f"part-{first:08d}-{len(rows)}-{uuid.uuid4().hex[:8]}.parquet"
+        p = self.path / PARTS / f"part-{time.time_ns():020d}-{first:08d}-{len(rows)}-{uuid.uuid4().hex[:8]}.parquet"
         atomic_write_table(p, rows_to_table(spec, rows))
         return p
 
@@ -130,9 +167,14 @@ class ResultDir:
         return t.take(keep)
 
     def done_indices(self) -> set:
+        """The indices recorded with a result of the run: every row but those of lost tasks (worker
+        died; message LOST_TASK...), which ``--resume`` runs again -- before, they stayed errors for good."""
         if not self.has_results():
             return set()
-        return set(self.read().column("index").to_pylist())  # a damaged table: ConfigError, not "nothing done"
+        t = self.read()  # a damaged table: ConfigError, not "nothing done"
+        return {i for i, s, m in zip(t.column("index").to_pylist(), t.column("status").to_pylist(),
+                                     t.column("message").to_pylist())
+                if not (s == "error" and (m or "").startswith(LOST_TASK + ":"))}
 
     def consolidate(self, spec: CampaignSpec | None = None) -> pa.Table:
         """Merge the parts into runs.parquet (atomically), then remove the parts."""
