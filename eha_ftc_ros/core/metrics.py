@@ -435,7 +435,10 @@ def format_table(results: Mapping[str, Any]) -> str:
                  f"FTC {_fmt(results['ftc']['rmse_mm'], '.5f')}")
     fe = results["ftc"].get("fault_estimate_max_error_pa")
     fr = results["ftc"].get("fault_estimate_rms_error_pa")
-    lines.append(f"fault estimate error [Pa]: max {_fmt(fe, '.1f')}, rms {_fmt(fr, '.1f')}")
+    # the two are taken over different samples (docs/results.md): without saying so, "max 198.6, rms
+    # 413.0" read as an error, the RMS above the max
+    lines.append(f"fault estimate error [Pa]: max {_fmt(fe, '.1f')} (50 ms after each change of the fault "
+                 f"left out), rms {_fmt(fr, '.1f')} (every sample from the gate's arming)")
     f = results["ftc"]
     missed = f.get("missed_detection")
     at_onset = f.get("alarm_at_onset_episodes") or 0
