@@ -25,7 +25,7 @@ from typing import Dict, Optional, Sequence, Union
 from .errors import BagError
 from .reader import BagReader, _check_mcap_file, _scan_complete, mcap_files
 from .writer import DEFAULT_CHUNK_SIZE, BagWriter
-from ..cli.options import Parser
+from ..cli.options import Parser, pipe_safe
 
 __all__ = ["main", "recover"]
 
@@ -88,6 +88,7 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     return report
 
 
+@pipe_safe
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = Parser(prog="bag",
                     description="Inspect or recover rosbag2 MCAP bags.")

@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from .options import Parser
+from .options import Parser, pipe_safe
 
 
 def _resolve_inputs(paths):
@@ -212,6 +212,7 @@ def format_single(res: dict) -> str:
     return "\n".join(lines)
 
 
+@pipe_safe
 def main(argv=None) -> int:
     ap = Parser(prog="analyze", description=__doc__,
                 formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -113,6 +113,7 @@ def main_rerun(argv) -> int:
     return 0 if not diff else 1
 
 
+@opts.pipe_safe
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "report":

@@ -10,8 +10,10 @@ id it accepts. On Linux, ids above 101 can put those ports into the ephemeral po
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
+import sys
 
 
 class Parser(argparse.ArgumentParser):
@@ -91,3 +93,20 @@ def domain_id(text: str) -> int:
         raise argparse.ArgumentTypeError(
             f"valid ROS domain ids are 0-{DOMAIN_ID_MAX} (Fast DDS limit), got {text!r}")
     return v
+
+
+def pipe_safe(main):
+    """A CLI main() whose output may go into a pipe that closes early (``analyze ... | head``): the
+    rest of the output is dropped without a BrokenPipeError traceback, exit 141 (128 + SIGPIPE,
+    what a shell tool killed by SIGPIPE gives). The recipe of Python's signal docs."""
+    @functools.wraps(main)
+    def wrapper(*args, **kwargs):
+        try:
+            code = main(*args, **kwargs)
+            sys.stdout.flush()  # the last buffered lines can meet the closed pipe here
+            return code
+        except BrokenPipeError:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())  # Python flushes stdout again at exit
+            return 141
+    return wrapper

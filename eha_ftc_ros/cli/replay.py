@@ -59,6 +59,7 @@ from .open_loop import open_loop, open_loop_node, run_open_loop  # noqa: F401
 from .player import Player, run_publish  # noqa: F401
 
 
+@opts.pipe_safe
 def main(argv=None) -> int:
     ap = opts.Parser(prog="replay", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)

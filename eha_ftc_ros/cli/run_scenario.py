@@ -441,6 +441,7 @@ def realtime_timing_of(work: Path, setup) -> dict:
     return realtime_timing(np.load(work / "plant.npz"), 1.0 / setup.plant_cfg.sample_period_s)
 
 
+@opts.pipe_safe
 def main(argv=None) -> int:
     from ..core.simulate import Scenario, load_setup, package_config_dir
     ap = opts.Parser(prog="run_scenario", description=__doc__,

@@ -9,9 +9,10 @@ from ..core import metrics
 from ..core.analysis import IllPosedError
 from ..core.params import ConfigError
 from ..core.simulate import Scenario, load_setup, package_config_dir, results_for, run
-from .options import Parser
+from .options import Parser, pipe_safe
 
 
+@pipe_safe
 def main(argv=None) -> int:
     ap = Parser(prog="simulate", description=__doc__)
     ap.add_argument("scenario", nargs="?", default=str(package_config_dir() / "scenarios" / "paper.yaml"),

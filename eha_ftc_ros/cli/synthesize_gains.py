@@ -70,6 +70,7 @@ def check_out_file(path) -> None:
         raise ConfigError(f"--out {str(out)!r}: cannot write in {str(parent)!r}: {err.strerror or err}") from None
 
 
+@opts.pipe_safe
 def main(argv=None) -> int:
     cdir = package_config_dir()
     ap = opts.Parser(prog="synthesize_gains", description=__doc__)
