@@ -6,6 +6,8 @@ error (Pa), and the rules a case breaks (none expected).  Usage: python benchmar
 """
 from __future__ import annotations
 
+import argparse
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -24,9 +26,15 @@ def fmt(v, spec):
 
 
 def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: one per core)")
+    ap.add_argument("--match", default="", help="only the cases whose name contains this")
+    args = ap.parse_args()
     cases = envelope_cases(load_envelope(CONFIG / "envelope.yaml"), load_uncertainty(CONFIG / "uncertainty.yaml"))
+    cases = [c for c in cases if args.match in c["scenario"]["name"]]
+    print(f"{len(cases)} cases on {args.workers} processes", file=sys.stderr)
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(2) as ex:
+    with ProcessPoolExecutor(max(1, args.workers)) as ex:
         outs = list(ex.map(check_case, cases))
     print(f"{len(cases)} cases in {time.perf_counter() - t0:.1f} s")
     print("| case | no FTC e_max [mm] | FTC e_max [mm] | eta [%] | false alarms [%] | delay [s] | f-hat RMS [Pa] | broken |")
