@@ -146,7 +146,7 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             text = metrics.format_table(res)
         else:
             (tag, log), = logs.items()
-            summary = run_summary(log, sc.windows_s, setup.gate_params.arm_after_s)
+            summary = run_summary(log, sc.windows_s, setup.gate_params.arm_after_s, sc.faults)  # as results_for
             res = metrics.to_json_types({
                 "scenario": sc.name, "sample_period_s": setup.plant_cfg.sample_period_s,
                 "windows_s": sc.windows_s, "run": tag, "ftc_enabled": log.ftc,

@@ -94,8 +94,9 @@ def compare_estimates(bag, gains, log, setup, new, gate_p, engine="offline (core
                 for k in ("xhat", "fhat", "alpha", "residual"))
     new_log = RunLog(**{**log.__dict__, "xhat": new["xhat"], "fhat": new["fhat"], "alpha": new["alpha"],
                         "residual": new["residual"]})
-    rec_m = run_summary(log, setup.scenario.windows_s, settle)
-    new_m = run_summary(new_log, setup.scenario.windows_s, settle)
+    faults = setup.scenario.faults  # as results_for scores the run (stuck, gain, ...: their onset and end)
+    rec_m = run_summary(log, setup.scenario.windows_s, settle, faults)
+    new_m = run_summary(new_log, setup.scenario.windows_s, settle, faults)
     return {
         "bag": str(bag), "gains": str(gains) if gains else "recorded (scenario config)",
         "estimator": engine,
