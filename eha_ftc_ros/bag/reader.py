@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Tuple, Union
 
 import yaml
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from .errors import BagError
@@ -103,6 +103,8 @@ class _Scanned:
         self.schemas: Dict[int, Schema] = {}
         self.channels: Dict[int, Channel] = {}
         self.messages: List[Message] = []
+        self.attachments: List[Attachment] = []  # the scenario / config YAML of a run_scenario bag
+        self.metadata: Dict[str, Dict[str, str]] = {}  # MCAP metadata records: name -> dict
         self.complete_chunks = 0
         self.stopped_reason = ""
         self.good_bytes = 0
@@ -149,6 +151,10 @@ def _collect(out: _Scanned, rec) -> None:
         out.channels[rec.id] = rec
     elif isinstance(rec, Message):
         out.messages.append(rec)
+    elif isinstance(rec, Attachment):
+        out.attachments.append(rec)
+    elif isinstance(rec, Metadata):
+        out.metadata[rec.name] = dict(rec.metadata)
 
 
 class _File:

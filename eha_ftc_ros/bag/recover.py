@@ -10,7 +10,9 @@ intact. To turn it into a normal bag (the equivalent of ``ros2 bag reindex``)::
 
 or from Python ``recover("bags/crashed_run", "bags/crashed_run_recovered")``. The new bag
 holds every message of every complete chunk, with the original schemas, QoS metadata and
-timestamps; the messages that were still buffered in memory when the process died (at most
+timestamps, the attachments (run_scenario's scenario and config YAML: ``analyze`` needs nothing
+else) and the bag's ``custom_data`` (from the early ``eha_ftc_ros.custom_data`` record, or the
+source's ``metadata.yaml`` / ``rosbag2`` record when it has one); the messages that were still buffered in memory when the process died (at most
 one chunk, or one ``flush_chunk()`` period of the recorder) are lost.
 """
 
@@ -24,7 +26,7 @@ from typing import Dict, Optional, Sequence, Union
 
 from .errors import BagError
 from .reader import BagReader, _check_mcap_file, _scan_complete, mcap_files
-from .writer import DEFAULT_CHUNK_SIZE, BagWriter
+from .writer import CUSTOM_DATA_RECORD, DEFAULT_CHUNK_SIZE, BagWriter
 from ..cli.options import Parser
 
 __all__ = ["main", "recover"]
@@ -53,12 +55,16 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     made = Path(os.path.abspath(dst))  # the first directory of dst that does not exist yet: what we create
     while not made.parent.exists():
         made = made.parent
-    writer = BagWriter(dst, compression=compression, chunk_size=chunk_size)  # refuses an existing dst
+    if Path(dst).exists():  # before the scan (BagWriter says the same)
+        raise BagError(f"refusing to overwrite existing path {str(dst)!r}: choose a new bag directory")
+    scans = [(f, _scan_complete(f)) for f in files]
+    writer = BagWriter(dst, compression=compression, chunk_size=chunk_size,  # refuses an existing dst
+                       custom_data=_custom_data(src, scans))
     report = {"messages": 0, "complete_chunks": 0, "stopped": [], "path": str(writer.path)}
     ok = False
     try:
-        for f in files:
-            scanned = _scan_complete(f)
+        seen_attachments = set()
+        for f, scanned in scans:
             report["complete_chunks"] += scanned.complete_chunks
             report["stopped"].append(f"{f.name}: {scanned.stopped_reason}")
             for channel in sorted(scanned.channels.values(), key=lambda c: c.id):
@@ -75,6 +81,10 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
                     continue
                 writer.write(channel.topic, msg.data, msg.log_time, msg.publish_time,
                              msg.sequence)
+            for att in scanned.attachments:  # a split bag repeats them in every file: once
+                if att.name not in seen_attachments:
+                    seen_attachments.add(att.name)
+                    writer.add_attachment(att.name, att.data, att.media_type, att.log_time)
         if writer.message_count == 0:  # an empty bag would look like a recovered one
             raise BagError(f"nothing to recover from {str(src)!r}: no complete chunk with messages "
                            f"({'; '.join(report['stopped'])}); no bag written")
@@ -86,6 +96,33 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     report["messages"] = writer.message_count
     report["counts"] = dict(writer.counts)
     return report
+
+
+def _custom_data(src: PathLike, scans) -> Dict[str, str]:
+    """The custom_data of the bag being recovered: its metadata.yaml's (a closed bag), else the
+    rosbag2 record's (a file cut after it), else the early record the writer puts at the start."""
+    meta = Path(src) / "metadata.yaml"
+    if Path(src).is_dir() and meta.is_file():
+        try:
+            import yaml
+            info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+            return dict(info.get("custom_data") or {})
+        except Exception:  # noqa: BLE001 -- a damaged metadata.yaml: the records below
+            pass
+    out: Dict[str, str] = {}
+    for _f, scanned in scans:
+        rosbag2 = scanned.metadata.get("rosbag2", {}).get("serialized_metadata")
+        if rosbag2:
+            try:
+                import yaml
+                info = yaml.safe_load(rosbag2)
+                info = info.get("rosbag2_bagfile_information", info)
+                return dict(info.get("custom_data") or {})
+            except Exception:  # noqa: BLE001
+                pass
+        for k, v in scanned.metadata.get(CUSTOM_DATA_RECORD, {}).items():
+            out.setdefault(k, v)
+    return out
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -9,7 +9,10 @@
 Channel metadata: ``offered_qos_profiles`` (:mod:`.qos`) and ``topic_type_hash``
 (``RIHS01_...``, read from the installed ``Type.json``). On close, an MCAP metadata record
 ``rosbag2`` with ``serialized_metadata`` (the same BagMetadata as ``metadata.yaml``), as
-``MCAPStorage::update_metadata`` writes it. Chunked (zstd by default), with message
+``MCAPStorage::update_metadata`` writes it. At the start, the bag's ``custom_data`` (if any) as a
+metadata record ``eha_ftc_ros.custom_data`` too: it reaches the file with the first chunk, so
+:mod:`.recover` gives a killed recording's custom_data back (``run``, ``ftc_enabled``, ``mode``
+of a run_scenario bag). Chunked (zstd by default), with message
 indexes, chunk indexes, statistics and summary offsets (``mcap.writer.Writer``'s defaults).
 Every byte reaches the OS at once, so a killed writer leaves its complete chunks readable
 (:mod:`.recover`).
@@ -35,7 +38,7 @@ from .qos import dump_yaml, qos_profiles_to_yaml
 from .schema import _split_type_name, message_definition
 from .schema import type_description_hash as _type_hash
 
-__all__ = ["BagWriter", "DEFAULT_CHUNK_SIZE"]
+__all__ = ["BagWriter", "CUSTOM_DATA_RECORD", "DEFAULT_CHUNK_SIZE"]
 
 LIBRARY = "eha_ftc_ros.bag.rosbag2_mcap 0.1.0"  # unchanged by the split: bags stay byte-compatible
 METADATA_VERSION = 9
@@ -45,6 +48,8 @@ DEFAULT_CHUNK_SIZE = 1024 * 1024
 #: deleted first on a full disk, so the bag can still be closed (chunk, summary, metadata.yaml)
 RESERVE_NAME = ".space_reserve"
 RESERVE_EXTRA = 256 * 1024
+#: name of the MCAP metadata record that carries the bag's custom_data from the start
+CUSTOM_DATA_RECORD = "eha_ftc_ros.custom_data"
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -360,9 +365,11 @@ class BagWriter:
         self.message_count = 0
         self._start_ns: Optional[int] = None
         self._end_ns: Optional[int] = None
-        self.custom_data = dict(custom_data or {})
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         self.ros_distro = ros_distro or ROS_DISTRO
         self.closed = False
+        if self.custom_data:  # early, for recover: the rosbag2 record and metadata.yaml come at close
+            self._guarded(self._writer.add_metadata, CUSTOM_DATA_RECORD, dict(self.custom_data))
 
     # -- topics --------------------------------------------------------------------------
     def add_topic(self, topic: str, type_name: str, qos_profile_yaml=None, *,

@@ -62,3 +62,37 @@ def test_single_bag_metrics_equal_the_runs_results(stuck_run, tmp_path):
         single = _results(out)
         assert single["run"] == tag
         assert single["metrics"] == runs[tag], tag
+
+
+def _cut_after_data(src: Path, dst: Path) -> Path:
+    """A copy of bag ``src`` as a SIGKILLed recorder leaves it: its .mcap cut after the last
+    complete chunk (no summary, no footer), no metadata.yaml."""
+    from mcap.reader import make_reader
+    (f,) = sorted(src.glob("*.mcap"))
+    with open(f, "rb") as fh:
+        last = make_reader(fh).get_summary().chunk_indexes[-1]
+    dst.mkdir(parents=True)
+    (dst / f.name).write_bytes(f.read_bytes()[:last.chunk_start_offset + last.chunk_length])
+    return dst
+
+
+def test_recovered_bag_keeps_scenario_config_and_custom_data(stuck_run, tmp_path):
+    """bag recover dropped the MCAP attachments (the scenario and config YAML run_scenario stores)
+    and the custom_data (run, ftc_enabled, mode): analyze of a recovered run bag asked for
+    --scenario, and with it silently used the package's default config.  Now the recovered bag
+    carries both, and analyze of it gives the run's results.json."""
+    from eha_ftc_ros.bag.recover import main as bag_main
+    orig = BagReader(stuck_run / "bags" / "ftc")
+    killed = _cut_after_data(stuck_run / "bags" / "ftc", tmp_path / "killed")
+    assert not (killed / "metadata.yaml").exists()
+    rec = tmp_path / "recovered"
+    assert bag_main(["recover", str(killed), str(rec)]) == 0
+    r = BagReader(rec)
+    assert r.counts() == orig.counts()
+    assert r.attachments() == orig.attachments()
+    assert "scenario.yaml" in r.attachments() and "config/uio_gains.yaml" in r.attachments()
+    assert r.metadata["custom_data"] == orig.metadata["custom_data"]
+    assert r.metadata["custom_data"]["run"] == "ftc"
+    out = tmp_path / "analyzed"
+    assert _analyze([rec, "--out", out, "--no-figures"]) == 0
+    assert _results(out)["metrics"] == _results(stuck_run)["ftc"]
