@@ -63,7 +63,11 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     report = {"messages": 0, "complete_chunks": 0, "stopped": [], "path": str(writer.path)}
     ok = False
     try:
-        seen_attachments = set()
+        seen_attachments = set()  # first, as the recorder writes them: a cut copy keeps them too
+        for att in (a for _f, sc in scans for a in sc.attachments):
+            if att.name not in seen_attachments:  # a split bag repeats them in every file: once
+                seen_attachments.add(att.name)
+                writer.add_attachment(att.name, att.data, att.media_type, att.log_time)
         for f, scanned in scans:
             report["complete_chunks"] += scanned.complete_chunks
             report["stopped"].append(f"{f.name}: {scanned.stopped_reason}")
@@ -81,10 +85,6 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
                     continue
                 writer.write(channel.topic, msg.data, msg.log_time, msg.publish_time,
                              msg.sequence)
-            for att in scanned.attachments:  # a split bag repeats them in every file: once
-                if att.name not in seen_attachments:
-                    seen_attachments.add(att.name)
-                    writer.add_attachment(att.name, att.data, att.media_type, att.log_time)
         if writer.message_count == 0:  # an empty bag would look like a recovered one
             raise BagError(f"nothing to recover from {str(src)!r}: no complete chunk with messages "
                            f"({'; '.join(report['stopped'])}); no bag written")
