@@ -138,9 +138,17 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             realtime = bag_custom_data(reader).get("mode") == "realtime"  # re-sent samples, runs past the end
             logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not (partial or realtime))
         shutil.rmtree(tmp / ".setup", ignore_errors=True)
-        n_run = int(round(sc.duration_s / setup.plant_cfg.sample_period_s)) + 1
-        coverage = [f"{t}: {len(lg.t)} of {n_run} samples complete on every topic"
-                    for t, lg in logs.items() if len(lg.t) < n_run]
+        T = setup.plant_cfg.sample_period_s
+        n_run = int(round(sc.duration_s / T)) + 1
+        cover = {t: sample_coverage(lg.t, T, n_run, sc.windows_s) for t, lg in logs.items()}
+        cover = {t: c for t, c in cover.items() if c["missing"]}
+        common = None
+        if len(logs) == 2 and cover:  # compare like with like: both runs on the samples both have
+            common = common_samples(logs["no_ftc"], logs["ftc"], T)
+            if len(common["no_ftc"].t) == 0:
+                raise ValueError("the two runs have no sample in common: nothing to compare")
+            logs = common
+        coverage = coverage_lines(cover, len(logs["no_ftc"].t) if common else None, n_run)
         if len(inputs) == 2:
             res = results_for(setup, logs["no_ftc"], logs["ftc"])
             text = metrics.format_table(res)
@@ -156,6 +164,10 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             text = format_single(res)
         if coverage:  # a partial or realtime bag with gaps: say what the metrics rest on
             text += "\n" + "\n".join("WARNING " + c for c in coverage)
+            # per run: samples present / expected, in all and per window; two runs: both scored on
+            # the scored_samples they have in common
+            res["coverage"] = {t: {**c, **({"scored_samples": len(logs["no_ftc"].t)} if common else {})}
+                               for t, c in cover.items()}
         metrics.write_results(tmp / "results.json", res)
         (tmp / "table.txt").write_text(text + "\n")
         if figures:
@@ -178,6 +190,55 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
     if not quiet:
         print(text)
     return res
+
+
+def sample_coverage(t, T: float, n_run: int, windows) -> dict:
+    """How many of the run's samples 0..n_run-1 a log ``t`` (s) has, in all and per window (the
+    windows as metrics.window_max_abs takes them: lo <= t < hi, the last one with hi)."""
+    import numpy as np
+    k = np.rint(np.asarray(t, dtype=float) / T).astype(np.int64)
+    full = np.arange(n_run) * T
+    per = []
+    for i, (lo, hi) in enumerate(windows):
+        last = i == len(windows) - 1
+
+        def inside(v):
+            return (v >= lo - 1e-12) & ((v <= hi + 1e-12) if last else (v < hi - 1e-12))
+        want, have = int(np.count_nonzero(inside(full))), int(np.count_nonzero(inside(k * T)))
+        per.append({"window_s": [float(lo), float(hi)], "samples": have, "expected": want})
+    return {"samples": int(len(k)), "expected": int(n_run), "missing": int(n_run - len(k)),
+            "windows": per}
+
+
+def common_samples(a, b, T: float) -> dict:
+    """{"no_ftc": a, "ftc": b} restricted to the samples both RunLogs have."""
+    import dataclasses
+
+    import numpy as np
+    ka, kb = (np.rint(lg.t / T).astype(np.int64) for lg in (a, b))
+    keep = np.intersect1d(ka, kb)
+
+    def cut(lg, k):
+        m = np.isin(k, keep)
+        return dataclasses.replace(lg, **{f.name: getattr(lg, f.name)[m] for f in dataclasses.fields(lg)
+                                          if isinstance(getattr(lg, f.name), np.ndarray)
+                                          and len(getattr(lg, f.name)) == len(k)})
+    return {"no_ftc": cut(a, ka), "ftc": cut(b, kb)}
+
+
+def coverage_lines(cover: dict, common, n_run: int) -> list:
+    """The WARNING lines of a run with missing samples: how many, which windows rest on part of
+    their samples (their max |e| is a lower bound there) and, for two runs, the common samples."""
+    lines = []
+    for tag, c in cover.items():
+        short = [f"{w['window_s'][0]:g}-{w['window_s'][1]:g} s {w['samples']} of {w['expected']}"
+                 for w in c["windows"] if w["samples"] < w["expected"]]
+        lines.append(f"{tag}: {c['samples']} of {n_run} samples complete on every topic "
+                     f"({c['missing']} missing); windows scored on part of their samples: "
+                     + ", ".join(short))
+    if common is not None:
+        lines.append(f"both runs scored on the {common} samples present in both")
+    return lines
 
 
 def _same_run_setup(a, b, scenario: bool, config: bool) -> None:

@@ -96,3 +96,63 @@ def test_recovered_bag_keeps_scenario_config_and_custom_data(stuck_run, tmp_path
     out = tmp_path / "analyzed"
     assert _analyze([rec, "--out", out, "--no-figures"]) == 0
     assert _results(out)["metrics"] == _results(stuck_run)["ftc"]
+
+
+def test_partial_bag_reports_missing_samples_and_compares_like_with_like(stuck_run, tmp_path, capsys):
+    """analyze --partial of a full no-FTC bag and an FTC bag cut short compared the no-FTC run's
+    whole window with the FTC run's first part of it (eta of 82.6 % where both on the same samples
+    give -5.6 %, on the paper bags), and results.json did not say that samples were missing.  Now
+    both runs are scored on the samples both have, and results.json's ``coverage`` and the
+    WARNING lines name the missing samples per window."""
+    import numpy as np
+    from mcap.reader import make_reader
+
+    from eha_ftc_ros.bag.recover import recover
+    from eha_ftc_ros.bag.runlog import RUNLOG_TOPICS
+    # the FTC bag in small chunks, killed two thirds of the way through, then recovered
+    small = tmp_path / "small"
+    recover(stuck_run / "bags" / "ftc", small, chunk_size=64 * 1024)
+    (f,) = small.glob("*.mcap")
+    with open(f, "rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    assert len(chunks) > 6
+    c = chunks[2 * len(chunks) // 3]
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    (killed / "killed_0.mcap").write_bytes(f.read_bytes()[:c.chunk_start_offset + c.chunk_length // 2])
+    part = tmp_path / "part"
+    recover(killed, part)
+    r = BagReader(part)
+    assert 0 < min(r.counts()[t] for t in RUNLOG_TOPICS) < N
+    out = tmp_path / "out"
+    assert _analyze([stuck_run / "bags" / "no_ftc", part, "--out", out, "--no-figures"]) == 2  # not without --partial
+    capsys.readouterr()
+    assert _analyze([stuck_run / "bags" / "no_ftc", part, "--out", out, "--no-figures", "--partial"]) == 0
+    text = capsys.readouterr().out
+    res = _results(out)
+    cov = res["coverage"]
+    assert list(cov) == ["ftc"]
+    ftc = cov["ftc"]
+    kept = ftc["samples"]
+    assert ftc["expected"] == N and ftc["missing"] == N - kept > 0 and ftc["scored_samples"] == kept
+    assert sum(w["expected"] for w in ftc["windows"]) == N
+    assert sum(w["samples"] for w in ftc["windows"]) == kept
+    assert f"WARNING ftc: {kept} of {N} samples complete on every topic ({N - kept} missing)" in text
+    assert f"both runs scored on the {kept} samples present in both" in text
+    assert (out / "table.txt").read_text().count("WARNING") == 2
+    # the no-FTC column is that run's error on the samples the FTC bag has (its node log)
+    nf = np.load(stuck_run / "no_ftc.npz")
+    t, e = nf["t"][:kept], np.abs(nf["x_ref"][:kept] - nf["x"][:kept, 0]) * 1e3
+    for i, ((lo, hi), got) in enumerate(zip(SCENARIO["windows_s"], res["no_ftc"]["e_max_mm"])):
+        m = (t >= lo) & ((t <= hi) if i == len(SCENARIO["windows_s"]) - 1 else (t < hi))
+        assert got == pytest.approx(float(np.max(e[m])), rel=1e-12), i
+    # one run cut short: its own coverage, no comparison line
+    out1 = tmp_path / "out1"
+    capsys.readouterr()
+    assert _analyze([part, "--out", out1, "--no-figures", "--partial"]) == 0
+    one = _results(out1)
+    assert one["coverage"] == {"ftc": {k: v for k, v in ftc.items() if k != "scored_samples"}} and "present in both" not in capsys.readouterr().out
+    # complete bags: no coverage key (results.json as the run wrote it)
+    out2 = tmp_path / "out2"
+    assert _analyze([stuck_run / "bags", "--out", out2, "--no-figures", "--partial"]) == 0
+    assert _results(out2) == _results(stuck_run)
