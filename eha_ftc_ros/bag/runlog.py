@@ -20,6 +20,10 @@ residual                          /eha/estimate/residual effort
 u                                 /eha/pump/command velocity
 f_true                            y - healthy on the faulty sensors (as run_scenario does)
 ================================  ===========================================
+
+A namespaced actuator's bag (the graph's ``actuators``, ``-r __ns:=/left_aileron``: its recorder
+writes ``/left_aileron/eha/...``) is read the same way: the namespace is found from the topics
+(:func:`run_namespace`), or given when a bag holds several actuators.
 """
 from __future__ import annotations
 
@@ -56,6 +60,39 @@ _FIELDS = {
 RUNLOG_TOPICS = tuple(_FIELDS)
 
 
+def run_namespace(reader: BagReader, namespace: Optional[str] = None) -> str:
+    """The namespace of the run in the bag: '' for ``/eha/...``, '/left_aileron' for
+    ``/left_aileron/eha/...``.  ``namespace`` given: that one (BagError if the bag lacks its
+    topics); else the only namespace that has every RUNLOG topic, BagError if several have."""
+    have = reader.topics()
+    if namespace is not None:
+        ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+        missing = [ns + t for t in RUNLOG_TOPICS if ns + t not in have]
+        if missing:
+            found = _namespaces(have)
+            raise BagError(f"bag {str(reader.path)!r} lacks topic(s) {missing} of namespace {ns or '/'!r} "
+                           f"(its runs: {', '.join(repr(n or '/') for n in found) or 'none complete'})")
+        return ns
+    found = _namespaces(have)
+    if len(found) == 1:
+        return found[0]
+    if len(found) > 1:
+        raise BagError(f"bag {str(reader.path)!r} holds the runs of {len(found)} actuators "
+                       f"({', '.join(repr(n or '/') for n in found)}): pass --namespace NS")
+    partial = sorted({t[:-len(s)] for t in have for s in RUNLOG_TOPICS if t.endswith(s)})
+    ns = partial[0] if len(partial) == 1 else ""
+    missing = [ns + t for t in RUNLOG_TOPICS if ns + t not in have]
+    raise BagError(f"bag {str(reader.path)!r} lacks topic(s) {missing} needed to rebuild the run "
+                   f"(record every {ns}/eha/** topic, e.g. with run_scenario)")
+
+
+def _namespaces(have) -> List[str]:
+    """Prefixes P for which the bag has every P + RUNLOG topic ('' first)."""
+    suffix = RUNLOG_TOPICS[0]
+    cands = sorted({t[:-len(suffix)] for t in have if t.endswith(suffix)})
+    return [p for p in cands if all(p + t in have for t in RUNLOG_TOPICS)]
+
+
 def stamp_ns(msg) -> int:
     st = msg.header.stamp
     return int(st.sec) * 1_000_000_000 + int(st.nanosec)
@@ -71,8 +108,9 @@ def bag_custom_data(reader: BagReader) -> Dict[str, str]:
     return dict(meta.get("custom_data") or {})
 
 
-def bag_is_ftc(reader: BagReader) -> Optional[bool]:
-    """FTC on/off from the bag's custom_data (``ftc_enabled``/``run``), or None if unknown."""
+def bag_is_ftc(reader: BagReader, namespace: str = "") -> Optional[bool]:
+    """FTC on/off from the bag's custom_data (``ftc_enabled``/``run``), or None if unknown;
+    else from the diagnostics of the controller of ``namespace`` (run_namespace's form)."""
     cd = bag_custom_data(reader)
     if "ftc_enabled" in cd:
         return str(cd["ftc_enabled"]).lower() == "true"
@@ -82,7 +120,7 @@ def bag_is_ftc(reader: BagReader) -> Optional[bool]:
     try:
         for _topic, _t, msg in reader.decoded("/diagnostics"):
             for st in msg.status:
-                if st.name == "eha/controller":
+                if st.name == (namespace.strip("/") + "/" if namespace.strip("/") else "") + "eha/controller":
                     for kv in st.values:
                         if kv.key == "ftc_enabled":
                             return kv.value.lower() == "true"
@@ -117,16 +155,18 @@ def setup_from_bag(reader: BagReader, scenario: Optional[str] = None, config_dir
     return load_setup(sc, config_dir), sc
 
 
-def _collect(reader: BagReader, topics: Iterable[str], T_ns: int) -> Tuple[Dict[str, Dict[int, object]], List[str]]:
-    """column -> {k: value} for the given topics; also the list of duplicate stamps seen."""
+def _collect(reader: BagReader, topics: Iterable[str], T_ns: int, namespace: str = ""
+             ) -> Tuple[Dict[str, Dict[int, object]], List[str]]:
+    """column -> {k: value} for the given topics (in ``namespace``); also the list of duplicate
+    stamps seen."""
     cols: Dict[str, Dict[int, object]] = {}
     dup: List[str] = []
     topics = list(topics)
     half = T_ns // 2
-    extract = {t: _FIELDS[t] for t in topics}
+    extract = {namespace + t: _FIELDS[t] for t in topics}
     for name in (c for t in topics for c, _ in _FIELDS[t]):
         cols[name] = {}
-    for topic, _log, msg in reader.decoded(topics, ordered=False):  # keyed by stamp
+    for topic, _log, msg in reader.decoded(list(extract), ordered=False):  # keyed by stamp
         k = (stamp_ns(msg) + half) // T_ns
         for name, fn in extract[topic]:
             col = cols[name]
@@ -136,7 +176,8 @@ def _collect(reader: BagReader, topics: Iterable[str], T_ns: int) -> Tuple[Dict[
     return cols, dup
 
 
-def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True):
+def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True,
+                    namespace: Optional[str] = None):
     """The RunLog of one recorded run (see the module docstring for the topics).
 
     ``strict``: every sample 0..n-1 of the scenario must be on every topic (a lockstep
@@ -150,12 +191,8 @@ def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True)
     est = setup.design.est
     T = setup.plant_cfg.sample_period_s
     T_ns = int(round(T * 1e9))
-    have = reader.topics()
-    missing = [t for t in RUNLOG_TOPICS if t not in have]
-    if missing:
-        raise BagError(f"bag {str(reader.path)!r} lacks topic(s) {missing} needed to rebuild the run "
-                       "(record every /eha/** topic, e.g. with run_scenario)")
-    cols, dup = _collect(reader, RUNLOG_TOPICS, T_ns)
+    ns = run_namespace(reader, namespace)
+    cols, dup = _collect(reader, RUNLOG_TOPICS, T_ns, ns)
     if dup and strict:
         raise BagError(f"bag {str(reader.path)!r} has several messages for one sample: {dup}")
     n = int(round(setup.scenario.duration_s / T)) + 1
@@ -191,10 +228,12 @@ def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True)
                   measured=tuple(est.measured_outputs), ftc=ftc)
 
 
-def load_run(path, scenario=None, config_dir=None, strict=True, ftc: Optional[bool] = None):
+def load_run(path, scenario=None, config_dir=None, strict=True, ftc: Optional[bool] = None,
+             namespace: Optional[str] = None):
     """(RunLog, Setup, reader) of the bag at ``path``."""
     reader = open_bag(path)
+    ns = run_namespace(reader, namespace)
     setup, _sc = setup_from_bag(reader, scenario, config_dir)
     if ftc is None:
-        ftc = bag_is_ftc(reader)
-    return runlog_from_bag(reader, setup, bool(ftc), strict=strict), setup, reader
+        ftc = bag_is_ftc(reader, ns)
+    return runlog_from_bag(reader, setup, bool(ftc), strict=strict, namespace=ns), setup, reader

@@ -111,9 +111,12 @@ def write_error(out: Path, err: OSError) -> ValueError:
                       "(nothing was written)")
 
 
-def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=False, quiet=False) -> dict:
-    """Do the work of the CLI; returns the results dict. Raises BagError / ConfigError."""
-    from ..bag.runlog import bag_custom_data, bag_is_ftc, open_bag, runlog_from_bag, setup_from_bag
+def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=False, quiet=False,
+            namespace=None) -> dict:
+    """Do the work of the CLI; returns the results dict. Raises BagError / ConfigError.
+    ``namespace``: the actuator of a bag that holds several (default: the bag's only one)."""
+    from ..bag.runlog import (bag_custom_data, bag_is_ftc, open_bag, run_namespace, runlog_from_bag,
+                              setup_from_bag)
     from ..core import metrics
     from ..core.simulate import results_for, run_summary
     inputs = _resolve_inputs(paths)
@@ -122,12 +125,13 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
     try:
         logs, setup, sc = {}, None, None
         readers = [(tag, open_bag(p)) for tag, p in inputs]  # all bags checked before any work
+        spaces = {id(r): run_namespace(r, namespace) for _tag, r in readers}
         if len(readers) == 2 and (scenario is None or config_dir is None):
             _same_run_setup(readers[0][1], readers[1][1], scenario is None, config_dir is None)
         for tag, reader in readers:
             if setup is None:
                 setup, sc = setup_from_bag(reader, scenario, config_dir, workdir=tmp / ".setup")
-            recorded = bag_is_ftc(reader)
+            recorded = bag_is_ftc(reader, spaces[id(reader)])
             if tag is not None and recorded is not None and recorded != (tag == "ftc"):
                 given = "the FTC run" if tag == "ftc" else "the no-FTC run"
                 raise ValueError(f"bag {str(reader.path)!r} is the {'FTC' if recorded else 'no-FTC'} run, given as "
@@ -136,7 +140,8 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             if tag is None:
                 tag = "ftc" if ftc else "no_ftc"
             realtime = bag_custom_data(reader).get("mode") == "realtime"  # re-sent samples, runs past the end
-            logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not (partial or realtime))
+            logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not (partial or realtime),
+                                        namespace=spaces[id(reader)])
         shutil.rmtree(tmp / ".setup", ignore_errors=True)
         T = setup.plant_cfg.sample_period_s
         n_run = int(round(sc.duration_s / T)) + 1
@@ -284,6 +289,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--partial", action="store_true",
                     help="accept bags that miss samples (realtime runs): use the samples on every topic")
+    ap.add_argument("--namespace", default=None, metavar="NS",
+                    help="the actuator to score in a bag of several (/left_aileron/eha/...: left_aileron); "
+                         "default: the bag's only one")
     args = ap.parse_args(argv)
     from ..bag.errors import BagError
     from ..core.params import ConfigError
@@ -293,7 +301,8 @@ def main(argv=None) -> int:
         IllPosedError = ConfigError
     t0 = time.perf_counter()
     try:
-        analyze(args.bags, args.out, args.scenario, args.config_dir, not args.no_figures, args.partial)
+        analyze(args.bags, args.out, args.scenario, args.config_dir, not args.no_figures, args.partial,
+                namespace=args.namespace)
     except (BagError, ConfigError, IllPosedError, ValueError, OSError) as exc:
         print(f"analyze: error: {exc}", file=sys.stderr)
         return 2

@@ -143,7 +143,7 @@ def _stamp_k(data: bytes, cls, T_ns: int) -> int:
     return (sec * 1_000_000_000 + nsec + T_ns // 2) // T_ns
 
 
-def estimator_inputs(reader, log, T_ns: int):
+def estimator_inputs(reader, log, T_ns: int, namespace: str = ""):
     """(sensors, commands, source): the serialized /eha/sensors/all and /eha/pump/command message of
     every sample 0..n-1 of ``log``, as recorded. Without /eha/sensors/all in the bag, the combined
     message is built from the per-sensor /eha/sensors/* readings (log.y) with the same stamps."""
@@ -168,9 +168,9 @@ def estimator_inputs(reader, log, T_ns: int):
                            f"(first {missing[:5]}); open-loop node replay needs a complete lockstep run")
         return [out[k] for k in range(n)]
 
-    commands = collect("/eha/pump/command", JointState)
-    if c.SENSORS_ALL in have:
-        return collect(c.SENSORS_ALL, Vector3Stamped), commands, c.SENSORS_ALL
+    commands = collect(namespace + "/eha/pump/command", JointState)
+    if namespace + c.SENSORS_ALL in have:  # a namespaced actuator's bag: its own topics
+        return collect(namespace + c.SENSORS_ALL, Vector3Stamped), commands, namespace + c.SENSORS_ALL
     # build it: the Vec3Out encoding (CDR LE, frame_id "eha", stamp k T) of the per-sensor readings
 
     class _Sink:
@@ -185,7 +185,7 @@ def estimator_inputs(reader, log, T_ns: int):
     for k in range(n):  # a complete lockstep log: row k is sample k
         out.publish(k, [float(v) for v in log.y[k]])
         sensors.append(sink.last)
-    return sensors, commands, "/eha/sensors/{position,head_pressure,rod_pressure} (combined)"
+    return sensors, commands, namespace + "/eha/sensors/{position,head_pressure,rod_pressure} (combined)"
 
 
 def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=None, timeout_s=30.0,
@@ -213,7 +213,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
     from geometry_msgs.msg import Vector3Stamped
     from sensor_msgs.msg import JointState
 
-    from ..bag.runlog import bag_is_ftc, open_bag, runlog_from_bag, setup_from_bag
+    from ..bag.runlog import bag_is_ftc, open_bag, run_namespace, runlog_from_bag, setup_from_bag
     from ..core.params import ConfigError
     from ..core.simulate import gains_file_for, gate_params_from
     from ..nodes import common as c
@@ -228,7 +228,8 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
         if config_dir is None and (work / "bag" / "config").is_dir():
             config_dir = work / "bag" / "config"
         scenario_path = Path(sc.path).resolve()
-        log = runlog_from_bag(reader, setup, bool(bag_is_ftc(reader)))
+        ns = run_namespace(reader)
+        log = runlog_from_bag(reader, setup, bool(bag_is_ftc(reader, ns)), namespace=ns)
         T = setup.plant_cfg.sample_period_s
         T_ns = int(round(T * 1e9))
         n = len(log.t)
@@ -249,7 +250,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
         else:
             design, g, gate_p = setup.design, setup.gains, setup.gate_params
             params_file = gains_file_for(setup.scenario, config_dir).resolve()
-        sensors, commands, source = estimator_inputs(reader, log, T_ns)
+        sensors, commands, source = estimator_inputs(reader, log, T_ns, ns)
 
         domain = int(domain_id) if domain_id is not None else random_domain_id()
         npz = work / "estimator.npz"
@@ -338,7 +339,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
                 raise ConfigError(f"estimator node logged {len(v)} samples of {k}, expected {n}")
         rep = compare_estimates(bag, gains, log, setup, new, gate_p,
                                 engine="estimator node (python -m eha_ftc_ros.nodes.estimator_node)")
-        rep["node"] = {"domain_id": domain, "inputs": [source, "/eha/pump/command"],
+        rep["node"] = {"domain_id": domain, "inputs": [source, ns + "/eha/pump/command"],
                        "params_file": str(params_file), "samples_fed": n,
                        "wall_s": round(time.monotonic() - t_wall, 3),
                        "samples_per_s": round(n / max(t_fed - t_start, 1e-9), 1),

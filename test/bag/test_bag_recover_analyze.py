@@ -156,3 +156,48 @@ def test_partial_bag_reports_missing_samples_and_compares_like_with_like(stuck_r
     out2 = tmp_path / "out2"
     assert _analyze([stuck_run / "bags", "--out", out2, "--no-figures", "--partial"]) == 0
     assert _results(out2) == _results(stuck_run)
+
+
+def _namespaced_copy(src: Path, dst: Path, spaces) -> Path:
+    """A copy of run bag ``src`` as a namespaced actuator's recorder writes it: every /eha/ topic
+    under each of ``spaces`` (/diagnostics, /clock absolute), attachments and custom_data kept."""
+    from eha_ftc_ros.bag.writer import BagWriter
+    r = BagReader(src)
+    names = {t: ([f"/{ns}{t}" for ns in spaces] if t.startswith("/eha/") else [t]) for t in r.topics()}
+    with BagWriter(dst, custom_data=r.metadata["custom_data"]) as w:
+        for name, data in r.attachments().items():
+            w.add_attachment(name, data)
+        for t, ty in r.topics().items():
+            for new in names[t]:
+                w.add_topic(new, ty, r.channel_metadata(t).get("offered_qos_profiles"))
+        for t, _ty, log_ns, data in r.messages():
+            for new in names[t]:
+                w.write(new, data, log_ns)
+    return dst
+
+
+def test_namespaced_actuator_bag(stuck_run, tmp_path, capsys):
+    """The bag of an actuator in a namespace (graph actuators:=[left_aileron, ...]: its recorder
+    writes /left_aileron/eha/...) was refused by analyze as lacking every /eha/ topic.  Now its
+    namespace is found from the topics; a bag with two actuators needs --namespace."""
+    from eha_ftc_ros.cli.open_loop import open_loop
+    runs = _results(stuck_run)
+    left = _namespaced_copy(stuck_run / "bags" / "ftc", tmp_path / "left", ["left_aileron"])
+    out = tmp_path / "out"
+    assert _analyze([left, "--out", out, "--no-figures"]) == 0
+    assert _results(out)["metrics"] == runs["ftc"]
+    rep, _log, _new = open_loop(left)
+    assert rep["max_abs_difference_whole_run"] == 0.0
+    both = _namespaced_copy(stuck_run / "bags" / "ftc", tmp_path / "both", ["left_aileron", "right_aileron"])
+    capsys.readouterr()
+    assert _analyze([both, "--out", tmp_path / "o2", "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds the runs of 2 actuators ('/left_aileron', '/right_aileron')" in err[0] \
+        and "--namespace" in err[0], err
+    assert not (tmp_path / "o2").exists()
+    assert _analyze([both, "--out", tmp_path / "o3", "--no-figures", "--namespace", "right_aileron"]) == 0
+    assert _results(tmp_path / "o3")["metrics"] == runs["ftc"]
+    capsys.readouterr()
+    assert _analyze([both, "--out", tmp_path / "o4", "--no-figures", "--namespace", "/rudder"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "of namespace '/rudder'" in err[0] and "'/left_aileron'" in err[0], err
