@@ -155,10 +155,14 @@ def setup_from_bag(reader: BagReader, scenario: Optional[str] = None, config_dir
     return load_setup(sc, config_dir), sc
 
 
-def _collect(reader: BagReader, topics: Iterable[str], T_ns: int, namespace: str = ""
+#: messages between two calls of runlog_from_bag's ``progress``
+PROGRESS_EVERY = 5000
+
+
+def _collect(reader: BagReader, topics: Iterable[str], T_ns: int, namespace: str = "", progress=None
              ) -> Tuple[Dict[str, Dict[int, object]], List[str]]:
     """column -> {k: value} for the given topics (in ``namespace``); also the list of duplicate
-    stamps seen."""
+    stamps seen.  ``progress(done, total)``: called every PROGRESS_EVERY messages and at the end."""
     cols: Dict[str, Dict[int, object]] = {}
     dup: List[str] = []
     topics = list(topics)
@@ -166,20 +170,29 @@ def _collect(reader: BagReader, topics: Iterable[str], T_ns: int, namespace: str
     extract = {namespace + t: _FIELDS[t] for t in topics}
     for name in (c for t in topics for c, _ in _FIELDS[t]):
         cols[name] = {}
+    counts = reader.counts()
+    total = sum(counts.get(t, 0) for t in extract)
+    done = 0
     for topic, _log, msg in reader.decoded(list(extract), ordered=False):  # keyed by stamp
+        done += 1
+        if progress is not None and done % PROGRESS_EVERY == 0:
+            progress(done, total)
         k = (stamp_ns(msg) + half) // T_ns
         for name, fn in extract[topic]:
             col = cols[name]
             if k in col and len(dup) < 10:
                 dup.append(f"{topic} k={k}")
             col[k] = fn(msg)
+    if progress is not None:
+        progress(done, total)
     return cols, dup
 
 
 def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True,
-                    namespace: Optional[str] = None):
+                    namespace: Optional[str] = None, progress=None):
     """The RunLog of one recorded run (see the module docstring for the topics).
 
+    ``progress(done, total)``: messages read so far (analyze shows it).
     ``strict``: every sample 0..n-1 of the scenario must be on every topic (a lockstep
     bag, one message per sample and topic); otherwise the samples 0..n-1 present on all
     topics are used, the last message of a sample winning (a realtime bag: the plant re-sends
@@ -192,7 +205,7 @@ def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True,
     T = setup.plant_cfg.sample_period_s
     T_ns = int(round(T * 1e9))
     ns = run_namespace(reader, namespace)
-    cols, dup = _collect(reader, RUNLOG_TOPICS, T_ns, ns)
+    cols, dup = _collect(reader, RUNLOG_TOPICS, T_ns, ns, progress)
     if dup and strict:
         raise BagError(f"bag {str(reader.path)!r} has several messages for one sample: {dup}")
     n = int(round(setup.scenario.duration_s / T)) + 1

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from .options import Parser
+from .progress import Progress
 
 
 def _resolve_inputs(paths):
@@ -140,8 +141,18 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             if tag is None:
                 tag = "ftc" if ftc else "no_ftc"
             realtime = bag_custom_data(reader).get("mode") == "realtime"  # re-sent samples, runs past the end
-            logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not (partial or realtime),
-                                        namespace=spaces[id(reader)])
+            prog = None if quiet else Progress(f"reading {tag}", 1, stream=sys.stderr, unit="messages",
+                                               rate_unit="messages/s")
+
+            def show(done, total, prog=prog):
+                prog.total = total
+                prog.update(done)
+            try:
+                logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not (partial or realtime),
+                                            namespace=spaces[id(reader)], progress=show if prog else None)
+            finally:
+                if prog is not None:
+                    prog.close()
         shutil.rmtree(tmp / ".setup", ignore_errors=True)
         T = setup.plant_cfg.sample_period_s
         n_run = int(round(sc.duration_s / T)) + 1

@@ -22,8 +22,10 @@ STATUS_NODES = {"eha/plant": "plant", "eha/fault_injector": "fault_injector", "e
 class Progress:
     """Prints progress of one run (``label``, ``total`` samples) to ``stream``."""
 
-    def __init__(self, label: str, total: int, stream=None, period_s: float = 5.0, clock=time.monotonic):
+    def __init__(self, label: str, total: int, stream=None, period_s: float = 5.0, clock=time.monotonic,
+                 unit: str = "samples", rate_unit: str = "steps/s"):
         self.label, self.total, self.stream = label, int(total), stream or sys.stdout
+        self.unit, self.rate_unit = unit, rate_unit
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.period_s, self.clock = period_s, clock
         self.t0 = self.t_first = None
@@ -37,7 +39,7 @@ class Progress:
         eta = (self.total - k) / rate if rate > 0 else float("nan")
         pct = 100.0 * k / self.total if self.total else 100.0
         eta_s = f"ETA {eta:5.1f} s" if eta == eta else "ETA   ?"
-        return f"{self.label}: {k:>7}/{self.total} samples {pct:5.1f} % {rate:6.0f} steps/s {eta_s}"
+        return f"{self.label}: {k:>7}/{self.total} {self.unit} {pct:5.1f} % {rate:6.0f} {self.rate_unit} {eta_s}"
 
     def update(self, k: int) -> None:
         now = self.clock()

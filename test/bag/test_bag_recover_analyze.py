@@ -201,3 +201,16 @@ def test_namespaced_actuator_bag(stuck_run, tmp_path, capsys):
     assert _analyze([both, "--out", tmp_path / "o4", "--no-figures", "--namespace", "/rudder"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "of namespace '/rudder'" in err[0] and "'/left_aileron'" in err[0], err
+
+
+def test_analyze_shows_its_progress(stuck_run, tmp_path, capsys):
+    """analyze read a 25-s run's bags for 16-75 s without a word: it now shows messages read,
+    rate and ETA per bag on stderr (a line every 5 s, a live line on a terminal)."""
+    from eha_ftc_ros.bag.runlog import RUNLOG_TOPICS
+    capsys.readouterr()
+    assert _analyze([stuck_run / "bags", "--out", tmp_path / "out", "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    total = len(RUNLOG_TOPICS) * N
+    for tag in ("no_ftc", "ftc"):
+        assert f"reading {tag}:    5000/{total} messages  " in err, err
+    assert _results(tmp_path / "out") == _results(stuck_run)
