@@ -112,11 +112,21 @@ def compare_estimates(bag, gains, log, setup, new, gate_p, engine="offline (core
 def open_loop(bag, gains=None, scenario=None, config_dir=None):
     """Re-run the FaultEstimator on a bag's recorded readings and commands.
 
+    A realtime run's bag (custom_data mode=realtime: the plant re-sends sample 0 until the loop
+    closes and runs past the scenario's end) is read as analyze reads it, the last message of a
+    sample winning; every sample 0..n-1 must be there, since the estimator steps sample by sample.
+
     Returns (report dict, recorded RunLog, new estimates dict with xhat/fhat/alpha/residual).
     """
-    from ..bag.runlog import load_run
+    from ..bag.errors import BagError
+    from ..bag.runlog import bag_custom_data, load_run, open_bag
     from ..core.simulate import gate_params_from, monitor_params_from
-    log, setup, _reader = load_run(bag, scenario, config_dir)
+    realtime = bag_custom_data(open_bag(bag)).get("mode") == "realtime"
+    log, setup, _reader = load_run(bag, scenario, config_dir, strict=not realtime)
+    n = int(round(setup.scenario.duration_s / setup.plant_cfg.sample_period_s)) + 1
+    if len(log.t) != n:  # a realtime bag with gaps: the estimator cannot skip a sample
+        raise BagError(f"bag {str(bag)!r} (a realtime run) has {len(log.t)} of the {n} samples on every "
+                       "needed topic: open-loop replay needs every sample")
     design = setup.design
     if gains is not None:
         design, g = load_other_gains(setup, gains)
@@ -213,7 +223,8 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
     from geometry_msgs.msg import Vector3Stamped
     from sensor_msgs.msg import JointState
 
-    from ..bag.runlog import bag_is_ftc, open_bag, run_namespace, runlog_from_bag, setup_from_bag
+    from ..bag.errors import BagError
+    from ..bag.runlog import bag_custom_data, bag_is_ftc, open_bag, run_namespace, runlog_from_bag, setup_from_bag
     from ..core.params import ConfigError
     from ..core.simulate import gains_file_for, gate_params_from
     from ..nodes import common as c
@@ -229,6 +240,10 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
             config_dir = work / "bag" / "config"
         scenario_path = Path(sc.path).resolve()
         ns = run_namespace(reader)
+        if bag_custom_data(reader).get("mode") == "realtime":
+            raise BagError(f"bag {str(bag)!r} is a realtime run's (samples re-sent, run past the end): "
+                           "open-loop --node feeds a lockstep run's samples; replay --open-loop without "
+                           "--node reads it")
         log = runlog_from_bag(reader, setup, bool(bag_is_ftc(reader, ns)), namespace=ns)
         T = setup.plant_cfg.sample_period_s
         T_ns = int(round(T * 1e9))

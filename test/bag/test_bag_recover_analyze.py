@@ -214,3 +214,35 @@ def test_analyze_shows_its_progress(stuck_run, tmp_path, capsys):
     for tag in ("no_ftc", "ftc"):
         assert f"reading {tag}:    5000/{total} messages  " in err, err
     assert _results(tmp_path / "out") == _results(stuck_run)
+
+
+@pytest.fixture(scope="module")
+def realtime_run():
+    from eha_ftc_ros.cli import run_scenario
+    d = Path(tempfile.mkdtemp(prefix="bag_recover_rt_"))
+    (d / "scenario.yaml").write_text(yaml.safe_dump(SCENARIO))
+    out = d / "run"
+    assert run_scenario.main([str(d / "scenario.yaml"), "--out", str(out), "--no-figures", "--mode", "realtime",
+                              "--domain-id", str(random_domain_id())]) == 0
+    yield out
+    shutil.rmtree(d, ignore_errors=True)
+
+
+def test_open_loop_of_a_realtime_bag(realtime_run, tmp_path, capsys):
+    """replay --open-loop refused a realtime run's bag ('has several messages for one sample': the
+    plant re-sends sample 0 until the loop closes), though the estimator's outputs are reproduced
+    exactly from it.  It now reads it as analyze does; --node, which feeds a lockstep run's samples
+    one by one, says why it cannot."""
+    from eha_ftc_ros.cli import replay
+    bag = realtime_run / "bags" / "ftc"
+    assert BagReader(bag).metadata["custom_data"]["mode"] == "realtime"
+    out = tmp_path / "ol"
+    assert replay.main([str(bag), "--open-loop", "--out", str(out), "--no-figures"]) == 0
+    rep = json.loads((out / "open_loop.json").read_text())
+    assert rep["samples"] == N and rep["max_abs_difference_whole_run"] == 0.0
+    capsys.readouterr()
+    assert replay.main([str(bag), "--open-loop", "--node", "--out", str(tmp_path / "n"), "--no-figures",
+                        "--domain-id", str(random_domain_id())]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is a realtime run's" in err[0] and "without --node" in err[0], err
+    assert not (tmp_path / "n").exists()
