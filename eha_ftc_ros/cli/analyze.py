@@ -138,8 +138,8 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
                 raise ValueError(f"bag {str(reader.path)!r} is the {'FTC' if recorded else 'no-FTC'} run, given as "
                                  f"{given} (give two bags in the order no FTC, FTC)")
             ftc = recorded if tag is None else tag == "ftc"
-            if tag is None:
-                tag = "ftc" if ftc else "no_ftc"
+            if tag is None:  # one bag: its own record says; neither custom_data nor diagnostics: unknown
+                tag = "ftc" if ftc else "no_ftc" if ftc is not None else "unknown"
             realtime = bag_custom_data(reader).get("mode") == "realtime"  # re-sent samples, runs past the end
             prog = None if quiet else Progress(f"reading {tag}", 1, stream=sys.stderr, unit="messages",
                                                rate_unit="messages/s")
@@ -173,17 +173,21 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             summary = run_summary(log, sc.windows_s, setup.gate_params.arm_after_s, sc.faults)  # as results_for
             res = metrics.to_json_types({
                 "scenario": sc.name, "sample_period_s": setup.plant_cfg.sample_period_s,
-                "windows_s": sc.windows_s, "run": tag, "ftc_enabled": log.ftc,
+                "windows_s": sc.windows_s, "run": tag, "ftc_enabled": None if tag == "unknown" else log.ftc,
                 "metrics": summary, "faulty_sensors": list(log.faulty_sensors),
                 "measured_outputs": list(log.measured), "duration_s": sc.duration_s,
                 "bag": str(inputs[0][1])})
             text = format_single(res)
+        if "unknown" in logs:
+            coverage.insert(0, f"bag {str(inputs[0][1])!r} does not say whether FTC was on (no custom_data "
+                               "ftc_enabled, no controller diagnostics): run 'unknown'")
         if coverage:  # a partial or realtime bag with gaps: say what the metrics rest on
             text += "\n" + "\n".join("WARNING " + c for c in coverage)
             # per run: samples present / expected, in all and per window; two runs: both scored on
             # the scored_samples they have in common
-            res["coverage"] = {t: {**c, **({"scored_samples": len(logs["no_ftc"].t)} if common else {})}
-                               for t, c in cover.items()}
+            if cover:
+                res["coverage"] = {t: {**c, **({"scored_samples": len(logs["no_ftc"].t)} if common else {})}
+                                   for t, c in cover.items()}
         metrics.write_results(tmp / "results.json", res)
         (tmp / "table.txt").write_text(text + "\n")
         if figures:
@@ -193,7 +197,7 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             else:
                 (tag, log), = logs.items()
                 (tmp / "figures").mkdir()
-                label = "with FTC" if log.ftc else "without FTC"
+                label = "FTC on or off unknown" if tag == "unknown" else "with FTC" if log.ftc else "without FTC"
                 for kind in FIGURES:
                     figure(log, kind, f"{sc.name}, {label}", tmp / "figures" / f"{tag}_{kind}.png")
         publish_outputs(tmp, out)

@@ -246,3 +246,26 @@ def test_open_loop_of_a_realtime_bag(realtime_run, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is a realtime run's" in err[0] and "without --node" in err[0], err
     assert not (tmp_path / "n").exists()
+
+
+def test_single_bag_that_does_not_say_whether_ftc_was_on(stuck_run, tmp_path, capsys):
+    """A bag without custom_data and without /diagnostics (a hand-made recording of the /eha/
+    topics) was scored as the no-FTC run ("run": "no_ftc", "ftc_enabled": false) without a word,
+    even when it was the FTC run.  Now its run is 'unknown' and a WARNING says why."""
+    from eha_ftc_ros.bag.writer import BagWriter
+    src = BagReader(stuck_run / "bags" / "ftc")
+    bag = tmp_path / "bare"
+    keep = [t for t in src.topics() if t.startswith("/eha/")]
+    with BagWriter(bag) as w:
+        for name, data in src.attachments().items():
+            w.add_attachment(name, data)
+        for t in keep:
+            w.add_topic(t, src.topics()[t], src.channel_metadata(t).get("offered_qos_profiles"))
+        for t, _ty, log_ns, data in src.messages(keep):
+            w.write(t, data, log_ns)
+    capsys.readouterr()
+    assert _analyze([bag, "--out", tmp_path / "out", "--no-figures"]) == 0
+    res = _results(tmp_path / "out")
+    assert res["run"] == "unknown" and res["ftc_enabled"] is None and "coverage" not in res
+    assert res["metrics"] == _results(stuck_run)["ftc"]
+    assert "does not say whether FTC was on" in capsys.readouterr().out
