@@ -10,6 +10,11 @@ The scenario and the config come from the YAML the recorder attached to the bag
 (run_scenario attaches them); --scenario / --config-dir override them. Outputs are written
 to a temporary directory and moved into --out only when complete. Exit codes: 0 ok,
 2 bad input (missing / corrupt / truncated bag, a needed topic missing, bad scenario).
+
+--partial (and a realtime run's bags): the samples present on every topic are scored; WARNING
+lines and results.json's "coverage" say which are missing, per window; two runs are scored on
+the samples both have. A namespaced actuator's bag (/left_aileron/eha/...) is read as such;
+--namespace picks one of several. Progress (messages read, ETA) goes to stderr.
 """
 from __future__ import annotations
 
@@ -183,6 +188,7 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
                                "ftc_enabled, no controller diagnostics): run 'unknown'")
         if coverage:  # a partial or realtime bag with gaps: say what the metrics rest on
             text += "\n" + "\n".join("WARNING " + c for c in coverage)
+            res["warnings"] = list(res.get("warnings") or []) + coverage  # results.json says it too
             # per run: samples present / expected, in all and per window; two runs: both scored on
             # the scored_samples they have in common
             if cover:

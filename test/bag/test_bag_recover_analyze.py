@@ -140,6 +140,8 @@ def test_partial_bag_reports_missing_samples_and_compares_like_with_like(stuck_r
     assert f"WARNING ftc: {kept} of {N} samples complete on every topic ({N - kept} missing)" in text
     assert f"both runs scored on the {kept} samples present in both" in text
     assert (out / "table.txt").read_text().count("WARNING") == 2
+    assert [w for w in res["warnings"] if "samples" in w] == [line[len("WARNING "):] for line in text.splitlines()
+                                                              if line.startswith("WARNING")]
     # the no-FTC column is that run's error on the samples the FTC bag has (its node log)
     nf = np.load(stuck_run / "no_ftc.npz")
     t, e = nf["t"][:kept], np.abs(nf["x_ref"][:kept] - nf["x"][:kept, 0]) * 1e3
@@ -269,3 +271,4 @@ def test_single_bag_that_does_not_say_whether_ftc_was_on(stuck_run, tmp_path, ca
     assert res["run"] == "unknown" and res["ftc_enabled"] is None and "coverage" not in res
     assert res["metrics"] == _results(stuck_run)["ftc"]
     assert "does not say whether FTC was on" in capsys.readouterr().out
+    assert any("does not say whether FTC was on" in w for w in res["warnings"])
