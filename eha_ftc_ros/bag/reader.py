@@ -106,6 +106,7 @@ class _Scanned:
         self.attachments: List[Attachment] = []  # the scenario / config YAML of a run_scenario bag
         self.metadata: Dict[str, Dict[str, str]] = {}  # MCAP metadata records: name -> dict
         self.complete_chunks = 0
+        self.damaged_chunks: List[str] = []  # "offset N: why" of chunks skipped (their framing intact)
         self.stopped_reason = ""
         self.good_bytes = 0
 
@@ -130,8 +131,10 @@ def _scan_complete(path: Path) -> _Scanned:
                 try:
                     inner = breakup_chunk(record, validate_crc=True)
                 except Exception as err:
-                    out.stopped_reason = f"damaged chunk ({type(err).__name__}: {err})"
-                    break
+                    # its length was intact (the reader is past it): skip it, read the chunks after it
+                    out.damaged_chunks.append(f"chunk ending at byte {f.tell()}: {type(err).__name__}: {err}")
+                    out.good_bytes = f.tell()
+                    continue
                 out.complete_chunks += 1
                 for rec in inner:
                     _collect(out, rec)

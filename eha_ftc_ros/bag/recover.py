@@ -42,10 +42,12 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     ``dst`` is a new bag directory (must not exist). The recording is read sequentially,
     without its (missing) summary, chunk by chunk; it stops at the first truncated or
     damaged record. All messages of the complete chunks are written, with their original
-    schemas, channel metadata (QoS, type hash) and log/publish times.
+    schemas, channel metadata (QoS, type hash) and log/publish times. A damaged chunk whose
+    record length is intact (a bad sector, bit flips: its CRC or decompression fails) is skipped
+    and named in ``damaged_chunks``; the chunks after it are recovered.
 
     Returns a report: ``{"messages": n, "counts": {topic: n}, "complete_chunks": n,
-    "stopped": reason, "path": dst}``.
+    "damaged_chunks": [where and why], "stopped": reason, "path": dst}``.
 
     From a shell: ``bag recover SRC DST``.
     """
@@ -60,7 +62,8 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
     scans = [(f, _scan_complete(f)) for f in files]
     writer = BagWriter(dst, compression=compression, chunk_size=chunk_size,  # refuses an existing dst
                        custom_data=_custom_data(src, scans))
-    report = {"messages": 0, "complete_chunks": 0, "stopped": [], "path": str(writer.path)}
+    report = {"messages": 0, "complete_chunks": 0, "damaged_chunks": [], "stopped": [],
+              "path": str(writer.path)}
     ok = False
     try:
         seen_attachments = set()  # first, as the recorder writes them: a cut copy keeps them too
@@ -70,6 +73,7 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
                 writer.add_attachment(att.name, att.data, att.media_type, att.log_time)
         for f, scanned in scans:
             report["complete_chunks"] += scanned.complete_chunks
+            report["damaged_chunks"] += [f"{f.name}: {d}" for d in scanned.damaged_chunks]
             report["stopped"].append(f"{f.name}: {scanned.stopped_reason}")
             for channel in sorted(scanned.channels.values(), key=lambda c: c.id):
                 schema = scanned.schemas.get(channel.schema_id)
@@ -87,7 +91,7 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
                              msg.sequence)
         if writer.message_count == 0:  # an empty bag would look like a recovered one
             raise BagError(f"nothing to recover from {str(src)!r}: no complete chunk with messages "
-                           f"({'; '.join(report['stopped'])}); no bag written")
+                           f"({'; '.join(report['stopped'] + report['damaged_chunks'])}); no bag written")
         ok = True
     finally:
         writer.close()
@@ -145,6 +149,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             report = recover(args.src, args.dst)
             print(f"recovered {report['messages']} messages from "
                   f"{report['complete_chunks']} complete chunks into {report['path']}")
+            for d in report["damaged_chunks"]:  # skipped: their messages are not in the new bag
+                print(f"bag: warning: skipped a damaged chunk, its messages are lost: {d}", file=sys.stderr)
             for topic, n in sorted(report["counts"].items()):
                 print(f"  {topic}: {n}")
     except BagError as err:  # bad input (missing, empty, truncated, foreign bag; dst in the way): 2

@@ -431,6 +431,39 @@ def test_truncated_file_and_recover(tmp):
         recover(crashed, tmp / "copy")
 
 
+def test_recover_skips_a_damaged_chunk_and_keeps_the_rest(tmp, capsys):
+    """A chunk with flipped bytes (its record length intact) stopped bag recover there: every
+    intact chunk after it was lost too.  Now it is skipped, named on stderr and in the report,
+    and the chunks after it are recovered."""
+    from eha_ftc_ros.bag.recover import main as bag_main
+    msgs = make_messages(30)
+    msgs = [(t, i, i, m) for i, (t, _, _, m) in enumerate(msgs, start=1)]
+    write_bag(tmp / "full", msgs, chunk_size=1500)
+    full = tmp / "full" / "full_0.mcap"
+    with open(full, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    per_chunk = _messages_per_chunk(full)
+    k = 3
+    data = bytearray(full.read_bytes())
+    mid = chunks[k].chunk_start_offset + chunks[k].chunk_length // 2
+    for i in range(mid, mid + 16):
+        data[i] ^= 0xFF
+    damaged = tmp / "damaged"
+    damaged.mkdir()
+    (damaged / "damaged_0.mcap").write_bytes(bytes(data))
+    report = recover(damaged, tmp / "rec")
+    assert report["messages"] == sum(per_chunk) - per_chunk[k]
+    assert report["complete_chunks"] == len(per_chunk) - 1 and len(report["damaged_chunks"]) == 1
+    kept = [m for j, n in enumerate(per_chunk) if j != k
+            for m in msgs[sum(per_chunk[:j]):sum(per_chunk[:j + 1])]]
+    got = list(BagReader(tmp / "rec").decoded())
+    assert [(t, log) for t, log, _ in got] == [(m[0], m[1]) for m in kept]
+    capsys.readouterr()
+    assert bag_main(["recover", str(damaged), str(tmp / "rec2")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("bag: warning: skipped a damaged chunk, its messages are lost:"), err
+
+
 def test_sigkill_writer_then_recover(tmp):
     sys.path.insert(0, str(Path(__file__).parent))
     from _bag_kill_child import message
