@@ -14,7 +14,7 @@ to a temporary directory and moved into --out only when complete. Exit codes: 0 
 --partial (and a realtime run's bags): the samples present on every topic are scored; WARNING
 lines and results.json's "coverage" say which are missing, per window; two runs are scored on
 the samples both have. A namespaced actuator's bag (/left_aileron/eha/...) is read as such;
---namespace picks one of several. Progress (messages read, ETA) goes to stderr.
+--namespace picks one of several. Progress (messages read, ETA) goes to stdout, as run_scenario's.
 """
 from __future__ import annotations
 
@@ -146,7 +146,7 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             if tag is None:  # one bag: its own record says; neither custom_data nor diagnostics: unknown
                 tag = "ftc" if ftc else "no_ftc" if ftc is not None else "unknown"
             realtime = bag_custom_data(reader).get("mode") == "realtime"  # re-sent samples, runs past the end
-            prog = None if quiet else Progress(f"reading {tag}", 1, stream=sys.stderr, unit="messages",
+            prog = None if quiet else Progress(f"reading {tag}", 1, stream=sys.stdout, unit="messages",
                                                rate_unit="messages/s")
 
             def show(done, total, prog=prog):

@@ -207,11 +207,14 @@ def test_namespaced_actuator_bag(stuck_run, tmp_path, capsys):
 
 def test_analyze_shows_its_progress(stuck_run, tmp_path, capsys):
     """analyze read a 25-s run's bags for 16-75 s without a word: it now shows messages read,
-    rate and ETA per bag on stderr (a line every 5 s, a live line on a terminal)."""
+    rate and ETA per bag on stdout, as run_scenario does (a line every 5 s, a live line on a
+    terminal); stderr stays empty (errors there are one line)."""
     from eha_ftc_ros.bag.runlog import RUNLOG_TOPICS
     capsys.readouterr()
     assert _analyze([stuck_run / "bags", "--out", tmp_path / "out", "--no-figures"]) == 0
-    err = capsys.readouterr().err
+    cap = capsys.readouterr()
+    err = cap.out
+    assert cap.err == ""
     total = len(RUNLOG_TOPICS) * N
     for tag in ("no_ftc", "ftc"):
         assert f"reading {tag}:    5000/{total} messages  " in err, err
