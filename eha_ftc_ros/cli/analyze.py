@@ -277,6 +277,11 @@ def _same_run_setup(a, b, scenario: bool, config: bool) -> None:
     def wanted(name):
         return (scenario and name == "scenario.yaml") or (config and name.startswith("config/"))
     names = sorted({n for d in att for n in d if wanted(n)})
+    for r, d, other in ((a, att[0], att[1]), (b, att[1], att[0])):
+        if not any(wanted(n) for n in d) and any(wanted(n) for n in other):  # nothing to compare with
+            raise ValueError(f"bag {str(r.path)!r} carries no scenario/config attachments (recorded without "
+                             "run_scenario, or recovered by an older 'bag recover'), so it cannot be checked "
+                             "against the other: give --scenario and --config-dir to score both with one setup")
     differ = [n for n in names if att[0].get(n) != att[1].get(n)]
     if differ:
         raise ValueError(f"bags {str(a.path)!r} and {str(b.path)!r} were recorded from different setups "

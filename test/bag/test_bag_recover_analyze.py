@@ -275,3 +275,28 @@ def test_single_bag_that_does_not_say_whether_ftc_was_on(stuck_run, tmp_path, ca
     assert res["metrics"] == _results(stuck_run)["ftc"]
     assert "does not say whether FTC was on" in capsys.readouterr().out
     assert any("does not say whether FTC was on" in w for w in res["warnings"])
+
+
+def test_pair_with_a_bag_without_attachments(stuck_run, tmp_path, capsys):
+    """A no-FTC bag from run_scenario with an FTC bag that carries no attachments (a hand
+    recording, or a bag recovered by the old 'bag recover') was refused as 'recorded from different
+    setups (config/..., scenario.yaml differ)'.  Now the line says which bag carries nothing to
+    compare and what to give."""
+    from eha_ftc_ros.bag.writer import BagWriter
+    src = BagReader(stuck_run / "bags" / "ftc")
+    bare = tmp_path / "bare"
+    with BagWriter(bare, custom_data=src.metadata["custom_data"]) as w:
+        for t, ty in src.topics().items():
+            w.add_topic(t, ty, src.channel_metadata(t).get("offered_qos_profiles"))
+        for t, _ty, log_ns, data in src.messages():
+            w.write(t, data, log_ns)
+    capsys.readouterr()
+    assert _analyze([stuck_run / "bags" / "no_ftc", bare, "--out", tmp_path / "o", "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"bag {str(bare)!r} carries no scenario/config attachments" in err[0], err
+    assert not (tmp_path / "o").exists()
+    sc = tmp_path / "sc.yaml"
+    sc.write_text(yaml.safe_dump(SCENARIO))
+    assert _analyze([stuck_run / "bags" / "no_ftc", bare, "--out", tmp_path / "o", "--no-figures",
+                     "--scenario", sc, "--config-dir", REPO / "config"]) == 0
+    assert _results(tmp_path / "o") == _results(stuck_run)
