@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import tempfile
 import time
 
@@ -70,6 +71,11 @@ class Player:
                 depth=max(1000, LOSSLESS_DEPTH), reliability=ReliabilityPolicy.RELIABLE))
             self._clock = Clock()
         self.published = {t: 0 for t in wanted}
+        #: topic -> times a wait for every reader's acknowledgement timed out (a reader fell behind:
+        #: what it had not acknowledged could be overwritten in the writer's history, i.e. lost)
+        self.unacked = {}
+        #: times --pace-topic's consumer stayed more than --window samples behind for 30 s
+        self.pace_timeouts = 0
 
     def publish_clock(self, ns: int) -> None:
         if self.clock_pub is not None:
@@ -96,7 +102,6 @@ class Player:
     def play(self, start_ns=None, rate=1.0, fast=False, spin=None, stop=None, ack_every=200,
              pace=None, window=100):
         """One pass over the bag. ``pace``: callable -> newest stamp (ns) of the consumer."""
-        from rclpy.duration import Duration
         spin = spin or (lambda _t: None)
         first = None
         wall0 = time.monotonic()
@@ -111,13 +116,15 @@ class Player:
                 if fast:
                     distinct += 1
                     if ack_every and distinct % ack_every == 0:
-                        for pub in self.pubs.values():
-                            pub.wait_for_all_acked(Duration(seconds=5.0))
+                        self._wait_acked()
                     if pace is not None:
                         t_end = time.monotonic() + 30.0
-                        while log_ns - pace() > window * 1_000_000 and time.monotonic() < t_end:
+                        while log_ns - pace() > window * 1_000_000:
                             if stop is not None and stop():
                                 return False
+                            if time.monotonic() >= t_end:
+                                self.pace_timeouts += 1
+                                break
                             spin(0.001)
                 else:
                     target = wall0 + (log_ns - first) / 1e9 / rate
@@ -130,12 +137,31 @@ class Player:
                 last_log = log_ns
             self.pubs[topic].publish(data)
             self.published[topic] += 1
-        for pub in self.pubs.values():
-            try:
-                pub.wait_for_all_acked(Duration(seconds=5.0))
-            except Exception:  # noqa: BLE001
-                pass
+        self._wait_acked()
         return True
+
+    def _wait_acked(self, timeout_s: float = 5.0) -> None:
+        """Wait until every reader acknowledged every publisher's samples; count the timeouts."""
+        from rclpy.duration import Duration
+        for topic, pub in self.pubs.items():
+            try:
+                ok = pub.wait_for_all_acked(Duration(seconds=timeout_s))
+            except Exception:  # noqa: BLE001 -- best effort publishers: nothing to wait for
+                continue
+            if not ok:
+                self.unacked[topic] = self.unacked.get(topic, 0) + 1
+
+    def warnings(self) -> list:
+        """One line per way the subscribers may have missed messages (empty when none)."""
+        out = []
+        if self.unacked:
+            out.append("not every reader acknowledged within 5 s on "
+                       + ", ".join(f"{t} ({n}x)" for t, n in sorted(self.unacked.items()))
+                       + ": a subscriber fell behind and may have lost messages")
+        if self.pace_timeouts:
+            out.append(f"--pace-topic's consumer stayed more than --window samples behind for 30 s "
+                       f"{self.pace_timeouts}x: replay went on without it")
+        return out
 
 
 def run_publish(args) -> int:
@@ -215,7 +241,9 @@ def run_publish(args) -> int:
         wall = time.monotonic() - t_begin
         total = sum(player.published.values())
         print(f"replay: published {total} messages on {len(player.pubs)} topics in {wall:.2f} s "
-              f"({loops} pass{'es' if loops != 1 else ''})")
+              f"({loops} pass{'es' if loops != 1 else ''}{', interrupted' if stop['flag'] else ''})")
+        for w in player.warnings():
+            print(f"replay: warning: {w}", file=sys.stderr)
         return 130 if stop["flag"] else 0
     finally:
         ex.shutdown(timeout_sec=1.0)

@@ -300,3 +300,28 @@ def test_pair_with_a_bag_without_attachments(stuck_run, tmp_path, capsys):
     assert _analyze([stuck_run / "bags" / "no_ftc", bare, "--out", tmp_path / "o", "--no-figures",
                      "--scenario", sc, "--config-dir", REPO / "config"]) == 0
     assert _results(tmp_path / "o") == _results(stuck_run)
+
+
+def test_replay_fast_says_when_a_subscriber_fell_behind(tmp_path):
+    """replay --fast (lossless by its acknowledgement waits) ignored a wait that timed out: with a
+    subscriber that stopped taking messages it printed 'published 25001 messages' and exit 0, and
+    the subscriber had lost most of them.  Now it says so on stderr."""
+    import subprocess
+    from eha_ftc_ros.cli.run_scenario import node_env
+    env = node_env(random_domain_id())
+    sub = subprocess.Popen([sys.executable, str(Path(__file__).parent / "_bag_stuck_subscriber.py"),
+                            "/eha/reference"], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert sub.stdout.readline().strip() == "READY"
+        r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.replay", str(REPO / "bags" / "paper_ftc"),
+                            "--topics", "/eha/reference", "--fast", "--ack-every", "0"],
+                           env=env, cwd=str(REPO), capture_output=True, text=True, timeout=300)
+    finally:
+        sub.kill()
+        sub.wait(timeout=10)
+        sub.stdout.close()
+    assert r.returncode == 0, r.stderr
+    assert "replay: published 25001 messages on 1 topics" in r.stdout
+    err = r.stderr.strip().splitlines()
+    assert err == ["replay: warning: not every reader acknowledged within 5 s on /eha/reference (1x): "
+                   "a subscriber fell behind and may have lost messages"], r.stderr
