@@ -15,7 +15,8 @@ has a matched subscriber (or the ``--wait-for TOPIC[:N]`` list), and keep the su
 from being overrun: every ``--ack-every`` distinct log times wait until all readers
 acknowledged (reliable QoS), and with ``--pace-topic TOPIC`` stay at most ``--window``
 samples (header stamps) ahead of the newest stamp received on that topic (e.g. the fresh
-estimator's ``/eha/estimate/alpha``). ``--clock`` publishes ``/clock`` = log time before
+estimator's ``/eha/estimate/alpha``); a wait that times out (5 s; 30 s for the pace) is reported
+on stderr at the end (``replay: warning: ... may have lost messages``). ``--clock`` publishes ``/clock`` = log time before
 each new log time (the bag's own /clock is then not replayed).  Its writers heartbeat every
 5 ms (config/fastdds_replay_fast.xml; the nodes' profile otherwise), unless the user chose a
 Fast DDS profile: a reader acknowledges only in answer to a heartbeat, so that paces the waits.
