@@ -215,6 +215,11 @@ def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True,
     keys = sorted(k for k in (keys or []) if 0 <= k < n)
     if strict:
         want = list(range(n))
+        every = sorted(set.intersection(*(set(c) for c in cols.values()))) if cols else []
+        if every and every == list(range(len(every))) and len(every) != n:  # a complete run of another length
+            raise BagError(f"bag {str(reader.path)!r} holds a complete run of {len(every)} samples "
+                           f"({(len(every) - 1) * T:g} s), the scenario {setup.scenario.name!r} {n} "
+                           f"({setup.scenario.duration_s:g} s): give the scenario it was recorded with")
         if keys != want:
             short = {name: n - len(col) for name, col in cols.items() if len(col) != n}
             raise BagError(f"bag {str(reader.path)!r} is not a complete lockstep run of {n} samples: "

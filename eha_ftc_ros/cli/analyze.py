@@ -183,6 +183,7 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
                 "measured_outputs": list(log.measured), "duration_s": sc.duration_s,
                 "bag": str(inputs[0][1])})
             text = format_single(res)
+        coverage = given_setup_warnings(readers[0][1], scenario, config_dir) + coverage
         if "unknown" in logs:
             coverage.insert(0, f"bag {str(inputs[0][1])!r} does not say whether FTC was on (no custom_data "
                                "ftc_enabled, no controller diagnostics): run 'unknown'")
@@ -216,6 +217,32 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
     if not quiet:
         print(text)
     return res
+
+
+def given_setup_warnings(reader, scenario, config_dir) -> list:
+    """A line for a --scenario / --config-dir that differs from what the bag says it was recorded
+    with (its attachments): the run is then scored against another scenario's faults and windows
+    (or another configuration) than it ran, which may be meant, but must not pass unnoticed."""
+    import yaml
+    att = reader.attachments() if (scenario is not None or config_dir is not None) else {}
+
+    def same(a: bytes, b: bytes) -> bool:
+        try:
+            return yaml.safe_load(a) == yaml.safe_load(b)
+        except yaml.YAMLError:
+            return a == b
+    out = []
+    if scenario is not None and "scenario.yaml" in att and not same(att["scenario.yaml"], Path(scenario).read_bytes()):
+        out.append(f"--scenario {scenario} is not the scenario the bag {str(reader.path)!r} was recorded with "
+                   "(its attached scenario.yaml): the run is scored against the given one")
+    if config_dir is not None:
+        differ = [k[len("config/"):] for k, v in sorted(att.items()) if k.startswith("config/")
+                  and (Path(config_dir) / k[len("config/"):]).is_file()
+                  and not same(v, (Path(config_dir) / k[len("config/"):]).read_bytes())]
+        if differ:
+            out.append(f"--config-dir {config_dir}: {', '.join(differ)} differ{'s' if len(differ) == 1 else ''} "
+                       f"from the configuration the bag {str(reader.path)!r} was recorded with")
+    return out
 
 
 def sample_coverage(t, T: float, n_run: int, windows) -> dict:

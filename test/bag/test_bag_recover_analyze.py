@@ -325,3 +325,30 @@ def test_replay_fast_says_when_a_subscriber_fell_behind(tmp_path):
     err = r.stderr.strip().splitlines()
     assert err == ["replay: warning: not every reader acknowledged within 5 s on /eha/reference (1x): "
                    "a subscriber fell behind and may have lost messages"], r.stderr
+
+
+def test_a_scenario_other_than_the_recorded_one(stuck_run, tmp_path, capsys):
+    """analyze --scenario with a shorter scenario than the bag's run scored the bag's first part
+    as if it were the whole run, without a word; a scenario of the same length with another fault
+    (here onset 0.9 s instead of 0.7 s) scored the run against faults it did not have (a fault
+    estimate error of thousands of Pa).  Now the first is refused (one line) and the second says
+    so in a WARNING and results.json's warnings."""
+    bag = stuck_run / "bags" / "ftc"
+    short = tmp_path / "short.yaml"
+    short.write_text(yaml.safe_dump({**SCENARIO, "duration_s": 1.0, "windows_s": [[0.0, 0.7], [0.7, 1.0]]}))
+    capsys.readouterr()
+    assert _analyze([bag, "--out", tmp_path / "o1", "--no-figures", "--scenario", short]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"analyze: error: bag {str(bag)!r} holds a complete run of {N} samples (1.5 s), the scenario "
+                   "'stuck_test' 1001 (1 s): give the scenario it was recorded with"], err
+    assert not (tmp_path / "o1").exists()
+    other = tmp_path / "other.yaml"
+    other.write_text(yaml.safe_dump({**SCENARIO, "faults": [{**SCENARIO["faults"][0], "onset_s": 0.9}]}))
+    assert _analyze([bag, "--out", tmp_path / "o2", "--no-figures", "--scenario", other]) == 0
+    warn = f"--scenario {other} is not the scenario the bag {str(bag)!r} was recorded with"
+    assert warn in capsys.readouterr().out
+    assert any(w.startswith(warn) for w in _results(tmp_path / "o2")["warnings"])
+    same = tmp_path / "same.yaml"  # the same scenario, written another way: no warning, the run's results
+    same.write_text(yaml.safe_dump(SCENARIO, default_flow_style=True))
+    assert _analyze([stuck_run / "bags", "--out", tmp_path / "o3", "--no-figures", "--scenario", same]) == 0
+    assert _results(tmp_path / "o3") == _results(stuck_run)
