@@ -425,6 +425,10 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
             names.append(RECORDER)  # a plant waiting for the recorder's ready topic: say why
         tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in names)
         head = stalled or f"node(s) failed: {bad}"
+        if bag_dir is not None and (bad.get(RECORDER) or 0) < 0 and any(Path(bag_dir).glob("*.mcap")) \
+                and not (Path(bag_dir) / "metadata.yaml").exists():  # killed: its chunks are in the file
+            from ..bag.reader import truncated_hint
+            head += f"; the recorder was killed by signal {-bad[RECORDER]}: {truncated_hint(bag_dir)}"
         raise RuntimeError(f"{head}\n{tails}")
     if incomplete:
         print(f"run_scenario: warning: {bag_dir}: {incomplete.split('recorder]: ', 1)[-1]}",

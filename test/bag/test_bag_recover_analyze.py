@@ -352,3 +352,56 @@ def test_a_scenario_other_than_the_recorded_one(stuck_run, tmp_path, capsys):
     same.write_text(yaml.safe_dump(SCENARIO, default_flow_style=True))
     assert _analyze([stuck_run / "bags", "--out", tmp_path / "o3", "--no-figures", "--scenario", same]) == 0
     assert _results(tmp_path / "o3") == _results(stuck_run)
+
+
+def _descendants(root: int):
+    """(pid, command line) of every process below ``root``, from /proc."""
+    kids = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                kids.setdefault(ppid, []).append((int(d.name), (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()))
+            except (OSError, ValueError, IndexError):
+                pass
+    out, todo = [], [root]
+    while todo:
+        for pid, cmd in kids.get(todo.pop(), []):
+            out.append((pid, cmd))
+            todo.append(pid)
+    return out
+
+
+def test_run_scenario_names_recover_when_the_recorder_was_killed(tmp_path):
+    """A recorder process killed during a run (OOM, SIGKILL) ended run_scenario with
+    "node(s) failed: {..., 'recorder': -9}" and the node logs, nothing about the bag it left.  Now
+    the line says the recorder was killed and gives the bag recover command for that bag."""
+    import signal
+    import subprocess
+    sc = tmp_path / "scenario.yaml"
+    sc.write_text(yaml.safe_dump(SCENARIO))
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(out),
+                          "--no-figures", "--deployment", "processes", "--domain-id", str(random_domain_id())],
+                         cwd=str(REPO), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    killed = None
+    try:
+        while p.poll() is None and killed is None:  # the recorder process, once it has created its bag
+            for pid, cmd in _descendants(p.pid):
+                if "eha_ftc_ros.bag.record_node" in cmd and list((out / "bags" / "no_ftc").glob("*.mcap")):
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                        killed = pid
+                    except ProcessLookupError:
+                        pass
+        _out, err = p.communicate(timeout=300)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert killed is not None and p.returncode == 1
+    first = err.strip().splitlines()[0]
+    bag = out / "bags" / "no_ftc"
+    assert first.startswith("run_scenario: error: node(s) failed:") and \
+        f"the recorder was killed by signal 9: the recording was killed before it was closed: recover its " \
+        f"complete chunks with `bag recover {bag} {bag}_recovered`" in first, first
