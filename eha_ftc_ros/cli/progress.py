@@ -41,6 +41,16 @@ class Progress:
         eta_s = f"ETA {eta:5.1f} s" if eta == eta else "ETA   ?"
         return f"{self.label}: {k:>7}/{self.total} {self.unit} {pct:5.1f} % {rate:6.0f} {self.rate_unit} {eta_s}"
 
+    def _write(self, text: str) -> None:
+        """Write and flush; a closed reader (``... | head``) ends the progress output, not the job."""
+        if self.stream is None:
+            return
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (BrokenPipeError, ValueError):  # ValueError: the stream was closed
+            self.stream = None
+
     def update(self, k: int) -> None:
         now = self.clock()
         if self.t_first is None:
@@ -49,17 +59,14 @@ class Progress:
         if self.tty:
             bar_w = 24
             fill = int(bar_w * k / self.total) if self.total else bar_w
-            self.stream.write("\r[" + "#" * fill + "." * (bar_w - fill) + "] " + self.line(k, now))
-            self.stream.flush()
+            self._write("\r[" + "#" * fill + "." * (bar_w - fill) + "] " + self.line(k, now))
         elif now - self.t_print >= self.period_s:
             self.t_print = now
-            self.stream.write(self.line(k, now) + "\n")
-            self.stream.flush()
+            self._write(self.line(k, now) + "\n")
 
     def close(self) -> None:
         if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+            self._write("\n")
 
 
 class Monitor:

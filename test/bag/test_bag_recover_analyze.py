@@ -405,3 +405,21 @@ def test_run_scenario_names_recover_when_the_recorder_was_killed(tmp_path):
     assert first.startswith("run_scenario: error: node(s) failed:") and \
         f"the recorder was killed by signal 9: the recording was killed before it was closed: recover its " \
         f"complete chunks with `bag recover {bag} {bag}_recovered`" in first, first
+
+
+def test_analyze_into_a_closed_pipe_still_writes_its_results(stuck_run, tmp_path):
+    """`analyze DIR/bags --out X | head -1`: the progress line written into the closed pipe was a
+    BrokenPipeError, reported as "--out X: writing failed: Broken pipe (nothing was written)",
+    exit 2.  The outputs do not depend on stdout's reader: written, exit 0, stderr empty."""
+    import subprocess
+    from eha_ftc_ros.cli.run_scenario import node_env
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.analyze", str(stuck_run / "bags"), "--out", str(out),
+                          "--no-figures"], cwd=str(REPO), env=node_env(random_domain_id()),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p.stdout.close()  # the reader is gone before anything is written
+    err = p.stderr.read()
+    p.stderr.close()
+    assert p.wait(timeout=300) == 0, err
+    assert err == ""
+    assert _results(out) == _results(stuck_run)
