@@ -92,10 +92,20 @@ def recover(src: PathLike, dst: PathLike, *, compression: str = "zstd",
         if writer.message_count == 0:  # an empty bag would look like a recovered one
             raise BagError(f"nothing to recover from {str(src)!r}: no complete chunk with messages "
                            f"({'; '.join(report['stopped'] + report['damaged_chunks'])}); no bag written")
+        writer.close()  # here, not only in finally: a write the background worker failed surfaces here
         ok = True
+    except BagError:
+        if writer.failed:  # a full disk / I/O error: the writer's "closed it as a readable bag" is removed below
+            need = sum(f.stat().st_size for f in files)
+            raise BagError(f"cannot write the recovered bag {str(dst)!r}: {writer.failed}; removed it, "
+                           f"nothing written (the recording is {need / 1e6:.1f} MB)") from None
+        raise
     finally:
-        writer.close()
-        if not ok:  # dst did not exist before (BagWriter refuses it): leave nothing half-written
+        if not ok:
+            try:
+                writer.close()
+            except BagError:
+                pass  # dst did not exist before (BagWriter refuses it): leave nothing half-written
             shutil.rmtree(made, ignore_errors=True)
     report["messages"] = writer.message_count
     report["counts"] = dict(writer.counts)

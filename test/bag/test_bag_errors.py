@@ -305,3 +305,27 @@ def test_record_parameters_are_read_only(tmp_path):
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     assert not (tmp_path / "other").exists()
+
+
+def test_recover_onto_a_full_disk_says_nothing_was_written(tmp_path, tmpfs):
+    """bag recover into a file system that fills up said "closed it as a readable bag with 58784
+    messages" (the writer's full-disk line) and then removed that bag, as it removes any
+    half-written destination: the line claimed a bag that was not there.  Now it says that
+    nothing was written and how much space the recording needs."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    src = tmp_path / "src"
+    rng = random.Random(1)
+    with BagWriter(src, compression="none") as w:  # ~3 MB that does not compress
+        w.add_topic("/eha/joint", "sensor_msgs/msg/JointState")
+        for i in range(3000):
+            m = JointState(position=[rng.random() for _ in range(120)])
+            w.write("/eha/joint", serialize_message(m), 1000 + i)
+    dst = tmpfs("2m") / "rec"
+    r = _run("eha_ftc_ros.bag.recover", "recover", src, dst)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"bag: error: cannot write the recovered bag {str(dst)!r}: No space left on device; "
+                               "removed it, nothing written (the recording is "), lines
+    assert "readable bag" not in lines[0]
+    assert not dst.exists()
