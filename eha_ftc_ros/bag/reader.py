@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Tuple, Union
 
 import yaml
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from .errors import BagError
@@ -103,7 +103,10 @@ class _Scanned:
         self.schemas: Dict[int, Schema] = {}
         self.channels: Dict[int, Channel] = {}
         self.messages: List[Message] = []
+        self.attachments: List[Attachment] = []  # the scenario / config YAML of a run_scenario bag
+        self.metadata: Dict[str, Dict[str, str]] = {}  # MCAP metadata records: name -> dict
         self.complete_chunks = 0
+        self.damaged_chunks: List[str] = []  # "offset N: why" of chunks skipped (their framing intact)
         self.stopped_reason = ""
         self.good_bytes = 0
 
@@ -128,8 +131,10 @@ def _scan_complete(path: Path) -> _Scanned:
                 try:
                     inner = breakup_chunk(record, validate_crc=True)
                 except Exception as err:
-                    out.stopped_reason = f"damaged chunk ({type(err).__name__}: {err})"
-                    break
+                    # its length was intact (the reader is past it): skip it, read the chunks after it
+                    out.damaged_chunks.append(f"chunk ending at byte {f.tell()}: {type(err).__name__}: {err}")
+                    out.good_bytes = f.tell()
+                    continue
                 out.complete_chunks += 1
                 for rec in inner:
                     _collect(out, rec)
@@ -149,6 +154,10 @@ def _collect(out: _Scanned, rec) -> None:
         out.channels[rec.id] = rec
     elif isinstance(rec, Message):
         out.messages.append(rec)
+    elif isinstance(rec, Attachment):
+        out.attachments.append(rec)
+    elif isinstance(rec, Metadata):
+        out.metadata[rec.name] = dict(rec.metadata)
 
 
 class _File:

@@ -10,6 +10,11 @@ The scenario and the config come from the YAML the recorder attached to the bag
 (run_scenario attaches them); --scenario / --config-dir override them. Outputs are written
 to a temporary directory and moved into --out only when complete. Exit codes: 0 ok,
 2 bad input (missing / corrupt / truncated bag, a needed topic missing, bad scenario).
+
+--partial (and a realtime run's bags): the samples present on every topic are scored; WARNING
+lines and results.json's "coverage" say which are missing, per window; two runs are scored on
+the samples both have. A namespaced actuator's bag (/left_aileron/eha/...) is read as such;
+--namespace picks one of several. Progress (messages read, ETA) goes to stdout, as run_scenario's.
 """
 from __future__ import annotations
 
@@ -22,6 +27,7 @@ import time
 from pathlib import Path
 
 from .options import Parser, pipe_safe
+from .progress import Progress
 
 
 def _resolve_inputs(paths):
@@ -111,9 +117,12 @@ def write_error(out: Path, err: OSError) -> ValueError:
                       "(nothing was written)")
 
 
-def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=False, quiet=False) -> dict:
-    """Do the work of the CLI; returns the results dict. Raises BagError / ConfigError."""
-    from ..bag.runlog import bag_custom_data, bag_is_ftc, open_bag, runlog_from_bag, setup_from_bag
+def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=False, quiet=False,
+            namespace=None) -> dict:
+    """Do the work of the CLI; returns the results dict. Raises BagError / ConfigError.
+    ``namespace``: the actuator of a bag that holds several (default: the bag's only one)."""
+    from ..bag.runlog import (bag_custom_data, bag_is_ftc, open_bag, run_namespace, runlog_from_bag,
+                              setup_from_bag)
     from ..core import metrics
     from ..core.simulate import results_for, run_summary
     inputs = _resolve_inputs(paths)
@@ -122,40 +131,70 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
     try:
         logs, setup, sc = {}, None, None
         readers = [(tag, open_bag(p)) for tag, p in inputs]  # all bags checked before any work
+        spaces = {id(r): run_namespace(r, namespace) for _tag, r in readers}
         if len(readers) == 2 and (scenario is None or config_dir is None):
             _same_run_setup(readers[0][1], readers[1][1], scenario is None, config_dir is None)
         for tag, reader in readers:
             if setup is None:
                 setup, sc = setup_from_bag(reader, scenario, config_dir, workdir=tmp / ".setup")
-            recorded = bag_is_ftc(reader)
+            recorded = bag_is_ftc(reader, spaces[id(reader)])
             if tag is not None and recorded is not None and recorded != (tag == "ftc"):
                 given = "the FTC run" if tag == "ftc" else "the no-FTC run"
                 raise ValueError(f"bag {str(reader.path)!r} is the {'FTC' if recorded else 'no-FTC'} run, given as "
                                  f"{given} (give two bags in the order no FTC, FTC)")
             ftc = recorded if tag is None else tag == "ftc"
-            if tag is None:
-                tag = "ftc" if ftc else "no_ftc"
+            if tag is None:  # one bag: its own record says; neither custom_data nor diagnostics: unknown
+                tag = "ftc" if ftc else "no_ftc" if ftc is not None else "unknown"
             realtime = bag_custom_data(reader).get("mode") == "realtime"  # re-sent samples, runs past the end
-            logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not (partial or realtime))
+            prog = None if quiet else Progress(f"reading {tag}", 1, stream=sys.stdout, unit="messages",
+                                               rate_unit="messages/s")
+
+            def show(done, total, prog=prog):
+                prog.total = total
+                prog.update(done)
+            try:
+                logs[tag] = runlog_from_bag(reader, setup, bool(ftc), strict=not (partial or realtime),
+                                            namespace=spaces[id(reader)], progress=show if prog else None)
+            finally:
+                if prog is not None:
+                    prog.close()
         shutil.rmtree(tmp / ".setup", ignore_errors=True)
-        n_run = int(round(sc.duration_s / setup.plant_cfg.sample_period_s)) + 1
-        coverage = [f"{t}: {len(lg.t)} of {n_run} samples complete on every topic"
-                    for t, lg in logs.items() if len(lg.t) < n_run]
+        T = setup.plant_cfg.sample_period_s
+        n_run = int(round(sc.duration_s / T)) + 1
+        cover = {t: sample_coverage(lg.t, T, n_run, sc.windows_s) for t, lg in logs.items()}
+        cover = {t: c for t, c in cover.items() if c["missing"]}
+        common = None
+        if len(logs) == 2 and cover:  # compare like with like: both runs on the samples both have
+            common = common_samples(logs["no_ftc"], logs["ftc"], T)
+            if len(common["no_ftc"].t) == 0:
+                raise ValueError("the two runs have no sample in common: nothing to compare")
+            logs = common
+        coverage = coverage_lines(cover, len(logs["no_ftc"].t) if common else None, n_run)
         if len(inputs) == 2:
             res = results_for(setup, logs["no_ftc"], logs["ftc"])
             text = metrics.format_table(res)
         else:
             (tag, log), = logs.items()
-            summary = run_summary(log, sc.windows_s, setup.gate_params.arm_after_s)
+            summary = run_summary(log, sc.windows_s, setup.gate_params.arm_after_s, sc.faults)  # as results_for
             res = metrics.to_json_types({
                 "scenario": sc.name, "sample_period_s": setup.plant_cfg.sample_period_s,
-                "windows_s": sc.windows_s, "run": tag, "ftc_enabled": log.ftc,
+                "windows_s": sc.windows_s, "run": tag, "ftc_enabled": None if tag == "unknown" else log.ftc,
                 "metrics": summary, "faulty_sensors": list(log.faulty_sensors),
                 "measured_outputs": list(log.measured), "duration_s": sc.duration_s,
                 "bag": str(inputs[0][1])})
             text = format_single(res)
+        coverage = given_setup_warnings(readers[0][1], scenario, config_dir) + coverage
+        if "unknown" in logs:
+            coverage.insert(0, f"bag {str(inputs[0][1])!r} does not say whether FTC was on (no custom_data "
+                               "ftc_enabled, no controller diagnostics): run 'unknown'")
         if coverage:  # a partial or realtime bag with gaps: say what the metrics rest on
             text += "\n" + "\n".join("WARNING " + c for c in coverage)
+            res["warnings"] = list(res.get("warnings") or []) + coverage  # results.json says it too
+            # per run: samples present / expected, in all and per window; two runs: both scored on
+            # the scored_samples they have in common
+            if cover:
+                res["coverage"] = {t: {**c, **({"scored_samples": len(logs["no_ftc"].t)} if common else {})}
+                                   for t, c in cover.items()}
         metrics.write_results(tmp / "results.json", res)
         (tmp / "table.txt").write_text(text + "\n")
         if figures:
@@ -165,7 +204,7 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
             else:
                 (tag, log), = logs.items()
                 (tmp / "figures").mkdir()
-                label = "with FTC" if log.ftc else "without FTC"
+                label = "FTC on or off unknown" if tag == "unknown" else "with FTC" if log.ftc else "without FTC"
                 for kind in FIGURES:
                     figure(log, kind, f"{sc.name}, {label}", tmp / "figures" / f"{tag}_{kind}.png")
         publish_outputs(tmp, out)
@@ -176,8 +215,86 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if not quiet:
-        print(text)
+        try:
+            print(text, flush=True)
+        except BrokenPipeError:  # `analyze ... | head`: the outputs are written, the table is in table.txt
+            _quiet_stdout()
     return res
+
+
+def given_setup_warnings(reader, scenario, config_dir) -> list:
+    """A line for a --scenario / --config-dir that differs from what the bag says it was recorded
+    with (its attachments): the run is then scored against another scenario's faults and windows
+    (or another configuration) than it ran, which may be meant, but must not pass unnoticed."""
+    import yaml
+    att = reader.attachments() if (scenario is not None or config_dir is not None) else {}
+
+    def same(a: bytes, b: bytes) -> bool:
+        try:
+            return yaml.safe_load(a) == yaml.safe_load(b)
+        except yaml.YAMLError:
+            return a == b
+    out = []
+    if scenario is not None and "scenario.yaml" in att and not same(att["scenario.yaml"], Path(scenario).read_bytes()):
+        out.append(f"--scenario {scenario} is not the scenario the bag {str(reader.path)!r} was recorded with "
+                   "(its attached scenario.yaml): the run is scored against the given one")
+    if config_dir is not None:
+        differ = [k[len("config/"):] for k, v in sorted(att.items()) if k.startswith("config/")
+                  and (Path(config_dir) / k[len("config/"):]).is_file()
+                  and not same(v, (Path(config_dir) / k[len("config/"):]).read_bytes())]
+        if differ:
+            out.append(f"--config-dir {config_dir}: {', '.join(differ)} differ{'s' if len(differ) == 1 else ''} "
+                       f"from the configuration the bag {str(reader.path)!r} was recorded with")
+    return out
+
+
+def sample_coverage(t, T: float, n_run: int, windows) -> dict:
+    """How many of the run's samples 0..n_run-1 a log ``t`` (s) has, in all and per window (the
+    windows as metrics.window_max_abs takes them: lo <= t < hi, the last one with hi)."""
+    import numpy as np
+    k = np.rint(np.asarray(t, dtype=float) / T).astype(np.int64)
+    full = np.arange(n_run) * T
+    per = []
+    for i, (lo, hi) in enumerate(windows):
+        last = i == len(windows) - 1
+
+        def inside(v):
+            return (v >= lo - 1e-12) & ((v <= hi + 1e-12) if last else (v < hi - 1e-12))
+        want, have = int(np.count_nonzero(inside(full))), int(np.count_nonzero(inside(k * T)))
+        per.append({"window_s": [float(lo), float(hi)], "samples": have, "expected": want})
+    return {"samples": int(len(k)), "expected": int(n_run), "missing": int(n_run - len(k)),
+            "windows": per}
+
+
+def common_samples(a, b, T: float) -> dict:
+    """{"no_ftc": a, "ftc": b} restricted to the samples both RunLogs have."""
+    import dataclasses
+
+    import numpy as np
+    ka, kb = (np.rint(lg.t / T).astype(np.int64) for lg in (a, b))
+    keep = np.intersect1d(ka, kb)
+
+    def cut(lg, k):
+        m = np.isin(k, keep)
+        return dataclasses.replace(lg, **{f.name: getattr(lg, f.name)[m] for f in dataclasses.fields(lg)
+                                          if isinstance(getattr(lg, f.name), np.ndarray)
+                                          and len(getattr(lg, f.name)) == len(k)})
+    return {"no_ftc": cut(a, ka), "ftc": cut(b, kb)}
+
+
+def coverage_lines(cover: dict, common, n_run: int) -> list:
+    """The WARNING lines of a run with missing samples: how many, which windows rest on part of
+    their samples (their max |e| is a lower bound there) and, for two runs, the common samples."""
+    lines = []
+    for tag, c in cover.items():
+        short = [f"{w['window_s'][0]:g}-{w['window_s'][1]:g} s {w['samples']} of {w['expected']}"
+                 for w in c["windows"] if w["samples"] < w["expected"]]
+        lines.append(f"{tag}: {c['samples']} of {n_run} samples complete on every topic "
+                     f"({c['missing']} missing); windows scored on part of their samples: "
+                     + ", ".join(short))
+    if common is not None:
+        lines.append(f"both runs scored on the {common} samples present in both")
+    return lines
 
 
 def _same_run_setup(a, b, scenario: bool, config: bool) -> None:
@@ -190,6 +307,11 @@ def _same_run_setup(a, b, scenario: bool, config: bool) -> None:
     def wanted(name):
         return (scenario and name == "scenario.yaml") or (config and name.startswith("config/"))
     names = sorted({n for d in att for n in d if wanted(n)})
+    for r, d, other in ((a, att[0], att[1]), (b, att[1], att[0])):
+        if not any(wanted(n) for n in d) and any(wanted(n) for n in other):  # nothing to compare with
+            raise ValueError(f"bag {str(r.path)!r} carries no scenario/config attachments (recorded without "
+                             "run_scenario, or recovered by an older 'bag recover'), so it cannot be checked "
+                             "against the other: give --scenario and --config-dir to score both with one setup")
     differ = [n for n in names if att[0].get(n) != att[1].get(n)]
     if differ:
         raise ValueError(f"bags {str(a.path)!r} and {str(b.path)!r} were recorded from different setups "
@@ -224,6 +346,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--partial", action="store_true",
                     help="accept bags that miss samples (realtime runs): use the samples on every topic")
+    ap.add_argument("--namespace", default=None, metavar="NS",
+                    help="the actuator to score in a bag of several (/left_aileron/eha/...: left_aileron); "
+                         "default: the bag's only one")
     args = ap.parse_args(argv)
     from ..bag.errors import BagError
     from ..core.params import ConfigError
@@ -233,15 +358,29 @@ def main(argv=None) -> int:
         IllPosedError = ConfigError
     t0 = time.perf_counter()
     try:
-        analyze(args.bags, args.out, args.scenario, args.config_dir, not args.no_figures, args.partial)
+        analyze(args.bags, args.out, args.scenario, args.config_dir, not args.no_figures, args.partial,
+                namespace=args.namespace)
     except (BagError, ConfigError, IllPosedError, ValueError, OSError) as exc:
         print(f"analyze: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:   # Ctrl-C: one line (the staging directory is removed, --out untouched)
         print(f"analyze: interrupted, nothing written to {args.out}", file=sys.stderr)
         return 130
-    print(f"wrote {Path(args.out) / 'results.json'} ({time.perf_counter() - t0:.1f} s)")
+    try:
+        print(f"wrote {Path(args.out) / 'results.json'} ({time.perf_counter() - t0:.1f} s)")
+        sys.stdout.flush()
+    except BrokenPipeError:  # `analyze ... | head`: the outputs are written
+        _quiet_stdout()
     return 0
+
+
+def _quiet_stdout() -> None:
+    """After a BrokenPipeError on stdout: point it at /dev/null, so the exit's flush is silent."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

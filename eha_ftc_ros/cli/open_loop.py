@@ -94,8 +94,9 @@ def compare_estimates(bag, gains, log, setup, new, gate_p, engine="offline (core
                 for k in ("xhat", "fhat", "alpha", "residual"))
     new_log = RunLog(**{**log.__dict__, "xhat": new["xhat"], "fhat": new["fhat"], "alpha": new["alpha"],
                         "residual": new["residual"]})
-    rec_m = run_summary(log, setup.scenario.windows_s, settle)
-    new_m = run_summary(new_log, setup.scenario.windows_s, settle)
+    faults = setup.scenario.faults  # as results_for scores the run (stuck, gain, ...: their onset and end)
+    rec_m = run_summary(log, setup.scenario.windows_s, settle, faults)
+    new_m = run_summary(new_log, setup.scenario.windows_s, settle, faults)
     return {
         "bag": str(bag), "gains": str(gains) if gains else "recorded (scenario config)",
         "estimator": engine,
@@ -111,11 +112,21 @@ def compare_estimates(bag, gains, log, setup, new, gate_p, engine="offline (core
 def open_loop(bag, gains=None, scenario=None, config_dir=None):
     """Re-run the FaultEstimator on a bag's recorded readings and commands.
 
+    A realtime run's bag (custom_data mode=realtime: the plant re-sends sample 0 until the loop
+    closes and runs past the scenario's end) is read as analyze reads it, the last message of a
+    sample winning; every sample 0..n-1 must be there, since the estimator steps sample by sample.
+
     Returns (report dict, recorded RunLog, new estimates dict with xhat/fhat/alpha/residual).
     """
-    from ..bag.runlog import load_run
+    from ..bag.errors import BagError
+    from ..bag.runlog import bag_custom_data, load_run, open_bag
     from ..core.simulate import gate_params_from, monitor_params_from
-    log, setup, _reader = load_run(bag, scenario, config_dir)
+    realtime = bag_custom_data(open_bag(bag)).get("mode") == "realtime"
+    log, setup, _reader = load_run(bag, scenario, config_dir, strict=not realtime)
+    n = int(round(setup.scenario.duration_s / setup.plant_cfg.sample_period_s)) + 1
+    if len(log.t) != n:  # a realtime bag with gaps: the estimator cannot skip a sample
+        raise BagError(f"bag {str(bag)!r} (a realtime run) has {len(log.t)} of the {n} samples on every "
+                       "needed topic: open-loop replay needs every sample")
     design = setup.design
     if gains is not None:
         design, g = load_other_gains(setup, gains)
@@ -142,7 +153,7 @@ def _stamp_k(data: bytes, cls, T_ns: int) -> int:
     return (sec * 1_000_000_000 + nsec + T_ns // 2) // T_ns
 
 
-def estimator_inputs(reader, log, T_ns: int):
+def estimator_inputs(reader, log, T_ns: int, namespace: str = ""):
     """(sensors, commands, source): the serialized /eha/sensors/all and /eha/pump/command message of
     every sample 0..n-1 of ``log``, as recorded. Without /eha/sensors/all in the bag, the combined
     message is built from the per-sensor /eha/sensors/* readings (log.y) with the same stamps."""
@@ -167,9 +178,9 @@ def estimator_inputs(reader, log, T_ns: int):
                            f"(first {missing[:5]}); open-loop node replay needs a complete lockstep run")
         return [out[k] for k in range(n)]
 
-    commands = collect("/eha/pump/command", JointState)
-    if c.SENSORS_ALL in have:
-        return collect(c.SENSORS_ALL, Vector3Stamped), commands, c.SENSORS_ALL
+    commands = collect(namespace + "/eha/pump/command", JointState)
+    if namespace + c.SENSORS_ALL in have:  # a namespaced actuator's bag: its own topics
+        return collect(namespace + c.SENSORS_ALL, Vector3Stamped), commands, namespace + c.SENSORS_ALL
     # build it: the Vec3Out encoding (CDR LE, frame_id "eha", stamp k T) of the per-sensor readings
 
     class _Sink:
@@ -184,7 +195,7 @@ def estimator_inputs(reader, log, T_ns: int):
     for k in range(n):  # a complete lockstep log: row k is sample k
         out.publish(k, [float(v) for v in log.y[k]])
         sensors.append(sink.last)
-    return sensors, commands, "/eha/sensors/{position,head_pressure,rod_pressure} (combined)"
+    return sensors, commands, namespace + "/eha/sensors/{position,head_pressure,rod_pressure} (combined)"
 
 
 def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=None, timeout_s=30.0,
@@ -212,7 +223,8 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
     from geometry_msgs.msg import Vector3Stamped
     from sensor_msgs.msg import JointState
 
-    from ..bag.runlog import bag_is_ftc, open_bag, runlog_from_bag, setup_from_bag
+    from ..bag.errors import BagError
+    from ..bag.runlog import bag_custom_data, bag_is_ftc, open_bag, run_namespace, runlog_from_bag, setup_from_bag
     from ..core.params import ConfigError
     from ..core.simulate import gains_file_for, gate_params_from
     from ..nodes import common as c
@@ -227,7 +239,12 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
         if config_dir is None and (work / "bag" / "config").is_dir():
             config_dir = work / "bag" / "config"
         scenario_path = Path(sc.path).resolve()
-        log = runlog_from_bag(reader, setup, bool(bag_is_ftc(reader)))
+        ns = run_namespace(reader)
+        if bag_custom_data(reader).get("mode") == "realtime":
+            raise BagError(f"bag {str(bag)!r} is a realtime run's (samples re-sent, run past the end): "
+                           "open-loop --node feeds a lockstep run's samples; replay --open-loop without "
+                           "--node reads it")
+        log = runlog_from_bag(reader, setup, bool(bag_is_ftc(reader, ns)), namespace=ns)
         T = setup.plant_cfg.sample_period_s
         T_ns = int(round(T * 1e9))
         n = len(log.t)
@@ -248,7 +265,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
         else:
             design, g, gate_p = setup.design, setup.gains, setup.gate_params
             params_file = gains_file_for(setup.scenario, config_dir).resolve()
-        sensors, commands, source = estimator_inputs(reader, log, T_ns)
+        sensors, commands, source = estimator_inputs(reader, log, T_ns, ns)
 
         claim = claim_domain(None if domain_id is None else int(domain_id))  # held until we return
         domain = claim.id
@@ -338,7 +355,7 @@ def open_loop_node(bag, gains=None, scenario=None, config_dir=None, domain_id=No
                 raise ConfigError(f"estimator node logged {len(v)} samples of {k}, expected {n}")
         rep = compare_estimates(bag, gains, log, setup, new, gate_p,
                                 engine="estimator node (python -m eha_ftc_ros.nodes.estimator_node)")
-        rep["node"] = {"domain_id": domain, "inputs": [source, "/eha/pump/command"],
+        rep["node"] = {"domain_id": domain, "inputs": [source, ns + "/eha/pump/command"],
                        "params_file": str(params_file), "samples_fed": n,
                        "wall_s": round(time.monotonic() - t_wall, 3),
                        "samples_per_s": round(n / max(t_fed - t_start, 1e-9), 1),
