@@ -167,9 +167,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except BagError as err:  # bad input (missing, empty, truncated, foreign bag; dst in the way): 2
         print(f"bag: error: {err}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # `bag info BAG | head`
-        sys.stderr.close()
-        return 0
     except KeyboardInterrupt:  # Ctrl-C: one line; recover() removed its half-written destination
         print("bag: interrupted" + (f", {args.dst} not written" if args.cmd == "recover" else ""), file=sys.stderr)
         return 130

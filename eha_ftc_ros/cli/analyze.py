@@ -215,10 +215,7 @@ def analyze(paths, out, scenario=None, config_dir=None, figures=True, partial=Fa
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if not quiet:
-        try:
-            print(text, flush=True)
-        except BrokenPipeError:  # `analyze ... | head`: the outputs are written, the table is in table.txt
-            _quiet_stdout()
+        print(text, flush=True)
     return res
 
 
@@ -366,21 +363,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:   # Ctrl-C: one line (the staging directory is removed, --out untouched)
         print(f"analyze: interrupted, nothing written to {args.out}", file=sys.stderr)
         return 130
-    try:
-        print(f"wrote {Path(args.out) / 'results.json'} ({time.perf_counter() - t0:.1f} s)")
-        sys.stdout.flush()
-    except BrokenPipeError:  # `analyze ... | head`: the outputs are written
-        _quiet_stdout()
+    print(f"wrote {Path(args.out) / 'results.json'} ({time.perf_counter() - t0:.1f} s)")
     return 0
-
-
-def _quiet_stdout() -> None:
-    """After a BrokenPipeError on stdout: point it at /dev/null, so the exit's flush is silent."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):
-        pass
 
 
 if __name__ == "__main__":

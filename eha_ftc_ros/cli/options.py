@@ -95,18 +95,52 @@ def domain_id(text: str) -> int:
     return v
 
 
+class _ClosedPipeSafe:
+    """sys.stdout for a CLI: once its reader is gone (``| head``), writes go nowhere instead of
+    raising BrokenPipeError in the middle of the work (a progress line, the table)."""
+
+    def __init__(self, stream):
+        self._stream, self._gone = stream, False
+
+    def write(self, text):
+        if not self._gone:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._drop()
+        return len(text)
+
+    def flush(self):
+        if not self._gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop()
+
+    def _drop(self):
+        self._gone = True
+        try:  # what the stream still buffers is flushed at exit: into /dev/null, silently
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+        except (OSError, ValueError):
+            pass
+
+    def __getattr__(self, name):  # isatty, fileno, encoding, ...
+        return getattr(self._stream, name)
+
+
 def pipe_safe(main):
-    """A CLI main() whose output may go into a pipe that closes early (``analyze ... | head``): the
-    rest of the output is dropped without a BrokenPipeError traceback, exit 141 (128 + SIGPIPE,
-    what a shell tool killed by SIGPIPE gives). The recipe of Python's signal docs."""
+    """A CLI main() whose output may go into a pipe that closes early (``analyze ... | head -1``):
+    the work goes on and ends as it would, the rest of the output is dropped (before: a
+    BrokenPipeError traceback, or a write error reported as "nothing was written")."""
     @functools.wraps(main)
     def wrapper(*args, **kwargs):
+        old = sys.stdout
+        if not isinstance(old, _ClosedPipeSafe):
+            sys.stdout = _ClosedPipeSafe(old)
         try:
             code = main(*args, **kwargs)
-            sys.stdout.flush()  # the last buffered lines can meet the closed pipe here
+            sys.stdout.flush()
             return code
-        except BrokenPipeError:
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())  # Python flushes stdout again at exit
-            return 141
+        finally:
+            sys.stdout = old
     return wrapper

@@ -8,7 +8,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_simulate_into_a_closed_pipe_ends_without_a_traceback(tmp_path):
-    """Before: `BrokenPipeError: [Errno 32] Broken pipe` and its traceback after the first line."""
+    """Before: `BrokenPipeError: [Errno 32] Broken pipe` and its traceback after the first line. The
+    work is done and the exit is the run's own (0): a reader that stops reading is no error of it."""
     p = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.simulate", "--no-figures", "--out", str(tmp_path / "o")],
                          cwd=str(REPO), env=dict(os.environ, PYTHONPATH=str(REPO)), stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
@@ -18,5 +19,5 @@ def test_simulate_into_a_closed_pipe_ends_without_a_traceback(tmp_path):
     code = p.wait(timeout=120)
     assert first.startswith("scenario: paper"), first
     assert "Traceback" not in err and "BrokenPipe" not in err, err
-    assert code == 141, (code, err)
+    assert code == 0, (code, err)
     assert (tmp_path / "o" / "results.json").is_file()  # the work was done; only the printing stopped
