@@ -341,7 +341,11 @@ def test_recorder_behind_publisher_waits_and_stop_waits(graph, tmp_path):
         t_stop = time.monotonic()
         short = finish(rec, lambda s: graph.executor.spin_once(timeout_sec=s))
         stop_s = time.monotonic() - t_stop
-        out, _ = child.communicate(timeout=60)
+        child.wait(timeout=60)
+        # the rest through the same text stream the loop above read from: communicate(timeout=...)
+        # reads the pipe's descriptor, and lost an "ACKED" line that the loop had already buffered
+        # (the child printed it 0.01 s after "PUBLISHED")
+        out = child.stdout.read()
     finally:
         if child.poll() is None:
             child.kill()
