@@ -190,6 +190,14 @@ class _File:
         schema = self.schemas.get(channel.schema_id)
         return schema.name if schema is not None else ""
 
+    def time_range(self) -> Optional[Tuple[int, int]]:
+        """(first, last) log time in ns of the file's messages; None if it holds none."""
+        stats = self.summary.statistics if self.summary else None
+        if stats is not None:
+            return (stats.message_start_time, stats.message_end_time) if stats.message_count else None
+        times = [m.log_time for m in self._scanned_messages()]
+        return (min(times), max(times)) if times else None
+
     def counts(self) -> Dict[str, int]:
         counts = {c.topic: 0 for c in self.channels.values()}
         stats = self.summary.statistics if self.summary else None
@@ -313,6 +321,13 @@ class BagReader:
             for topic, n in f.counts().items():
                 out[topic] = out.get(topic, 0) + n
         return out
+
+    def time_range(self) -> Optional[Tuple[int, int]]:
+        """(first, last) log time in ns over all files; None for a bag without messages."""
+        ranges = [r for r in (f.time_range() for f in self._files) if r is not None]
+        if not ranges:
+            return None
+        return min(r[0] for r in ranges), max(r[1] for r in ranges)
 
     def channel_metadata(self, topic: str) -> Dict[str, str]:
         self.check_topics([topic])

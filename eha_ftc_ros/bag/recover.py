@@ -154,6 +154,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if args.cmd == "info":
             reader = BagReader(args.path)
             counts = reader.counts()
+            span = reader.time_range()
+            print(f"bag: {args.path}  files: {len(reader.files)}  messages: {sum(counts.values())}  "
+                  + (f"duration: {(span[1] - span[0]) * 1e-9:.3f} s (log time {span[0] * 1e-9:.3f} .. "
+                     f"{span[1] * 1e-9:.3f} s)" if span else "duration: - (no messages)"))
             for topic, type_name in sorted(reader.topics().items()):
                 print(f"{topic}  {type_name}  {counts.get(topic, 0)}")
         else:
