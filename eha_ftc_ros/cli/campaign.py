@@ -62,11 +62,15 @@ def main_run(argv) -> int:
         print("campaign: interrupted; finished batches are kept, continue with --resume", file=sys.stderr)
         return 130
     rate = st.runs_run / st.wall_s if st.wall_s > 0 else math.nan
-    print(f"campaign {spec.name}: {st.runs_run} runs in {st.wall_s:.1f} s ({rate:.2f} runs/s, {st.workers} workers, "
-          f"{st.tasks} tasks of <= {st.batch_size} runs); {st.runs_done_before} already done; "
-          f"{st.failures} failed ({st.failures_total} in the table)"
-          + (f", {st.lost} of them lost with their worker (--resume runs them again)" if st.lost else "")
-          + f"; table {Path(args.out) / 'runs.parquet'}")
+    if st.tasks == 0:
+        print(f"campaign {spec.name}: nothing to run, all {st.runs_total} runs are in the table (no cluster started); "
+              f"{st.failures_total} failed; table {Path(args.out) / 'runs.parquet'}")
+    else:
+        print(f"campaign {spec.name}: {st.runs_run} runs in {st.wall_s:.1f} s ({rate:.2f} runs/s, {st.workers} workers, "
+              f"{st.tasks} tasks of <= {st.batch_size} runs); {st.runs_done_before} already done; "
+              f"{st.failures} failed ({st.failures_total} in the table)"
+              + (f", {st.lost} of them lost with their worker (--resume runs them again)" if st.lost else "")
+              + f"; table {Path(args.out) / 'runs.parquet'}")
     if not args.no_report:
         from ..core.campaign.report import write_report
         print(f"wrote {write_report(args.out)}")

@@ -38,6 +38,13 @@ def test_smoke_campaign_writes_the_table_and_the_report(smoke_result):
     status = t.column("status").to_pylist()
     assert set(status) <= {"ok", "diverged", "error"} and status.count("ok") >= 10
     assert rc == (1 if set(status) != {"ok"} else 0)             # failed runs are reported, not fatal
+    # the episode counts behind missed_detection are columns too (they were only in results.json)
+    rows = [r for r in t.to_pylist() if r["status"] == "ok"]
+    for r in rows:
+        n, missed, onset = (r[f"ftc.{k}"] for k in ("fault_episodes", "missed_episodes", "alarm_at_onset_episodes"))
+        assert 0 <= missed <= n and 0 <= onset <= n, r
+        assert r["ftc.missed_detection"] == (None if n == 0 else missed > 0), r
+    assert any(r["ftc.fault_episodes"] >= 1 for r in rows) and any(r["ftc.fault_episodes"] == 0 for r in rows)
     st = statistics(Table(t))
     assert st["runs"] == 20 and st["faulty_runs"] + st["fault_free_runs"] <= st["ok"]
     md = (out / "report.md").read_text()
@@ -160,6 +167,15 @@ def test_resume_after_a_kill_gives_the_uninterrupted_table(smoke_result, tmp_pat
     a, b = rows_by_index(out / "runs.parquet"), rows_by_index(out_full / "runs.parquet")
     assert sorted(a) == sorted(b) == list(range(20))
     assert {i: same(a[i], b[i]) for i in a if same(a[i], b[i])} == {}
+    # --resume of the finished campaign: nothing runs and no LocalCluster starts (it started one, 5-10 s,
+    # to run 0 runs); the table stays, and the report is written from it
+    table = (out / "runs.parquet").read_bytes()
+    r = subprocess.run(cmd[:-4] + ["--workers", "2", "--resume", "--no-progress"],
+                       env=child_env(), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode in (0, 1), r.stderr
+    assert "nothing to run, all 20 runs are in the table (no cluster started)" in r.stdout, r.stdout
+    assert "wrote " in r.stdout and "distributed" not in r.stderr, r.stderr
+    assert rows_by_index(out / "runs.parquet") == a and (out / "runs.parquet").read_bytes() == table
 
 
 def test_resume_runs_the_runs_of_lost_tasks_again_and_their_new_rows_win(tmp_path):

@@ -214,3 +214,23 @@ def test_a_run_with_a_fault_in_the_healthy_baseline_window_says_so():
     assert early["status"] == "ok" and early["message"].startswith("warning: fault 1 (bias on rod_pressure, from 0.3 s)")
     assert "healthy-baseline window 0.2-0.5 s" in early["message"] and early["ftc.e_max_mm.w0"] is not None
     assert late["status"] == "ok" and late["message"] == ""
+
+
+def test_campaign_progress_into_a_log_is_lines_not_carriage_returns():
+    """Into a file or a pipe the campaign's progress was tqdm's: carriage-return updates that piled up
+    into one line of thousands of characters.  Now a line every period and one at the end."""
+    import io
+    from eha_ftc_ros.core.campaign.execute import LineProgress
+    t = [100.0]
+    out = io.StringIO()
+    bar = LineProgress(200, 20, "smoke", stream=out, period_s=10.0, clock=lambda: t[0])
+    for _ in range(18):   # 18 batches of 10 runs, 3 s apart
+        t[0] += 3.0
+        bar.update(10)
+        bar.set_postfix(failures=1)
+    bar.close()
+    lines = out.getvalue().splitlines()
+    assert "\r" not in out.getvalue()
+    assert lines[0] == "smoke: 60/200 runs (30 %), 3.33 runs/s, 12 s, ETA 42 s, 1 failed", lines
+    assert lines[-1] == "smoke: 200/200 runs (100 %), 3.33 runs/s, 54 s, ETA 0 s, 1 failed", lines
+    assert len(lines) == 5, lines   # at 12, 24, 36, 48 s, then the end at 54 s

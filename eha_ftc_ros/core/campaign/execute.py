@@ -24,6 +24,47 @@ from .store import LOST_TASK, ResultDir  # LOST_TASK: rows of a lost task, run a
 WORKER_POLL_S = 2.0
 
 
+class LineProgress:
+    """The part of tqdm's interface the campaign uses, as a line every ``period_s`` (and at the
+    end): for a log file or a pipe, where tqdm's carriage-return updates piled up into one line
+    of thousands of characters."""
+
+    def __init__(self, total: int, initial: int, desc: str, stream=None, period_s: float = 10.0,
+                 clock=time.monotonic):
+        self.total, self.n, self.desc, self.stream = total, initial, desc, stream or sys.stderr
+        self.period_s, self.clock = period_s, clock
+        self.n0, self.t0 = initial, clock()
+        self.t_print, self.n_print, self.failures = self.t0, initial, 0
+
+    def line(self) -> str:
+        el = self.clock() - self.t0
+        rate = (self.n - self.n0) / el if el > 0 else 0.0
+        eta = f"{(self.total - self.n) / rate:.0f} s" if rate > 0 else "?"
+        return (f"{self.desc}: {self.n}/{self.total} runs ({100 * self.n / max(self.total, 1):.0f} %), "
+                f"{rate:.2f} runs/s, {el:.0f} s, ETA {eta}, {self.failures} failed")
+
+    def _print(self) -> None:
+        self.n_print = self.n
+        try:
+            print(self.line(), file=self.stream, flush=True)
+        except (BrokenPipeError, ValueError):  # the reader is gone: the campaign goes on
+            self.stream = None
+
+    def update(self, n: int) -> None:
+        self.n += n
+        now = self.clock()
+        if now - self.t_print >= self.period_s and self.stream is not None:
+            self.t_print = now
+            self._print()
+
+    def set_postfix(self, failures: int = 0, refresh: bool = False) -> None:
+        self.failures = failures
+
+    def close(self) -> None:
+        if self.stream is not None and self.n != self.n_print:  # the last count, unless just printed
+            self._print()
+
+
 class SchedulerError(ConfigError):
     """The Dask scheduler cannot be reached."""
 
@@ -116,6 +157,11 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
         todo = todo[:max_runs]
     design = spec.design() if spec.method != "random" else None
     t0 = time.perf_counter()
+    if not todo:  # --resume of a finished campaign: no cluster to start (that alone took 5-10 s) for nothing
+        rd.start(spec, resume)
+        table = rd.consolidate(spec)
+        not_ok = sum(s != "ok" for s in table.column("status").to_pylist())
+        return CampaignStats(spec.runs, len(done), 0, 0, not_ok, time.perf_counter() - t0, 0.0, 0.0, 0.0, 0, 0, 0)
     failures, run_sum, n_run = 0, 0.0, 0
     with dask_client(scheduler, workers, scheduler_timeout_s) as client:
         rd.start(spec, resume)  # claimed only once the cluster is there (an unreachable scheduler left the claim)
@@ -123,9 +169,12 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
         bs = batch_size or spec.batch_size or default_batch_size(len(todo), n_workers)
         from distributed import wait
-        from tqdm import tqdm
-        bar = tqdm(total=spec.runs, initial=len(done), unit="run", desc=spec.name, disable=not progress,
-                   file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+        if progress and not sys.stderr.isatty():
+            bar = LineProgress(spec.runs, len(done), spec.name)
+        else:
+            from tqdm import tqdm
+            bar = tqdm(total=spec.runs, initial=len(done), unit="run", desc=spec.name, disable=not progress,
+                       file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
         batches = [todo[k:k + bs] for k in range(0, len(todo), bs)]
         # submitted a few at a time (enough to keep every worker busy), not all at once: submitting every
         # task first, an 8-million-run grid showed no progress and no result after a minute.

@@ -29,6 +29,7 @@ WORSE_TOLERANCE_PERCENT = 5.0
 RUN_METRICS = (("mean_abs_error_mm", "float"), ("rmse_mm", "float"), ("fault_estimate_max_error_pa", "float"),
                ("fault_estimate_rms_error_pa", "float"), ("fault_peak_pa", "float"),
                ("detection_delay_s", "float"), ("false_alarm_rate", "float"), ("missed_detection", "bool"),
+               ("fault_episodes", "int"), ("missed_episodes", "int"), ("alarm_at_onset_episodes", "int"),
                ("max_alpha", "float"), ("observer_resets", "int"))
 #: STAND-INS: metrics the lead adds to results_for; computed here (from the RunLog) only while absent
 STANDIN_KEYS = ("false_alarm_rate", "missed_detection", "fault_estimate_rms_error_pa")
