@@ -234,3 +234,26 @@ def test_campaign_progress_into_a_log_is_lines_not_carriage_returns():
     assert lines[0] == "smoke: 60/200 runs (30 %), 3.33 runs/s, 12 s, ETA 42 s, 1 failed", lines
     assert lines[-1] == "smoke: 200/200 runs (100 %), 3.33 runs/s, 54 s, ETA 0 s, 1 failed", lines
     assert len(lines) == 5, lines   # at 12, 24, 36, 48 s, then the end at 54 s
+
+
+def test_a_table_written_before_the_newest_columns_still_resumes(tmp_path):
+    """A campaign table of an older version (without the episode columns, its columns in another
+    order) could not be resumed: consolidate's cast refused it ("Target schema's field names are not
+    matching the table's field names: [...]", 3,000 characters); now the missing columns are null."""
+    import pyarrow.parquet as pq
+    from eha_ftc_ros.core.campaign.execute import error_row
+    from eha_ftc_ros.core.campaign.store import ResultDir, rows_to_table, schema
+    sp = CampaignSpec(spec())
+    rd = ResultDir(tmp_path / "out")
+    rd.start(sp, resume=False)
+    full = rows_to_table(sp, [error_row(sp, i, "x") for i in range(sp.runs)])
+    old_cols = [c for c in reversed(full.column_names) if not c.endswith("_episodes")]
+    assert len(old_cols) == len(full.column_names) - 6
+    pq.write_table(full.select(old_cols), rd.table_path)
+    t = rd.consolidate(sp)
+    assert t.schema.equals(schema(sp), check_metadata=False)
+    assert t.column("ftc.missed_episodes").to_pylist() == [None] * sp.runs
+    assert t.column("index").to_pylist() == list(range(sp.runs))
+    assert pq.read_table(rd.table_path).column_names == full.column_names
+    with pytest.raises(ValueError, match="field names are not matching"):   # what consolidate did before
+        pq.read_table(rd.table_path).select(old_cols).cast(schema(sp))

@@ -77,6 +77,15 @@ def config_fingerprint(config_dir: str | Path) -> str:
     return h.hexdigest()
 
 
+def conform(t: pa.Table, target: pa.Schema) -> pa.Table:
+    """``t`` with the columns of ``target``, in its order: a column the table lacks (a table written
+    before the column existed, resumed with a newer version) is null.  Before, a plain cast refused
+    such a table: --resume ended in "field names are not matching" and 3,000 characters of names."""
+    cols = [t.column(f.name).cast(f.type) if f.name in t.column_names else pa.nulls(t.num_rows, f.type)
+            for f in target]
+    return pa.Table.from_arrays(cols, schema=target)
+
+
 def rows_to_table(spec: CampaignSpec, rows: list[dict]) -> pa.Table:
     return pa.Table.from_pylist(rows, schema=schema(spec))
 
@@ -180,7 +189,7 @@ class ResultDir:
         """Merge the parts into runs.parquet (atomically), then remove the parts."""
         t = self.read()
         if spec is not None:
-            t = t.cast(schema(spec))
+            t = conform(t, schema(spec))
         parts = sorted((self.path / PARTS).glob("*.parquet"))
         atomic_write_table(self.table_path, t)
         for p in parts:
