@@ -8,7 +8,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from eha_ftc_ros.core.params import kernel_vector
-from eha_ftc_ros.core.plant import Plant, derivatives, disturbance
+from eha_ftc_ros.core.plant import derivatives, disturbance
 from eha_ftc_ros.core.simulate import Scenario, load_setup, package_config_dir, run
 
 

@@ -95,7 +95,6 @@ def envelope_cases(env: dict, unc: dict) -> list[dict]:
 
 def check_case(case: dict, config_dir: str | Path | None = None) -> dict:
     """Run one case without and with FTC; return {"name", "results", "broken": [rule texts], figures}."""
-    from . import metrics
     from .simulate import Scenario, load_setup, results_for, run
     sc = Scenario.from_dict(case["scenario"])
     setup = load_setup(sc, config_dir)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +20,7 @@ from . import metrics
 from .controller import Controller, ControllerParams, ReferenceParams, load_controller_config
 from .estimator import FaultEstimator, MonitorParams, ResidualGateParams
 from .faults import SENSOR_NAMES, FaultSet
-from .params import ConfigError, PlantConfig, PlantParams, load_plant_config, load_yaml, read_ros_params
+from .params import ConfigError, PlantConfig, PlantParams, load_plant_config, load_yaml
 from .plant import Plant, equilibrium
 from .sensors import SensorSuite
 from .synthesis import Design, EstimatorConfig, build_design, check_gains, load_estimator_config, load_gains

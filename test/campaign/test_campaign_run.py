@@ -1,6 +1,5 @@
 """The smoke campaign on a LocalCluster: table, report, reproducibility of single runs, resume."""
 import json
-import math
 import os
 import signal
 import subprocess
@@ -64,7 +63,6 @@ def test_smoke_campaign_writes_the_table_and_the_report(smoke_result):
 
 def test_one_run_alone_equals_its_row(smoke_result):
     out, _ = smoke_result
-    spec = CampaignSpec.from_yaml(SMOKE)
     rows = rows_by_index(out / "runs.parquet")
     ok = [i for i, r in rows.items() if r["status"] == "ok" and r["fault.kind"] != "none"]
     i = ok[len(ok) // 2]

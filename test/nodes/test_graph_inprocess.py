@@ -1,6 +1,5 @@
 """The four nodes on one executor: lockstep exactness against simulate.run(), fault injection
 through the real parameter service, bad requests."""
-import math
 import time
 
 import numpy as np
@@ -103,7 +102,6 @@ BIAS = dict(faults__rod_pressure__kind="bias", faults__rod_pressure__magnitude=6
 def test_injected_fault_equals_scenario_fault(tmp_path, ftc):
     """A bias injected by a parameter-service call gives exactly the run of the same fault in YAML."""
     sc = temp_scenario(tmp_path, duration_s=2.0, faults=[])
-    results = {}
 
     def inject(g, node):
         r = set_atomically(g, node, **BIAS)

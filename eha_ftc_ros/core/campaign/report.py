@@ -399,7 +399,7 @@ def fig_status_vs_reference(t: Table, path: Path, bins: int = 10) -> Path:
         fin = np.isfinite(x)
         if fin.sum() > 1 and np.ptp(x[fin]) > 0:
             edges = np.linspace(np.min(x[fin]), np.max(x[fin]), bins + 1)
-            cx, p, el, eh, n = [], [], [], [], []
+            cx, p, el, eh = [], [], [], []
             for i, (l, h) in enumerate(zip(edges[:-1], edges[1:])):
                 m = fin & (x >= l) & ((x <= h) if i == bins - 1 else (x < h))
                 if m.any():

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..simulate import (RunLog, Scenario, Setup, check_fault_samples, check_reference, load_setup, results_for,
                         run, scenario_overrides)
-from .spec import NO_FAULT, CampaignSpec, axis_kind, run_seed
+from .spec import CampaignSpec, axis_kind, run_seed
 
 #: |residual| beyond this (sensor units) = the observer diverged (the estimator node's threshold)
 DIVERGED_RESIDUAL = 1e8
