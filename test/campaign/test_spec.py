@@ -218,22 +218,27 @@ def test_a_run_with_a_fault_in_the_healthy_baseline_window_says_so():
 
 def test_campaign_progress_into_a_log_is_lines_not_carriage_returns():
     """Into a file or a pipe the campaign's progress was tqdm's: carriage-return updates that piled up
-    into one line of thousands of characters.  Now a line every period and one at the end."""
+    into one line of thousands of characters.  Now run_scenario's Progress, as the campaign makes it:
+    a line every 10 s and one at the end, with the failures so far."""
     import io
-    from eha_ftc_ros.core.campaign.execute import LineProgress
+    from eha_ftc_ros.core.progress import Progress
     t = [100.0]
     out = io.StringIO()
-    bar = LineProgress(200, 20, "smoke", stream=out, period_s=10.0, clock=lambda: t[0])
-    for _ in range(18):   # 18 batches of 10 runs, 3 s apart
+    bar = Progress("smoke", 200, stream=out, period_s=10.0, clock=lambda: t[0], unit="runs",
+                   rate_unit="runs/s", rate_digits=2, last_line=True)   # as run_campaign makes it
+    bar.update(20)            # 20 runs already done (--resume): the rate counts from here
+    for _ in range(18):       # 18 batches of 10 runs, 3 s apart
         t[0] += 3.0
-        bar.update(10)
-        bar.set_postfix(failures=1)
+        bar.update(bar.done + 10, note="1 failed")
     bar.close()
     lines = out.getvalue().splitlines()
     assert "\r" not in out.getvalue()
-    assert lines[0] == "smoke: 60/200 runs (30 %), 3.33 runs/s, 12 s, ETA 42 s, 1 failed", lines
-    assert lines[-1] == "smoke: 200/200 runs (100 %), 3.33 runs/s, 54 s, ETA 0 s, 1 failed", lines
-    assert len(lines) == 5, lines   # at 12, 24, 36, 48 s, then the end at 54 s
+    assert lines[0] == "smoke:      20/200 runs  10.0 %   0.00 runs/s ETA   ?", lines
+    assert lines[1] == "smoke:      60/200 runs  30.0 %   3.33 runs/s ETA  42.0 s, 1 failed", lines
+    assert lines[-1] == "smoke:     200/200 runs 100.0 %   3.33 runs/s ETA   0.0 s, 1 failed", lines
+    assert len(lines) == 6, lines   # at 0, 12, 24, 36, 48 s, then the end at 54 s
+    bar.close()                     # the end already printed: not twice
+    assert len(out.getvalue().splitlines()) == 6
 
 
 def test_a_table_written_before_the_newest_columns_still_resumes(tmp_path):

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..params import ConfigError
+from ..progress import Progress
 from .run import run_batch
 from .spec import CampaignSpec
 from .store import LOST_TASK, ResultDir  # LOST_TASK: rows of a lost task, run again by --resume
@@ -22,47 +23,6 @@ from .store import LOST_TASK, ResultDir  # LOST_TASK: rows of a lost task, run a
 
 #: how often the client checks that the cluster still has workers while it waits for results (s)
 WORKER_POLL_S = 2.0
-
-
-class LineProgress:
-    """The part of tqdm's interface the campaign uses, as a line every ``period_s`` (and at the
-    end): for a log file or a pipe, where tqdm's carriage-return updates piled up into one line
-    of thousands of characters."""
-
-    def __init__(self, total: int, initial: int, desc: str, stream=None, period_s: float = 10.0,
-                 clock=time.monotonic):
-        self.total, self.n, self.desc, self.stream = total, initial, desc, stream or sys.stderr
-        self.period_s, self.clock = period_s, clock
-        self.n0, self.t0 = initial, clock()
-        self.t_print, self.n_print, self.failures = self.t0, initial, 0
-
-    def line(self) -> str:
-        el = self.clock() - self.t0
-        rate = (self.n - self.n0) / el if el > 0 else 0.0
-        eta = f"{(self.total - self.n) / rate:.0f} s" if rate > 0 else "?"
-        return (f"{self.desc}: {self.n}/{self.total} runs ({100 * self.n / max(self.total, 1):.0f} %), "
-                f"{rate:.2f} runs/s, {el:.0f} s, ETA {eta}, {self.failures} failed")
-
-    def _print(self) -> None:
-        self.n_print = self.n
-        try:
-            print(self.line(), file=self.stream, flush=True)
-        except (BrokenPipeError, ValueError):  # the reader is gone: the campaign goes on
-            self.stream = None
-
-    def update(self, n: int) -> None:
-        self.n += n
-        now = self.clock()
-        if now - self.t_print >= self.period_s and self.stream is not None:
-            self.t_print = now
-            self._print()
-
-    def set_postfix(self, failures: int = 0, refresh: bool = False) -> None:
-        self.failures = failures
-
-    def close(self) -> None:
-        if self.stream is not None and self.n != self.n_print:  # the last count, unless just printed
-            self._print()
 
 
 class SchedulerError(ConfigError):
@@ -169,12 +129,12 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
         bs = batch_size or spec.batch_size or default_batch_size(len(todo), n_workers)
         from distributed import wait
-        if progress and not sys.stderr.isatty():
-            bar = LineProgress(spec.runs, len(done), spec.name)
-        else:
-            from tqdm import tqdm
-            bar = tqdm(total=spec.runs, initial=len(done), unit="run", desc=spec.name, disable=not progress,
-                       file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+        # a bar on a terminal; into a log or a pipe a line every 10 s and the last count (tqdm's
+        # carriage-return updates piled up there into one line of thousands of characters)
+        bar = Progress(spec.name, spec.runs, stream=sys.stderr, period_s=10.0, unit="runs", rate_unit="runs/s",
+                       rate_digits=2, last_line=True) if progress else None
+        if bar is not None:
+            bar.update(len(done))  # the rate counts from here
         batches = [todo[k:k + bs] for k in range(0, len(todo), bs)]
         # submitted a few at a time (enough to keep every worker busy), not all at once: submitting every
         # task first, an 8-million-run grid showed no progress and no result after a minute.
@@ -219,12 +179,13 @@ def run_campaign(spec: CampaignSpec, out: str | Path, scheduler: str | None = No
                     failures += sum(r["status"] != "ok" for r in rows)
                     run_sum += sum(r["wall_time_s"] or 0.0 for r in rows)
                     n_run += len(rows)
-                    bar.update(len(rows))
-                    bar.set_postfix(failures=failures, refresh=False)
+                    if bar is not None:
+                        bar.update(len(done) + n_run, note=f"{failures} failed")
                     fut.release()
             t_end = time.perf_counter()
         finally:
-            bar.close()
+            if bar is not None:
+                bar.close()
             for f in pending:
                 f.cancel()
     wall = time.perf_counter() - t0
