@@ -18,7 +18,7 @@ import yaml
 
 from ..params import ConfigError, load_yaml
 from .spec import KINDS_WITHOUT_MAGNITUDE, NO_FAULT, axis_kind
-from .store import LOST_TASK, ResultDir, atomic_write_bytes
+from .store import ResultDir, atomic_write_bytes, is_lost_task
 
 Z95 = 1.959963984540054
 WORST_N = 10
@@ -510,8 +510,7 @@ def write_report(out: str | Path) -> Path:
         md += [str(spec_doc["description"]).strip(), ""]
     sm = spec_doc.get("sampling", {})
     planned = sm.get("runs") if isinstance(sm, Mapping) else None
-    lost = sum(1 for r in range(t.n) if t.cols["status"][r] == "error"
-               and str(t.cols["message"][r] or "").startswith(LOST_TASK + ":"))
+    lost = sum(map(is_lost_task, t.cols["status"], t.cols["message"]))
     st["runs_planned"], st["lost_task_runs"] = planned, lost
     st["complete"] = isinstance(planned, int) and t.n >= planned and not lost
     if not st["complete"]:   # a report of part of a campaign looked like the whole campaign's

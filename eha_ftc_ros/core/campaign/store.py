@@ -29,6 +29,11 @@ from .spec import CampaignSpec
 TABLE = "runs.parquet"
 #: message prefix of the rows of a lost task (execute.LOST_TASK)
 LOST_TASK = "task failed"
+
+
+def is_lost_task(status, message) -> bool:
+    """A row of a lost task (its worker died): no result of the run; ``--resume`` runs it again."""
+    return status == "error" and str(message or "").startswith(LOST_TASK + ":")
 PARTS = "parts"
 _ARROW = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "str": pa.string(),
           "list_int": pa.list_(pa.int64())}
@@ -183,7 +188,7 @@ class ResultDir:
         t = self.read()  # a damaged table: ConfigError, not "nothing done"
         return {i for i, s, m in zip(t.column("index").to_pylist(), t.column("status").to_pylist(),
                                      t.column("message").to_pylist())
-                if not (s == "error" and (m or "").startswith(LOST_TASK + ":"))}
+                if not is_lost_task(s, m)}
 
     def consolidate(self, spec: CampaignSpec | None = None) -> pa.Table:
         """Merge the parts into runs.parquet (atomically), then remove the parts."""
