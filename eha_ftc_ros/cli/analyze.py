@@ -79,6 +79,12 @@ def staging_dir(out: Path, tool: str) -> Path:
                          f"{err.strerror or err}") from None
 
 
+def default_out(scenario, out) -> str:
+    """``--out``, or results/<the scenario file's name> when it is not given (simulate, run_scenario):
+    a fixed default put every scenario's results over the previous one's."""
+    return str(Path("results") / Path(scenario).stem) if out is None else out
+
+
 def prepare_out_dir(out, tool: str) -> Path:
     """``out`` created (with its parents) for a tool that writes into it directly; checked first
     as :func:`staging_dir` checks it, so a bad ``--out`` is one line (ValueError) before any work."""

@@ -516,11 +516,9 @@ def _run(args, sc, setup, topics, domain: int) -> int:
     """main() after its checks: the two runs on the claimed ``domain``, the table, the files."""
     from ..core import metrics
     from ..core.simulate import results_for
-    from .analyze import prepare_out_dir
+    from .analyze import default_out, prepare_out_dir
     try:
-        # a fixed default (results/graph): a second scenario's run removed the first one's results
-        out = prepare_out_dir(str(Path("results") / Path(args.scenario).stem) if args.out is None else args.out,
-                              "run_scenario")
+        out = prepare_out_dir(default_out(args.scenario, args.out), "run_scenario")
     except ValueError as exc:
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 2

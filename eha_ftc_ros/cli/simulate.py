@@ -3,7 +3,6 @@ write results.json and the figures."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from ..core import metrics
 from ..core.analysis import IllPosedError
@@ -29,11 +28,9 @@ def main(argv=None) -> int:
     except (ConfigError, IllPosedError) as exc:
         print(f"simulate: error: {exc}", file=sys.stderr)
         return 2
-    from .analyze import prepare_out_dir
+    from .analyze import default_out, prepare_out_dir
     try:
-        # a fixed default (results/paper) put every scenario's results over the paper's
-        out = prepare_out_dir(str(Path("results") / Path(args.scenario).stem) if args.out is None else args.out,
-                              "simulate")
+        out = prepare_out_dir(default_out(args.scenario, args.out), "simulate")
     except ValueError as exc:
         print(f"simulate: error: {exc}", file=sys.stderr)
         return 2
