@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
 from .params import ConfigError, PlantParams, read_ros_params, yaml_float_hint
 
 MODES = ("pressure", "position")
