@@ -89,6 +89,8 @@ class SampleJoiner:
         if not self.joined:
             raise ValueError("SampleJoiner needs at least one joined input (offset not None)")
         self.buf: Dict[str, Dict[int, Any]] = {n: {} for n in self.joined}
+        # (name, offset, buffer) of every joined input: the buffers are only ever changed in place
+        self._jb = [(n, self.offsets[n], self.buf[n]) for n in self.joined]
         self.held: Dict[str, Any] = {n: default for n, d in self.offsets.items() if d is None}
         self.held_k: Dict[str, int] = {n: -1 for n in self.held}
         self.next_k = 0          # lockstep: the sample waited for; realtime: last acted + 1
@@ -197,6 +199,18 @@ class SampleJoiner:
                 out += self._ready()
             return out
         d = self.offsets[name]
+        if self.lockstep and d is not None and stamp_k + d == self.next_k:
+            # the sample waited for (the common case of several inputs): never ahead, never stale
+            k, b = stamp_k + d, self.buf[name]
+            if k in b:
+                raise DuplicateSample(f"a second message for sample {k} (stamp of sample {stamp_k}): "
+                                      "another publisher on this topic?")
+            b[k] = value
+            if len(b) > self.depth:
+                del b[min(b)]
+            if k > self.newest:
+                self.newest = k
+            return self._ready()
         if d is None:
             ahead = self.jump if self.timed else self.max_ahead
             ref = self.now()
@@ -232,11 +246,15 @@ class SampleJoiner:
         return self._ready() if self.lockstep else self._newest(k)
 
     def _complete(self, k: int) -> bool:
-        return all(k < self.offsets[n] or k in self.buf[n] for n in self.joined)
+        for _, d, b in self._jb:
+            if k >= d and k not in b:
+                return False
+        return True
 
     def _take(self, k: int) -> Dict[str, Any]:
-        out = {n: (None if k < self.offsets[n] else self.buf[n].pop(k)) for n in self.joined}
-        out.update(self.held)
+        out = {n: (None if k < d else b.pop(k)) for n, d, b in self._jb}
+        if self.held:
+            out.update(self.held)
         return out
 
     def _ready(self):
