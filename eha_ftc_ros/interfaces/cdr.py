@@ -14,6 +14,7 @@ few uninitialised bytes after the last field, so bytes beyond the layout's size 
 """
 from __future__ import annotations
 
+import operator
 import struct
 
 from .topics import FRAME_ID
@@ -23,13 +24,14 @@ _NS = 1_000_000_000
 
 
 class _Layout:
-    """Builds a struct format plus the byte ranges that are constant (not stamp, not values, not pad)."""
+    """Builds a struct format plus which of its fields are constant (not stamp, not values, not pad)."""
 
     def __init__(self):
         self.fmt, self.off = ["<4s"], 0      # off: relative to the body (after the 4-byte header)
-        # const: [start, end) in absolute bytes (the encapsulation kind CDR_LE, not its options); args: pack args
-        self.const, self.args = [(0, 2)], [CDR_LE]
+        # args: pack args (the encapsulation kind is checked on its own: CDR_LE, not its options)
+        self.args = [CDR_LE]
         self.slots = []                       # (arg index, count) of the variable parts
+        self.const_args = []                  # indices of the constant pack args after CDR_LE (= unpacked tuple indices)
 
     def align(self, a):
         pad = (-self.off) % a
@@ -39,11 +41,10 @@ class _Layout:
 
     def put(self, code, size, value=None, const=True):
         self.align(size)
-        start = 4 + self.off
         self.fmt.append(code)
         self.off += size
         if const:
-            self.const.append((start, 4 + self.off))
+            self.const_args.append(len(self.args))
             self.args.append(value)
         else:
             self.slots.append((len(self.args), 1))
@@ -52,10 +53,9 @@ class _Layout:
     def string(self, s: str):
         b = s.encode() + b"\0"
         self.put("I", 4, len(b))
-        start = 4 + self.off
         self.fmt.append(f"{len(b)}s")
         self.off += len(b)
-        self.const.append((start, 4 + self.off))
+        self.const_args.append(len(self.args))
         self.args.append(b)
 
     def doubles(self, n):
@@ -72,16 +72,14 @@ class _Layout:
 
     def finish(self):
         self.S = struct.Struct("".join(self.fmt))
-        merged = []  # join adjacent constant ranges: fewer slice compares per message
-        for a, b in self.const:
-            if merged and merged[-1][1] == a:
-                merged[-1] = (merged[-1][0], b)
-            else:
-                merged.append((a, b))
-        self.const = merged
         ref = bytearray(self.S.size)
         self.S.pack_into(ref, 0, *[0 if v is None else v for v in self.args])
         self.ref = bytes(ref)
+        # decode's layout check: the encapsulation kind, then every constant field of the unpacked
+        # tuple at once (one C call; padding is never compared)
+        self.kind = self.ref[:2]
+        self.const_of = operator.itemgetter(*self.const_args)
+        self.const_ref = self.const_of(self.S.unpack_from(self.ref))
         return self
 
 
@@ -97,22 +95,19 @@ class StampedDoublesCodec:
         L.doubles(n)
         self.L = L.finish()
         self.S, self.size = L.S, L.S.size
-        self.const = [(a, b, L.ref[a:b]) for a, b in L.const]
-        self.buf = bytearray(self.size)
         self.frame = L.args[3:5]  # [len, bytes] (after CDR_LE, sec, nsec)
 
     def encode(self, stamp_ns: int, *values: float) -> bytes:
         sec, nsec = divmod(stamp_ns, _NS)
-        self.S.pack_into(self.buf, 0, CDR_LE, sec, nsec, *self.frame, *values)
-        return bytes(self.buf)
+        return self.S.pack(CDR_LE, sec, nsec, *self.frame, *values)
 
     def decode(self, b: bytes):
-        if len(b) < self.size:
+        L = self.L
+        if len(b) < self.size or b[:2] != L.kind:
             return None
-        for a, z, ref in self.const:
-            if b[a:z] != ref:
-                return None
         v = self.S.unpack_from(b)
+        if L.const_of(v) != L.const_ref:
+            return None
         return (v[1] * _NS + v[2],) + v[5:]
 
 
@@ -142,29 +137,36 @@ class JointCodec:
                 self._fields.append(None)
         self.L = L.finish()
         self.S, self.size = L.S, L.S.size
-        self.const = [(a, b, L.ref[a:b]) for a, b in L.const]
         self.args = list(L.args)
-        self.buf = bytearray(self.size)
         # unpacked tuple index = pack arg index (struct skips the 'x' pads in both)
         self.spans = [(s[0], s[0] + s[1]) if s is not None else None for s in self._fields]
+        # encode: the constant pack args before, between and after the variable fields
+        cuts = [s for s in self.spans if s is not None]
+        edges = [3] + [i for s in cuts for i in s] + [len(self.args)]
+        self._chunks = [tuple(self.args[edges[2 * i]:edges[2 * i + 1]]) for i in range(len(cuts) + 1)]
+        self._present = [i for i, s in enumerate(self.spans) if s is not None]
+        self._slices = tuple(slice(*s) if s is not None else slice(0, 0) for s in self.spans)  # () if absent
 
     def encode(self, stamp_ns: int, position=(), velocity=(), effort=()) -> bytes:
-        a = self.args
-        a[1], a[2] = divmod(stamp_ns, _NS)
-        for span, v in zip(self.spans, (position, velocity, effort)):
-            if span is not None:
-                a[span[0]:span[1]] = v
-        self.S.pack_into(self.buf, 0, *a)
-        return bytes(self.buf)
+        sec, nsec = divmod(stamp_ns, _NS)
+        fields, c = (position, velocity, effort), self._chunks
+        if len(c) == 2:  # one field (the pump's velocity, alpha's position or effort alone)
+            return self.S.pack(CDR_LE, sec, nsec, *c[0], *fields[self._present[0]], *c[1])
+        out = [CDR_LE, sec, nsec, *c[0]]
+        for i, chunk in zip(self._present, c[1:]):
+            out += fields[i]
+            out += chunk
+        return self.S.pack(*out)
 
     def decode(self, b: bytes):
-        if len(b) < self.size:
+        L = self.L
+        if len(b) < self.size or b[:2] != L.kind:
             return None
-        for a, z, ref in self.const:
-            if b[a:z] != ref:
-                return None
         v = self.S.unpack_from(b)
-        return (v[1] * _NS + v[2],) + tuple(v[s[0]:s[1]] if s is not None else () for s in self.spans)
+        if L.const_of(v) != L.const_ref:
+            return None
+        p, q, e = self._slices
+        return v[1] * _NS + v[2], v[p], v[q], v[e]
 
 
 VEC3 = StampedDoublesCodec(3)
