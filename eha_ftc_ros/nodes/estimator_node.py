@@ -4,6 +4,9 @@ Sample k is acted on when its reading y_k and the command of the sample before, 
 there (core.joiner.SampleJoiner): predict with u_{k-1}, correct with y_k (``observe``, the only
 place that calls core.estimator), publish /eha/estimate/alpha first (the controller waits for it
 in lockstep), then the on-demand estimates and, every diagnostics_period_samples, /diagnostics.
+Lockstep predicts as soon as u_{k-1} is there (it comes a plant and a fault-injector hop before
+y_k): only the correct is left between y_k and alpha_k, the loop's critical path.  The same
+calls in the same order as predicting at y_k, so the same numbers.
 Lockstep takes the commands from /eha/pump/command; realtime from /eha/pump/applied, the
 command the plant really applied (0 while its watchdog tripped), so the model sees the real
 input for every sample.  Realtime also watches its inputs: WARN "inputs silent" after
@@ -59,6 +62,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         self.resets = self.caught_up = 0
         self.join = SampleJoiner({"y": 0, "u": 1}, lockstep=self.lockstep, depth=256, **W.realtime_clock(self))
         self.corrected = False     # the observer holds a corrected sample awaiting predict
+        self.predicted = -1        # lockstep: the sample whose predict was made when its command came
         p, q = len(self.measured), len(self.faulty)
         self.last = (np.zeros(4), np.zeros(q), np.zeros(p), np.zeros(q))
         if self.lockstep:
@@ -106,7 +110,11 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         self.act(self.put("y", k, [y3[i] for i in self.idx]))
 
     def on_command(self, k, u):
-        self.act(self.put("u", k, u))
+        ready = self.put("u", k, u)
+        if self.lockstep and not ready and self.corrected and self.k == k + 1 and self.predicted != self.k:
+            self.fe.predict(u)  # early: off the critical path (see the module doc); observe() skips it
+            self.predicted = self.k
+        self.act(ready)
         if self.lockstep and k == self.n - 1 and self.k >= self.n:  # the last command: the run is over
             self.done = self.p["exit_at_end"]
 
@@ -115,7 +123,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         ready = self.join.put(name, k, value)
         if self.join.resyncs != n:  # realtime: the plant restarted from sample 0: so does the observer
             self.fe.reset()
-            self.corrected, self.k = False, 0
+            self.corrected, self.k, self.predicted = False, 0, -1
         return ready
 
     def act(self, ready):
@@ -140,7 +148,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         """The node's only calls into core.estimator: predict with u_{k-1} (None at k = 0), correct
         with y_k (the core's divergence monitor may restart the observer: reported here).
         Returns (xhat (4,), fhat (q,), residual (p,), alpha (q,))."""
-        if u_prev is not None and self.corrected:  # (a late joiner starts with a correct)
+        if u_prev is not None and self.corrected and self.predicted != k:  # (a late joiner starts with a correct)
             self.fe.predict(u_prev)
         e = self.fe.correct(y)
         self.corrected = True
