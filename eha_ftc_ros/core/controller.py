@@ -105,6 +105,7 @@ class Controller:
     def reset(self) -> None:
         self.e_filt = 0.0
         self.last = {}
+        self._ff = None
 
     def force_reference(self, t: float) -> tuple[float, float, float]:
         """(F_ref, dF_ref/dt, x_ref, v_ref) from the reference and the controller's model."""
@@ -116,6 +117,25 @@ class Controller:
         dF = m.mass_kg * j + m.viscous_damping_n_s_per_m * a \
             + m.coulomb_friction_n * (1 - th * th) * a / m.friction_velocity_m_s + m.spring_stiffness_n_per_m * v
         return F, dF, x, v
+
+    def _feedforward(self, t: float) -> tuple:
+        """The part of a step that depends on t alone: (t, F_ref, x_ref, v_ref, q_ff / D_p, k_p)."""
+        m, Ah, Ar = self.m, self._Ah, self._Ar
+        F_ref, dF_ref, x_r, v_r = self.force_reference(t)
+        ph_ref = (F_ref + Ar * m.accumulator_pressure_pa) / Ah
+        vh = self._Vh0 + Ah * x_r
+        q_ff = Ah * v_r + m.leakage_coefficient_m3_per_s_pa * (ph_ref - m.accumulator_pressure_pa) \
+            + vh / m.bulk_modulus_pa * dF_ref / Ah
+        # the pressure loop's gain is k_p mu beta A_h / V_h: where the head chamber is smaller than at
+        # mid-stroke, lower k_p so that the loop gain (and the 120+ Hz mode's damping) stays that of mid-stroke
+        kp = self.params.force_p_rad_s_per_n * min(1.0, max(vh, 0.0) / self._Vh0)
+        return t, F_ref, x_r, v_r, q_ff / m.pump_displacement_m3_per_rad, kp
+
+    def prepare(self, t: float) -> None:
+        """Compute the measurement-free part of the step at ``t`` ahead (the node: right after it
+        published the previous command, off the loop's critical path); ``step(t)`` uses it.  The
+        same operations in the same order, so the same numbers as without it."""
+        self._ff = self._feedforward(t)
 
     def step(self, t: float, y, fhat=None, alpha=None) -> float:
         """y = (position_m, head_pressure_pa, rod_pressure_pa) readings; fhat/alpha per faulty sensor."""
@@ -130,20 +150,16 @@ class Controller:
                 yc[i] = yc[i] - a * float(fhat[j])
         m = self.m
         Ah, Ar = self._Ah, self._Ar
-        F_ref, dF_ref, x_r, v_r = self.force_reference(t)
+        ff = self._ff
+        if ff is None or ff[0] != t:
+            ff = self._feedforward(t)
+        _, F_ref, x_r, v_r, w_ff, kp = ff
         F_meas = Ah * yc[1] - Ar * yc[2]
         e = F_ref - F_meas
         self.e_filt += self._a_f * (e - self.e_filt)
         p = self.params
-        ph_ref = (F_ref + Ar * m.accumulator_pressure_pa) / Ah
-        vh = self._Vh0 + Ah * x_r
-        q_ff = Ah * v_r + m.leakage_coefficient_m3_per_s_pa * (ph_ref - m.accumulator_pressure_pa) \
-            + vh / m.bulk_modulus_pa * dF_ref / Ah
-        # the pressure loop's gain is k_p mu beta A_h / V_h: where the head chamber is smaller than at
-        # mid-stroke, lower k_p so that the loop gain (and the 120+ Hz mode's damping) stays that of mid-stroke
-        kp = p.force_p_rad_s_per_n * min(1.0, max(vh, 0.0) / self._Vh0)
         if p.mode == "pressure":
-            w = q_ff / m.pump_displacement_m3_per_rad + kp * e + p.force_lowpass_gain_rad_s_per_n * self.e_filt
+            w = w_ff + kp * e + p.force_lowpass_gain_rad_s_per_n * self.e_filt
         else:
             q = Ah * (v_r + p.position_p_per_s * (x_r - yc[0]))
             w = q / m.pump_displacement_m3_per_rad + kp * e

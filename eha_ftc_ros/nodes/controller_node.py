@@ -110,6 +110,7 @@ class ControllerNode(Node):
         if self.lockstep and k < self.n:
             self.L_xr[k], self.L_u[k] = last["x_ref_m"], u
         self.k = k + 1
+        self.ctrl.prepare(self.k * self.st.T)  # the next sample's feedforward, while the others work
         if k % self.p["diagnostics_period_samples"] == 0:
             W.periodic_diag(self, self.publish_diag, k, u)
         if self.lockstep and k >= self.n - 1:

@@ -244,3 +244,28 @@ def test_the_paper_profile_from_t0_is_not_flagged_but_a_profile_nonzero_in_the_w
     assert baseline_warnings(pw([[0.0, 0.0], [1.0, 0.0], [1.5, 3000.0]])) == []
     w = baseline_warnings(pw([[0.0, 0.0], [0.3, 0.0], [0.4, 3000.0]]))
     assert len(w) == 1 and "piecewise on rod_pressure" in w[0]
+
+
+def test_controller_prepare_ahead_gives_the_same_commands_in_both_modes(paper_setup):
+    """The graph's controller computes the next sample's feedforward right after it published a
+    command (Controller.prepare); the commands must be those of computing it in step: bit for bit,
+    also across a reset and when the prepared time is not the one stepped (a skipped sample)."""
+    import dataclasses
+
+    from eha_ftc_ros.core.controller import Controller
+    log = run(paper_setup, True)
+    T = paper_setup.plant_cfg.sample_period_s
+    for mode in ("pressure", "position"):
+        params = dataclasses.replace(paper_setup.ctrl_params, ftc_enabled=True, mode=mode)
+        a, b = (Controller(paper_setup.plant_cfg.plant, params, paper_setup.scenario.reference, T,
+                           log.faulty_sensors) for _ in range(2))
+        ua, ub = [], []
+        for k in range(0, len(log.t), 7):
+            y, fh, al = log.y[k], log.fhat[k], log.alpha[k]
+            if k == 700:
+                a.reset(), b.reset()
+            ua.append(a.step(k * T, y, fh, al))
+            ub.append(b.step(k * T, y, fh, al))
+            b.prepare((k + 7 if k % 2 else k + 1) * T)  # right, or a sample that never comes
+        assert ua == ub
+        assert max(abs(u) for u in ua) > 1.0  # real commands, not zeros
