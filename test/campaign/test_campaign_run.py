@@ -222,13 +222,27 @@ def test_an_ftc_run_diverging_alone_counts_as_ftc_worse():
     spec = CampaignSpec(EXTREME)
     ok = run_one(spec, 0)
     assert ok["status"] == "ok" and ok["ftc_worse"] is True   # 0.1 x bulk modulus: FTC worse, ok
-    better = dict(ok, index=1, ftc_worse=False, ftc_worse_windows=[])
+    better = dict(ok, index=1, ftc_worse=False, ftc_worse_windows=[], rmse_improvement_percent=12.0)
     alone = dict(ok, index=2, status="diverged", message="ftc: state estimate not finite from t = 2.100 s")
     both = dict(ok, index=3, status="diverged", message="no_ftc: observer reset 1 time(s); ftc: observer reset 1 time(s)")
     st = statistics(Table(pa.Table.from_pylist([better, alone, both])))
     assert st["ftc_diverged_alone_runs"] == 1
     assert st["ftc_worse_runs"][0] == 0.5        # the diverged-alone run of the 2 judged (better, alone)
     assert st["per_kind"]["bias"]["ftc_worse_fraction"] == 0.5
+
+
+def test_a_run_whose_max_errors_held_but_whose_rmse_got_worse_counts_as_ftc_worse():
+    """No window's max error grew, the RMSE did (a dropout campaign: worst run -8.4 %): the report's
+    'FTC worse' said 0 % of those runs.  Now such a run is FTC worse, any amount, and counted apart."""
+    import pyarrow as pa
+    ok = run_one(CampaignSpec(EXTREME), 0)
+    rows = [dict(ok, index=i, ftc_worse=False, ftc_worse_windows=[], rmse_improvement_percent=v)
+            for i, v in enumerate((12.0, 0.0, -0.3, -8.4))]
+    st = statistics(Table(pa.Table.from_pylist(rows)))
+    assert st["ftc_worse_runs"][0] == 0.5                   # -0.3 and -8.4; 0.0 (FTC did nothing) is not worse
+    assert st["ftc_rmse_worse_runs"][0] == 0.5 and st["ftc_rmse_worse_5_percent_runs"] == 1
+    assert st["per_kind"]["bias"]["ftc_worse_fraction"] == 0.5
+    assert st["worst_rmse_improvement_percent"] == -8.4
 
 
 def test_a_report_of_part_of_a_campaign_says_it_is_incomplete(tmp_path):

@@ -2,7 +2,9 @@
 YAML of each of the worst runs (``simulate DIR/worst/run_XXXXXX.yaml`` reproduces it).
 
 Detection statistics are those of the FTC run (the system as deployed); "FTC worse" is a run whose
-signed eta is negative in some window.  Probabilities carry a Wilson 95 % interval; the median
+signed eta is negative in some window, whose RMSE is larger with FTC than without, or whose FTC
+simulation alone diverged (``ftc_worse_mask``): a run whose max errors held while FTC made the
+tracking worse on average is not hidden.  Probabilities carry a Wilson 95 % interval; the median
 detection delay a distribution-free 95 % interval (binomial order statistics).
 """
 from __future__ import annotations
@@ -93,6 +95,20 @@ def ftc_diverged_alone(t: Table) -> np.ndarray:
     return (t.obj("status") == "diverged") & np.array([str(m or "").startswith("ftc:") for m in msg], dtype=bool)
 
 
+def ftc_worse_mask(t: Table) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(worse, judged, rmse_worse) per run: worse = an ok run where FTC's max error is larger in some
+    window (``ftc_worse``) or its RMSE is larger (rmse_improvement_percent < 0), or a run whose FTC
+    simulation alone diverged; judged = the runs the share is taken over (ok, or diverged alone).
+    The RMSE test is any amount, as the windows' is: both simulations see the same noise, so FTC
+    that does nothing (alpha 0) gives exactly 0 and a negative value is the compensation's doing."""
+    ok = t.obj("status") == "ok"
+    imp = t.num("rmse_improvement_percent")
+    rmse_worse = ok & np.isfinite(imp) & (imp < 0)
+    alone = ftc_diverged_alone(t)
+    worse = (np.array([bool(w) for w in t.obj("ftc_worse")], dtype=bool) & ok) | rmse_worse | alone
+    return worse, ok | alone, rmse_worse
+
+
 def statistics(t: Table) -> dict:
     """The headline numbers and per-kind table of a campaign (plain types)."""
     status = t.obj("status")
@@ -104,14 +120,12 @@ def statistics(t: Table) -> dict:
     delay = t.num("ftc.detection_delay_s")
     fa = t.num("ftc.false_alarm_rate")
     free = ok & (kinds == NO_FAULT)
-    worse = t.obj("ftc_worse")
     imp = t.num("rmse_improvement_percent")
     clean = faulty & (fa == 0)          # no alarm in the fault-free part: detection is not inherited
-    # FTC worse: some window, or the FTC run diverged where no FTC did not (before, such a run was only
-    # "diverged", and the share of runs where FTC is worse was taken over the ok runs alone)
+    # FTC worse: some window, the RMSE, or the FTC run diverged where no FTC did not (before, such a
+    # run was only "diverged", and the share of runs where FTC is worse was taken over the ok runs alone)
     alone = ftc_diverged_alone(t)
-    worse_b = np.array([bool(w) for w in worse], dtype=bool) & ok | alone
-    judged = ok | alone
+    worse_b, judged, rmse_worse = ftc_worse_mask(t)
     out: dict[str, Any] = {
         "runs": t.n, "ok": int(ok.sum()), "diverged": int((status == "diverged").sum()),
         "error": int((status == "error").sum()),
@@ -124,6 +138,9 @@ def statistics(t: Table) -> dict:
         "false_alarm_rate_mean": float(np.nanmean(fa[ok])) if np.isfinite(fa[ok]).any() else math.nan,
         "fault_free_runs_with_false_alarm": wilson(int(np.sum(fa[free] > 0)), int(np.isfinite(fa[free]).sum())),
         "ftc_worse_runs": wilson(int(worse_b.sum()), int(judged.sum())),
+        # of the ok runs: RMSE worse with FTC (any amount; by more than 5 %)
+        "ftc_rmse_worse_runs": wilson(int(rmse_worse.sum()), int(ok.sum())),
+        "ftc_rmse_worse_5_percent_runs": int((rmse_worse & (imp < -5.0)).sum()),
         "ftc_diverged_alone_runs": int(alone.sum()),
         "median_rmse_improvement_percent": median_ci(imp[ok & (kinds != NO_FAULT)]),
         # the worst case next to each mean / median: a mean of 0.1 % can be one run at 100 %
@@ -333,8 +350,9 @@ def map_axes(t: Table, n_max: int = 6) -> list[tuple[str, str]]:
 
 
 def fig_worse_map(t: Table, path: Path) -> Path | None:
-    """Where FTC is worse than no FTC (some window with signed eta < 0), over reference and
-    uncertainty axes: every run coloured by its RMSE improvement, FTC-worse runs circled red."""
+    """Where FTC is worse than no FTC (ftc_worse_mask: some window with signed eta < 0, or the RMSE),
+    over reference and uncertainty axes: every run coloured by its RMSE improvement, FTC-worse runs
+    circled red."""
     pairs = map_axes(t)
     if not pairs:
         return None
@@ -347,14 +365,14 @@ def fig_worse_map(t: Table, path: Path) -> Path | None:
         a.set_visible(False)
     ok = t.obj("status") == "ok"
     imp = t.num("rmse_improvement_percent")
-    worse = np.array([bool(w) for w in t.obj("ftc_worse")]) & ok
+    worse = ftc_worse_mask(t)[0] & ok
     sc = None
     for a, (xn, yn) in zip(axs.flat, pairs):
         x, y = t.num(xn), t.num(yn)
         sc = a.scatter(x[ok], y[ok], c=np.clip(imp[ok], -100, 100), cmap="RdYlGn", vmin=-100, vmax=100, s=10,
                        label="run (colour: RMSE improvement %)")
         a.scatter(x[worse], y[worse], s=40, facecolors="none", edgecolors="r", lw=0.8,
-                  label=f"FTC worse in a window ({int(worse.sum())})")
+                  label=f"FTC worse: a window's max error or the RMSE ({int(worse.sum())})")
         dv = t.obj("status") == "diverged"
         if dv.any():
             a.scatter(x[dv], y[dv], s=40, marker="x", c="k", label=f"diverged ({int(dv.sum())})")
@@ -534,7 +552,10 @@ def write_report(out: str | Path) -> Path:
            f"| worst false-alarm rate of one run; runs with any false alarm (all ok runs) | "
            f"{_fmt(st['false_alarm_rate_max'] * 100 if math.isfinite(st['false_alarm_rate_max']) else math.nan, '.2f')} %; "
            f"{_pci(st['runs_with_false_alarm'])} |",
-           f"| runs where FTC is worse than no FTC in some window, or diverged alone | {_pci(st['ftc_worse_runs'])} |",
+           f"| runs where FTC is worse than no FTC: max error in some window, or RMSE, or diverged alone | "
+           f"{_pci(st['ftc_worse_runs'])} |",
+           f"| ok runs where FTC's RMSE is worse (any amount); by more than 5 % | {_pci(st['ftc_rmse_worse_runs'])}; "
+           f"{st['ftc_rmse_worse_5_percent_runs']} runs |",
            f"| runs where the FTC run diverged and the no-FTC run did not | {st['ftc_diverged_alone_runs']} |",
            f"| median RMSE improvement by FTC (faulty runs) | {_fmt(st['median_rmse_improvement_percent'][0], '.1f')} % "
            f"[{_fmt(st['median_rmse_improvement_percent'][1], '.1f')}, {_fmt(st['median_rmse_improvement_percent'][2], '.1f')}]; "
