@@ -51,7 +51,7 @@ class ControllerNode(Node):
         self.no_est = ([0.0] * len(self.faulty), [0.0] * len(self.faulty))
         self.join = SampleJoiner({"y": 0, "est": 0 if self.lockstep else None}, lockstep=self.lockstep,
                                  redo_newest=True, default=self.no_est,  # realtime: a re-sent sample is redone
-                                 **W.realtime_clock(self))
+                                 **W.realtime_clock(self, on_restart=self.ctrl.reset))  # the control law restarts too
         if self.lockstep:
             self.L_xr, self.L_u = np.zeros(self.n), np.zeros(self.n)
         P, q = W.senders(self), W.data_qos(self.p["mode"])
@@ -67,7 +67,7 @@ class ControllerNode(Node):
 
     def on_y(self, k, y):
         W.check_reading(y)
-        for k, v in self.put("y", k, y):
+        for k, v in self.join.put("y", k, y):
             self.step(k, v["y"], v["est"])
 
     def on_alpha(self, k, est):
@@ -76,15 +76,8 @@ class ControllerNode(Node):
             raise BadInput(f"alpha {alpha} outside [0, 1]")
         if any(not abs(f) <= W.FAULT_FULL_SCALE for f in fhat):
             raise BadInput(f"fault estimate {fhat} outside the sensor full scale +-{W.FAULT_FULL_SCALE:g}")
-        for k, v in self.put("est", k, (fhat, alpha)):
+        for k, v in self.join.put("est", k, (fhat, alpha)):
             self.step(k, v["y"], v["est"])
-
-    def put(self, name, k, value):
-        n = self.join.resyncs
-        ready = self.join.put(name, k, value)
-        if self.join.resyncs != n:  # realtime: the plant restarted from sample 0: so does the control law
-            self.ctrl.reset()
-        return ready
 
     def step(self, k, y, est):
         fhat, alpha = est

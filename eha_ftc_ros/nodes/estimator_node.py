@@ -60,7 +60,8 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         self.done = self.logged = False
         self.k = 0                 # next sample to correct
         self.resets = self.caught_up = 0
-        self.join = SampleJoiner({"y": 0, "u": 1}, lockstep=self.lockstep, depth=256, **W.realtime_clock(self))
+        self.join = SampleJoiner({"y": 0, "u": 1}, lockstep=self.lockstep, depth=256,
+                                 **W.realtime_clock(self, on_restart=self.restart))
         self.corrected = False     # the observer holds a corrected sample awaiting predict
         self.predicted = -1        # lockstep: the sample whose predict was made when its command came
         p, q = len(self.measured), len(self.faulty)
@@ -107,10 +108,10 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         W.check_reading(y3)
         if not self.lockstep:
             self.t_input = self.clock()
-        self.act(self.put("y", k, [y3[i] for i in self.idx]))
+        self.act(self.join.put("y", k, [y3[i] for i in self.idx]))
 
     def on_command(self, k, u):
-        ready = self.put("u", k, u)
+        ready = self.join.put("u", k, u)
         if self.lockstep and not ready and self.corrected and self.k == k + 1 and self.predicted != self.k:
             self.fe.predict(u)  # early: off the critical path (see the module doc); observe() skips it
             self.predicted = self.k
@@ -118,13 +119,10 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         if self.lockstep and k == self.n - 1 and self.k >= self.n:  # the last command: the run is over
             self.done = self.p["exit_at_end"]
 
-    def put(self, name, k, value):
-        n = self.join.resyncs
-        ready = self.join.put(name, k, value)
-        if self.join.resyncs != n:  # realtime: the plant restarted from sample 0: so does the observer
-            self.fe.reset()
-            self.corrected, self.k, self.predicted = False, 0, -1
-        return ready
+    def restart(self):
+        """Realtime: the plant restarted from sample 0 (the joiner's resync): so does the observer."""
+        self.fe.reset()
+        self.corrected, self.k, self.predicted = False, 0, -1
 
     def act(self, ready):
         for k, v in ready:

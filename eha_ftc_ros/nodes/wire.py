@@ -98,9 +98,11 @@ class Stamper:
         return k
 
 
-def realtime_clock(node) -> dict:
+def realtime_clock(node, on_restart=None) -> dict:
     """SampleJoiner keywords that make a realtime node's notion of now advance with its wall clock,
-    and report (WARN) an upstream that restarted from an earlier sample (the joiner takes it again)."""
+    and report (WARN) an upstream that restarted from an earlier sample (the joiner takes it again);
+    ``on_restart()`` then restarts the node's own state (observer, control law) with it, before the
+    restarted stream's first sample is acted on."""
     import time
     if node.p["mode"] == "lockstep":
         return {}
@@ -109,6 +111,8 @@ def realtime_clock(node) -> dict:
         node.get_logger().warning(f"inputs restarted: sample {k} after sample {old_k - 1} and a silence (an "
                                   "upstream node restarted, or a foreign publisher's stamps ran ahead); "
                                   "following the stream that goes on")
+        if on_restart is not None:
+            on_restart()
     return {"period_s": node.setup.plant_cfg.sample_period_s, "clock": time.monotonic, "on_resync": on_resync}
 
 
