@@ -113,13 +113,33 @@ def _on_signal(signum, frame) -> None:
     STOP.set()
 
 
+def own_signals() -> None:
+    """From here on SIGINT / SIGTERM only set STOP: rclpy's handlers, which init leaves installed
+    so that a signal during start-up still ends the process, are removed.  The context then stays
+    valid until the spin loop has ended and the nodes are finished.  rclpy's handler shut it down
+    at once while a timer or an intra-process delivery could still be publishing: Ctrl-C on a
+    realtime graph printed "[FATAL] Exception in 'timers' callback: Failed to publish: publisher's
+    context is invalid" and a traceback, counted a "rejected input", and every line logged after it
+    ended in "Failed to publish log message to rosout"."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    from rclpy.signals import uninstall_signal_handlers
+    try:
+        uninstall_signal_handlers()
+    except Exception:  # noqa: BLE001 - none installed
+        pass
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
+
+
 def init(args=None, context=None):
     """rclpy.init with the params files checked first, the package's Fast DDS profile applied
     (apply_dds_profile) and rcl errors as one line.
 
-    SIGINT / SIGTERM set STOP instead of raising KeyboardInterrupt (rclpy's handler, installed
-    on top, still shuts the context down and chains to this one): an exception raised at an
-    arbitrary line of a callback could cut a recorder's chunk or a node's log in half."""
+    SIGINT / SIGTERM set STOP instead of raising KeyboardInterrupt: an exception raised at an
+    arbitrary line of a callback could cut a recorder's chunk or a node's log in half.  rclpy's
+    handler, installed on top, still shuts the context down (and chains to this one) during
+    start-up; ``own_signals`` removes it once the nodes spin."""
     import rclpy
     os.environ.setdefault("ROS_LOG_DIR", os.path.join(os.environ.get("HOME") or "/tmp", ".ros", "log"))
     check_params_files(args)
@@ -373,6 +393,7 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, d
         for n in nodes:
             n.get_logger().info(f"ready ({t:.2f} s after process start)")
         started = True
+        own_signals()
         spin(ex, nodes, rclpy.ok, bus)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -209,3 +209,55 @@ def test_plant_that_never_ran_reports_no_nan_rate(tmp_path):
     text = log.read_text()
     assert "no sample was completed" in text, text
     assert "nan" not in text, text
+
+
+READER = """
+import sys, time, rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from eha_ftc_ros.nodes.wire import RT_QOS
+rclpy.init()
+n = Node("killed_reader")
+got = []
+n.create_subscription(JointState, "/eha/estimate/alpha", got.append, RT_QOS)
+t_end = time.monotonic() + 60
+while len(got) < 50 and time.monotonic() < t_end:
+    rclpy.spin_once(n, timeout_sec=0.1)
+print("got", len(got), flush=True)
+time.sleep(600)
+"""
+
+
+def test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end(tmp_path):
+    """A reader SIGKILLed (a recorder killed with -9), then Ctrl-C on the realtime graph: rclpy's
+    own signal handler used to shut the context down at once, while a timer or a delivery was still
+    publishing -- "[FATAL] Exception in 'timers' callback: ... publisher's context is invalid", a
+    traceback, a "rejected input", and "Failed to publish log message to rosout" after every later
+    line (2 of 3 tries by a reviewer).  Now the loop ends first, on a valid context."""
+    env = node_env(next_domain())
+    log = tmp_path / "graph.log"
+    g = start(["-p", "mode:=realtime", "-p", "rate_hz:=500.0"], env, log)
+    r = None
+    try:
+        t_end = time.monotonic() + 60
+        while log.read_text().count("ready (") < 4 and time.monotonic() < t_end and g.poll() is None:
+            time.sleep(0.2)
+        rlog = tmp_path / "reader.log"
+        r = subprocess.Popen([sys.executable, "-c", READER], env=env, stdout=open(rlog, "w"),
+                             stderr=subprocess.STDOUT, start_new_session=True)
+        while "got" not in rlog.read_text() and time.monotonic() < t_end and r.poll() is None:
+            time.sleep(0.2)
+        assert "got 50" in rlog.read_text(), rlog.read_text()
+        os.killpg(r.pid, signal.SIGKILL)
+        r.wait()
+        time.sleep(0.3)
+        os.killpg(g.pid, signal.SIGINT)
+        assert g.wait(60) == 0
+    finally:
+        stop(g)
+        if r is not None and r.poll() is None:
+            os.killpg(r.pid, signal.SIGKILL)
+    text = log.read_text()
+    for bad in ("FATAL", "Traceback", "context is invalid", "Failed to publish", "rejected input"):
+        assert bad not in text, text[-3000:]
+    assert "not acknowledged by every reader" in text  # the killed reader is named, on a valid context
