@@ -57,6 +57,12 @@ FIELD_TYPES = {"kind": "STRING", "name": "STRING", "onset_s": "DOUBLE", "duratio
                "distribution": "STRING", "seed": "INTEGER", "mean_on_s": "DOUBLE", "mean_off_s": "DOUBLE",
                "mode": "STRING", "samples": "INTEGER", "points": "DOUBLE_ARRAY"}
 assert set(FIELD_TYPES) == {"kind", *FIELDS}
+
+
+def a_type(type_name: str) -> str:
+    """'INTEGER' -> 'an integer', 'DOUBLE_ARRAY' -> 'a double array': a parameter type in a message."""
+    w = type_name.lower().replace("_", " ")
+    return ("an " if w[:1] in "aeiou" else "a ") + w
 #: a wrongly typed field value is renamed to this prefix + its name by pre_set, then refused by parse_request
 BAD_TYPE = "__bad_type__."
 
@@ -191,8 +197,8 @@ def parse_request(params: Iterable[tuple[str, Any, bool]], enabled: bool, declar
             if sf is None:
                 raise ConfigError(f"unknown parameter {raw!r}")
             sensor, field = sf
-            raise ConfigError(f"{name} = {_show(value)}: expected a {FIELD_TYPES[field].lower().replace('_', ' ')}, "
-                              f"got a {tname.lower().replace('_', ' ')}{_nan_hint(value)}; "
+            raise ConfigError(f"{name} = {_show(value)}: expected {a_type(FIELD_TYPES[field])}, "
+                              f"got {a_type(tname)}{_nan_hint(value)}; "
                               f"range: {F.field_range_text(sensor, field)}")
         if name == "injection_enabled":
             if not isinstance(value, bool):

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
+from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
 from ..core.simulate import Scenario, Setup, load_setup, package_config_dir
+from .fault_params import a_type
 
 MODES = ("lockstep", "realtime")
 
@@ -36,7 +38,27 @@ def declare(node, name, value, description, *, ptype=None, int_range=None, float
     if float_range is not None:
         d.floating_point_range = [FloatingPointRange(from_value=float(float_range[0]),
                                                      to_value=float(float_range[1]), step=0.0)]
-    return node.declare_parameter(name, value, d).value
+    try:
+        return node.declare_parameter(name, value, d).value
+    except ParameterException as exc:  # a -p / params-file value the descriptor refuses
+        raise ValueError(declare_problem(name, exc, int_range if int_range is not None else float_range)) from None
+
+
+def declare_problem(name: str, exc: Exception, allowed=None) -> str:
+    """One line for a start-up value of parameter ``name`` that its descriptor refuses: rclpy's
+    own read "Invalid parameter value (0.0) for parameter. Reason: Parameter rate_hz out of range
+    Min: 1.0, Max: 20000.0, value: 0.0: rate_hz"."""
+    import re
+    text = str(exc)
+    if text.endswith(f": {name}"):
+        text = text[:-len(name) - 2]
+    m = re.match(r"Invalid parameter value \((.*)\) for parameter\. Reason: ", text)
+    if m and allowed is not None:
+        return f"parameter {name}: {m.group(1)} is outside [{allowed[0]:g}, {allowed[1]:g}]"
+    m = re.match(r"Trying to set parameter '[^']*' to '(.*)' of type '(\w+)', expecting type '(\w+)'", text)
+    if m:
+        return f"parameter {name}: {m.group(1)!r} is {a_type(m.group(2))}, expected {a_type(m.group(3))}"
+    return f"parameter {name}: {text}"
 
 
 def on_dynamic(node, setters: dict) -> None:

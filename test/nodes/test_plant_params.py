@@ -42,8 +42,6 @@ def test_estimator_refuses_model_its_gains_were_not_made_for():
 
 
 def test_out_of_range_plant_param_is_refused():
-    from rclpy.exceptions import InvalidParameterValueException
-
     from eha_ftc_ros.nodes.controller_node import ControllerNode
-    with pytest.raises(InvalidParameterValueException, match="plant.mass_kg out of range"):
+    with pytest.raises(ValueError, match=r"^parameter plant.mass_kg: -1.0 is outside \[0.001, 100000\]$"):
         _node(ControllerNode, [Parameter("plant.mass_kg", value=-1.0)], 163)

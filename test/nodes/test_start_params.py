@@ -211,3 +211,24 @@ def test_parameters_the_hosted_nodes_declare_start_the_graph(tmp_path):
         "-p", "faults.rod_pressure.magnitude:=1.0", "-p", "diagnostics_period_samples:=10",
         "-p", "intra_process:=true", "-p", "use_sim_time:=false"])
     assert r.returncode == 0, r.stderr[-2000:]
+
+
+@pytest.mark.parametrize("name, value, line", [
+    ("rate_hz", 0.0, "parameter rate_hz: 0.0 is outside [1, 20000]"),
+    ("rate_hz", "abc", "parameter rate_hz: 'abc' is a string, expected a double"),
+    ("watchdog_samples", 0, "parameter watchdog_samples: 0 is outside [1, 100000]"),
+    ("watchdog_samples", 2.5, "parameter watchdog_samples: '2.5' is a double, expected an integer")])
+def test_a_start_value_its_descriptor_refuses_is_one_line_that_names_it(tmp_path, name, value, line):
+    """`plant --ros-args -p rate_hz:=0.0` said "Invalid parameter value (0.0) for parameter.
+    Reason: Parameter rate_hz out of range Min: 1.0, Max: 20000.0, value: 0.0: rate_hz"."""
+    from eha_ftc_ros.nodes.plant_node import PlantNode
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next_domain())
+    try:
+        with pytest.raises(ValueError) as err:
+            PlantNode(context=ctx, parameter_overrides=[
+                Parameter("scenario", value=str(temp_scenario(tmp_path, duration_s=0.1, faults=[]))),
+                Parameter(name, value=value)])
+        assert str(err.value) == line
+    finally:
+        rclpy.try_shutdown(context=ctx)
