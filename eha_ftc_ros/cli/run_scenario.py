@@ -527,7 +527,10 @@ def _run(args, sc, setup, topics, domain: int) -> int:
         print(f"replacing the previous run in {out} ({', '.join(removed)})")
     # the domain is claimed (domains.claim_domain) for as long as this run uses it
 
+    got = {"signal": signal.SIGINT}
+
     def on_term(signum, frame):
+        got["signal"] = signum
         raise KeyboardInterrupt
     old = signal.signal(signal.SIGTERM, on_term)
     logs = {}
@@ -555,7 +558,7 @@ def _run(args, sc, setup, topics, domain: int) -> int:
             logs[tag] = log
     except KeyboardInterrupt:
         print("run_scenario: interrupted, nodes stopped", file=sys.stderr)
-        return 130
+        return 128 + got["signal"]  # the shell's convention: 130 for SIGINT, 143 for SIGTERM
     except RuntimeError as exc:
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 1

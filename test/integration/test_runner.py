@@ -82,6 +82,35 @@ def test_stall_detection_names_the_stop(tmp_path):
     assert waited < 30
 
 
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code(tmp_path, sig, code):
+    """Ctrl-C or SIGTERM while the loop runs: one line, every node process gone, and exit code
+    128 + the signal as a shell gives it (SIGTERM used to give 130 as well)."""
+    sc = temp_scenario(tmp_path, duration_s=120.0)
+    env = os.environ.copy()
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    r = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(tmp_path / "g"),
+                          "--domain-id", str(next_domain()), "--no-figures", "--no-record"],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        log = tmp_path / "g" / "logs" / "no_ftc" / "graph.log"
+        t_end = time.monotonic() + 120
+        while not (log.exists() and "plant: scenario" in log.read_text()) and time.monotonic() < t_end \
+                and r.poll() is None:
+            time.sleep(0.3)
+        graph = [p for p, cmd in children(r.pid) if "eha_ftc_ros.nodes.graph" in cmd]
+        assert graph, "graph process never started"
+        r.send_signal(sig)
+        out, err = r.communicate(timeout=60)
+    finally:
+        if r.poll() is None:
+            r.kill()
+            r.wait()
+    assert r.returncode == code, (out, err)
+    assert err.strip().splitlines()[-1] == "run_scenario: interrupted, nodes stopped", err
+    assert not Path(f"/proc/{graph[0]}").exists() or "zombie" in Path(f"/proc/{graph[0]}/status").read_text()
+
+
 def test_select_topics_names_checks_and_realtime_needs(tmp_path):
     from eha_ftc_ros.bag.runlog import RUNLOG_TOPICS
     from eha_ftc_ros.cli.run_scenario import select_topics
