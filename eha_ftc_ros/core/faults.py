@@ -275,7 +275,8 @@ def _label(spec: Mapping[str, Any]) -> str:
     name = spec.get("name")
     if isinstance(name, str) and name:
         return name
-    return f"{spec.get('sensor', '?')}_{spec.get('kind', '?')}"
+    sensor, kind = spec.get("sensor"), spec.get("kind", "?")
+    return f"{sensor}_{kind}" if isinstance(sensor, str) and sensor else str(kind)  # no '?_paper_eq39'
 
 
 def validate_fault_spec(spec: Mapping[str, Any], sample_period_s: float | None = None) -> dict:
@@ -299,9 +300,12 @@ def validate_fault_spec(spec: Mapping[str, Any], sample_period_s: float | None =
     fields = KIND_FIELDS[kind]
     unknown = [k for k in spec if k not in _COMMON_FIELDS and k not in fields]
     if unknown:
-        allowed = ", ".join(list(_COMMON_FIELDS) + list(fields))
+        import difflib
+        known = list(_COMMON_FIELDS) + list(fields)
+        close = difflib.get_close_matches(str(unknown[0]), known, n=1)
         raise ConfigError(f"fault '{label}': unknown field(s) {', '.join(map(repr, unknown))} "
-                          f"for kind '{kind}' (allowed: {allowed})")
+                          f"for kind '{kind}'" + (f", did you mean '{close[0]}'?" if close else "")
+                          + f" (allowed: {', '.join(known)})")
     if "sensor" not in spec:
         raise ConfigError(f"fault '{label}': missing required field 'sensor' (one of {', '.join(SENSOR_NAMES)})")
     sensor = spec["sensor"]

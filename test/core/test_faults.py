@@ -708,3 +708,12 @@ def test_a_faults_list_is_bounded(tmp_path):
     doc["faults"] = ok + ok[:1]
     with pytest.raises(ConfigError, match="scenario paper: 101 faults, at most 100"):
         Scenario.from_dict(doc)
+
+
+def test_a_typo_in_a_fault_field_is_named_with_the_field_meant():
+    """`sensr: rod_pressure` was reported for fault '?_paper_eq39', with no hint."""
+    with pytest.raises(ValueError) as err:
+        validate_fault_spec({"kind": "paper_eq39", "sensr": "rod_pressure"})
+    msg = str(err.value)
+    assert msg.startswith("fault 'paper_eq39': unknown field(s) 'sensr' for kind 'paper_eq39', did you mean 'sensor'?")
+    assert "?_" not in msg
