@@ -430,7 +430,7 @@ def format_table(results: Mapping[str, Any]) -> str:
     pnm = paper.get("noise_mean_abs_mm", PAPER_NOISE_MEAN_ABS_MM)
     lines.append(f"mean |e| [mm]: no FTC {_fmt(results['no_ftc']['mean_abs_error_mm'], '.5f')}, "
                  f"FTC {_fmt(results['ftc']['mean_abs_error_mm'], '.5f')}   "
-                 f"(paper, noise case: {_fmt(pnm['no_ftc'], '.5f')} / {_fmt(pnm['ftc'], '.4f')})")
+                 f"(paper, for its sensor-noise case only: {_fmt(pnm['no_ftc'], '.5f')} / {_fmt(pnm['ftc'], '.4f')})")
     lines.append(f"rmse [mm]:     no FTC {_fmt(results['no_ftc']['rmse_mm'], '.5f')}, "
                  f"FTC {_fmt(results['ftc']['rmse_mm'], '.5f')}")
     fe = results["ftc"].get("fault_estimate_max_error_pa")
