@@ -112,7 +112,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
 
     def on_command(self, k, u):
         ready = self.join.put("u", k, u)
-        if self.lockstep and not ready and self.corrected and self.k == k + 1 and self.predicted != self.k:
+        if self.lockstep and not ready and self.corrected and self.k == k + 1 < self.n and self.predicted != self.k:
             self.fe.predict(u)  # early: off the critical path (see the module doc); observe() skips it
             self.predicted = self.k
         self.act(ready)

@@ -39,6 +39,8 @@ def test_lockstep_estimator_equals_offline_in_either_arrival_order(offline, comm
         T_ns = node.st.T_ns
         n = len(log.t)
         early = 0
+        predicts, predict = [], node.fe.predict
+        node.fe.predict = lambda u: (predicts.append(u), predict(u))[1]
         for k in range(n):
             y = cdr.encode_vec3(k * T_ns, *log.y[k])
             u = cdr.encode_pump((k - 1) * T_ns, float(log.u[k - 1])) if k else None
@@ -50,8 +52,10 @@ def test_lockstep_estimator_equals_offline_in_either_arrival_order(offline, comm
                 on_y(y)
                 if u is not None:
                     on_u(u)
+        on_u(cdr.encode_pump((n - 1) * T_ns, float(log.u[n - 1])))  # the last command: no sample follows it
         assert node.guard.count == 0
         assert early == (n - 1 if command_first else 0)
+        assert predicts == [float(v) for v in log.u[:n - 1]]  # one predict per sample, with its command
         L = node.L
         np.testing.assert_array_equal(L["xhat"], log.xhat)
         np.testing.assert_array_equal(L["fhat"], log.fhat)
