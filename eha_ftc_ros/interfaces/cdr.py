@@ -154,8 +154,8 @@ class JointCodec:
             return self.S.pack(CDR_LE, sec, nsec, *c[0], *fields[self._present[0]], *c[1])
         out = [CDR_LE, sec, nsec, *c[0]]
         for i, chunk in zip(self._present, c[1:]):
-            out += fields[i]
-            out += chunk
+            out.extend(fields[i])  # (not +=: a numpy array would add element-wise)
+            out.extend(chunk)
         return self.S.pack(*out)
 
     def decode(self, b: bytes):

@@ -90,3 +90,18 @@ def test_other_layouts_go_to_the_general_path():
     assert cdr.decode_pump(b"") is None and cdr.decode_vec3(b"\x00" * 44) is None
     big_endian = b"\x00\x00" + cdr.encode_vec3(0, 1.0, 2.0, 3.0)[2:]
     assert cdr.decode_vec3(big_endian) is None
+
+
+def test_joint_encode_takes_numpy_arrays_and_refuses_a_wrong_length_without_harm():
+    """Fields given as numpy arrays (x-hat, f-hat) encode as the same bytes as lists, with two
+    fields as with one; a sequence of the wrong length is refused and the next encode is right
+    (the old encode resized the codec's shared argument list for good)."""
+    import numpy as np
+    c = cdr.JointCodec(("a", "b"), position=2, effort=2)
+    want = c.encode(5, [1.0, 2.0], (), [3.0, 4.0])
+    assert c.encode(5, np.array([1.0, 2.0]), (), np.array([3.0, 4.0])) == want
+    m = deserialize_message(want, JointState)
+    assert list(m.name) == ["a", "b"] and list(m.position) == [1.0, 2.0] and list(m.effort) == [3.0, 4.0]
+    with pytest.raises(Exception):
+        c.encode(5, [1.0, 2.0, 9.0], (), [3.0, 4.0])
+    assert c.encode(5, [1.0, 2.0], (), [3.0, 4.0]) == want
