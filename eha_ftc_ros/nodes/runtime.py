@@ -109,7 +109,14 @@ def apply_dds_profile(env=None, name: str = DDS_PROFILE):
 STOP = threading.Event()
 
 
+#: set by a second SIGINT / SIGTERM: the shutdown stops waiting for acknowledgements (Ctrl-C twice,
+#: or ros2 launch's SIGTERM after its SIGINT, ends a shutdown that waits for a dead reader)
+HURRY = threading.Event()
+
+
 def _on_signal(signum, frame) -> None:
+    if STOP.is_set():
+        HURRY.set()
     STOP.set()
 
 
@@ -192,10 +199,14 @@ def wait_acked(nodes, timeout_s: float) -> list:
     late = []
     for n in nodes:
         for pub in n.publishers:
-            left = max(0.0, t_end - time.monotonic())  # 0: check without waiting (never < 0: forever)
             try:
-                if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                    late.append(pub.topic_name)
+                while True:  # in slices, so that a second signal (HURRY) ends the wait
+                    left = 0.0 if HURRY.is_set() else max(0.0, min(0.1, t_end - time.monotonic()))  # 0: no wait
+                    if pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                        break
+                    if HURRY.is_set() or time.monotonic() >= t_end:
+                        late.append(pub.topic_name)
+                        break
             except Exception:  # noqa: BLE001 - context shut down
                 pass
     return late

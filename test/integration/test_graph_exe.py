@@ -228,12 +228,15 @@ time.sleep(600)
 """
 
 
-def test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end(tmp_path):
+@pytest.mark.parametrize("signals", [1, 2])
+def test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end(tmp_path, signals):
     """A reader SIGKILLed (a recorder killed with -9), then Ctrl-C on the realtime graph: rclpy's
     own signal handler used to shut the context down at once, while a timer or a delivery was still
     publishing -- "[FATAL] Exception in 'timers' callback: ... publisher's context is invalid", a
     traceback, a "rejected input", and "Failed to publish log message to rosout" after every later
-    line (2 of 3 tries by a reviewer).  Now the loop ends first, on a valid context."""
+    line (2 of 3 tries by a reviewer).  Now the loop ends first, on a valid context.  A second
+    signal (Ctrl-C twice, or ros2 launch's SIGTERM after its SIGINT) ends the wait for the dead
+    reader's acknowledgements at once (it took its whole 2 s)."""
     env = node_env(next_domain())
     log = tmp_path / "graph.log"
     g = start(["-p", "mode:=realtime", "-p", "rate_hz:=500.0"], env, log)
@@ -252,6 +255,9 @@ def test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end(tmp_path
         r.wait()
         time.sleep(0.3)
         os.killpg(g.pid, signal.SIGINT)
+        if signals == 2:
+            time.sleep(0.2)
+            os.killpg(g.pid, signal.SIGTERM)
         assert g.wait(60) == 0
     finally:
         stop(g)
@@ -260,4 +266,6 @@ def test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end(tmp_path
     text = log.read_text()
     for bad in ("FATAL", "Traceback", "context is invalid", "Failed to publish", "rejected input"):
         assert bad not in text, text[-3000:]
-    assert "not acknowledged by every reader" in text  # the killed reader is named, on a valid context
+    # the killed reader is named, on a valid context, with how long the shutdown waited for it
+    waited = float(text.split("not acknowledged by every reader after ")[1].split(" s")[0])
+    assert (waited < 1.5) if signals == 2 else (waited >= 1.9), text[-2000:]
