@@ -99,7 +99,8 @@ def ftc_worse_mask(t: Table) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(worse, judged, rmse_worse) per run: worse = an ok run where FTC's max error is larger in some
     window (``ftc_worse``) or its RMSE is larger (rmse_improvement_percent < 0), or a run whose FTC
     simulation alone diverged; judged = the runs the share is taken over (ok, or diverged alone).
-    The RMSE test is any amount, as the windows' is: both simulations see the same noise, so FTC
+    The RMSE test is any amount, as results_for's window test is (run.WORSE_TOLERANCE_PERCENT only
+    applies to old rows without ftc_worse_windows): both simulations see the same noise, so FTC
     that does nothing (alpha 0) gives exactly 0 and a negative value is the compensation's doing."""
     ok = t.obj("status") == "ok"
     imp = t.num("rmse_improvement_percent")
