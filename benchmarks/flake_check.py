@@ -21,7 +21,8 @@ TESTS = ["test/integration/test_multiprocess.py::test_realtime_watchdog",
          "test/nodes/test_bus.py",
          "test/nodes/test_bad_inputs.py::test_realtime_nan_reading_keeps_loop_running",
          "test/nodes/test_bad_inputs.py::test_realtime_flood_of_bad_commands_does_not_push_out_the_real_ones",
-         "test/nodes/test_liveness.py", "test/nodes/test_dynamic_params.py"]
+         "test/nodes/test_liveness.py", "test/nodes/test_dynamic_params.py",
+         "test/integration/test_graph_exe.py::test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end"]
 
 
 def busy():
