@@ -129,6 +129,13 @@ def test_a_params_file_written_by_param_dump_starts_the_node_again(tmp_path, cls
 def test_a_malformed_wait_for_subscribers_entry_stops_the_plant_at_start(tmp_path, entry, words):
     """`-p "wait_for_subscribers:=['foo:x']"` used to start a lockstep plant that waited for ever:
     the entry raised in its start timer at every tick, without a word."""
+    msg = _plant_start_error(tmp_path, "wait_for_subscribers", [entry])
+    for w in words:
+        assert w in msg, msg
+
+
+def _plant_start_error(tmp_path, name, value) -> str:
+    """The ValueError a lockstep plant started with ``-p name:=value`` stops with (its text)."""
     from eha_ftc_ros.nodes.plant_node import PlantNode
     ctx = Context()
     rclpy.init(context=ctx, domain_id=next_domain())
@@ -136,9 +143,8 @@ def test_a_malformed_wait_for_subscribers_entry_stops_the_plant_at_start(tmp_pat
         with pytest.raises(ValueError) as err:
             PlantNode(context=ctx, parameter_overrides=[
                 Parameter("scenario", value=str(temp_scenario(tmp_path, duration_s=0.1, faults=[]))),
-                Parameter("wait_for_subscribers", value=[entry])])
-        for w in words:
-            assert w in str(err.value), str(err.value)
+                Parameter(name, value=value)])
+        return str(err.value)
     finally:
         rclpy.try_shutdown(context=ctx)
 
@@ -221,14 +227,4 @@ def test_parameters_the_hosted_nodes_declare_start_the_graph(tmp_path):
 def test_a_start_value_its_descriptor_refuses_is_one_line_that_names_it(tmp_path, name, value, line):
     """`plant --ros-args -p rate_hz:=0.0` said "Invalid parameter value (0.0) for parameter.
     Reason: Parameter rate_hz out of range Min: 1.0, Max: 20000.0, value: 0.0: rate_hz"."""
-    from eha_ftc_ros.nodes.plant_node import PlantNode
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=next_domain())
-    try:
-        with pytest.raises(ValueError) as err:
-            PlantNode(context=ctx, parameter_overrides=[
-                Parameter("scenario", value=str(temp_scenario(tmp_path, duration_s=0.1, faults=[]))),
-                Parameter(name, value=value)])
-        assert str(err.value) == line
-    finally:
-        rclpy.try_shutdown(context=ctx)
+    assert _plant_start_error(tmp_path, name, value) == line
