@@ -58,13 +58,14 @@ FIELD_TYPES = {"kind": "STRING", "name": "STRING", "onset_s": "DOUBLE", "duratio
                "mode": "STRING", "samples": "INTEGER", "points": "DOUBLE_ARRAY"}
 assert set(FIELD_TYPES) == {"kind", *FIELDS}
 
+#: a wrongly typed field value is renamed to this prefix + its name by pre_set, then refused by parse_request
+BAD_TYPE = "__bad_type__."
+
 
 def a_type(type_name: str) -> str:
     """'INTEGER' -> 'an integer', 'DOUBLE_ARRAY' -> 'a double array': a parameter type in a message."""
     w = type_name.lower().replace("_", " ")
     return ("an " if w[:1] in "aeiou" else "a ") + w
-#: a wrongly typed field value is renamed to this prefix + its name by pre_set, then refused by parse_request
-BAD_TYPE = "__bad_type__."
 
 
 def ros_range(sensor: str, field: str):

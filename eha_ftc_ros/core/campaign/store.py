@@ -29,14 +29,14 @@ from .spec import CampaignSpec
 TABLE = "runs.parquet"
 #: message prefix of the rows of a lost task (execute.LOST_TASK)
 LOST_TASK = "task failed"
+PARTS = "parts"
+_ARROW = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "str": pa.string(),
+          "list_int": pa.list_(pa.int64())}
 
 
 def is_lost_task(status, message) -> bool:
     """A row of a lost task (its worker died): no result of the run; ``--resume`` runs it again."""
     return status == "error" and str(message or "").startswith(LOST_TASK + ":")
-PARTS = "parts"
-_ARROW = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "str": pa.string(),
-          "list_int": pa.list_(pa.int64())}
 
 
 def schema(spec: CampaignSpec) -> pa.Schema:
