@@ -22,7 +22,9 @@ TESTS = ["test/integration/test_multiprocess.py::test_realtime_watchdog",
          "test/nodes/test_bad_inputs.py::test_realtime_nan_reading_keeps_loop_running",
          "test/nodes/test_bad_inputs.py::test_realtime_flood_of_bad_commands_does_not_push_out_the_real_ones",
          "test/nodes/test_liveness.py", "test/nodes/test_dynamic_params.py",
-         "test/integration/test_graph_exe.py::test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end"]
+         "test/integration/test_graph_exe.py::test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end",
+         # lockstep, but two processes that must both end: its [false] case once hung at the end under load 4
+         "test/integration/test_graph_exe.py::test_mixed_deployment_two_graph_processes"]
 
 
 def busy():

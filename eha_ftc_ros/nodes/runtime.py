@@ -139,6 +139,17 @@ def own_signals() -> None:
         signal.signal(sig, _on_signal)
 
 
+def dump_stacks_on_sigusr1() -> None:
+    """``kill -USR1 PID`` writes every thread's Python stack to the process's stderr and the
+    process goes on: where a node that does not end is waiting (its spin loop, the wait for
+    acknowledgements, or the shutdown of the ROS context), without a debugger."""
+    import faulthandler
+    try:
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
+    except (AttributeError, ValueError, OSError):  # no SIGUSR1 (Windows), or stderr has no file descriptor
+        pass
+
+
 def init(args=None, context=None):
     """rclpy.init with the params files checked first, the package's Fast DDS profile applied
     (apply_dds_profile) and rcl errors as one line.
@@ -154,6 +165,7 @@ def init(args=None, context=None):
     if context is None and threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, _on_signal)
+        dump_stacks_on_sigusr1()
     try:
         rclpy.init(args=args, context=context)
     except Exception as exc:  # noqa: BLE001 - RCLError: rcl's multi-line message

@@ -37,6 +37,17 @@ def stop(p):
             p.wait()
 
 
+def stacks_of_the_living(*procs_logs) -> str:
+    """The tails of the logs, each process still running first asked for its threads' Python
+    stacks (SIGUSR1, runtime.dump_stacks_on_sigusr1): a run that does not end says where it waits."""
+    alive = [p for p, _ in procs_logs if p.poll() is None]
+    for p in alive:
+        os.kill(p.pid, signal.SIGUSR1)
+    if alive:
+        time.sleep(1.0)
+    return "\n".join(f"--- {log.name} ---\n" + log.read_text()[-4000:] for _, log in procs_logs)
+
+
 @pytest.mark.parametrize("intra", ["true", "false"])
 def test_mixed_deployment_two_graph_processes(tmp_path, intra):
     """Each process routes its topics: plant -> fault_injector in-process (bus) or by DDS
@@ -67,8 +78,7 @@ def test_mixed_deployment_two_graph_processes(tmp_path, intra):
         t_end = time.monotonic() + 120
         while (hw.poll() is None or fc.poll() is None) and time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.1)
-        assert (hw.poll(), fc.poll()) == (0, 0), ((tmp_path / "hw.log").read_text()[-1500:],
-                                                  (tmp_path / "fc.log").read_text()[-1500:])
+        assert (hw.poll(), fc.poll()) == (0, 0), stacks_of_the_living((hw, tmp_path / "hw.log"), (fc, tmp_path / "fc.log"))
     finally:
         stop(hw)
         stop(fc)
@@ -130,6 +140,13 @@ def test_services_and_parameters_answer_during_a_composed_lockstep_run(tmp_path)
             ex.spin_once(timeout_sec=0.1)
         assert newest[0] >= k_calls + 2000, "the loop stopped after the service calls"
         assert g.poll() is None
+        os.kill(g.pid, signal.SIGUSR1)  # where is it? the stack of each thread in its log, and the run goes on
+        k_usr1, t_end = newest[0], time.monotonic() + 30
+        while newest[0] < k_usr1 + 500 and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.1)
+        assert g.poll() is None and newest[0] >= k_usr1 + 500, (newest, k_usr1)
+        dump = (tmp_path / "graph.log").read_text()
+        assert "Current thread" in dump and "in spin" in dump and "runtime.py" in dump, dump[-2000:]
         print(f"\n{len(waits)} service calls during the run, answered in {min(waits) * 1e3:.0f}-{max(waits) * 1e3:.0f} ms")
     finally:
         stop(g)
