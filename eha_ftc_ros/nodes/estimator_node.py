@@ -116,8 +116,6 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
             self.fe.predict(u)  # early: off the critical path (see the module doc); observe() skips it
             self.predicted = self.k
         self.act(ready)
-        if self.lockstep and k == self.n - 1 and self.k >= self.n:  # the last command: the run is over
-            self.done = self.p["exit_at_end"]
 
     def restart(self):
         """Realtime: the plant restarted from sample 0 (the joiner's resync): so does the observer."""
@@ -140,7 +138,10 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
                 S["k"].append(k), S["alpha"].append(out[3].tolist()), S["fhat"].append(out[1].tolist())
                 S["caught_up"].append(self.caught_up)
             if self.lockstep and self.k >= self.n:
+                # the run is over with its last correct: the last command (u_{n-1}) is for no sample,
+                # so the end does not wait for it (a graph that waited once never ended, under load)
                 self.finish()
+                self.done = self.p["exit_at_end"]
 
     def observe(self, k, y, u_prev):
         """The node's only calls into core.estimator: predict with u_{k-1} (None at k = 0), correct

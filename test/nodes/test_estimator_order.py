@@ -52,6 +52,7 @@ def test_lockstep_estimator_equals_offline_in_either_arrival_order(offline, comm
                 on_y(y)
                 if u is not None:
                     on_u(u)
+        assert node.done  # with its last correct: the end does not wait for the last command
         on_u(cdr.encode_pump((n - 1) * T_ns, float(log.u[n - 1])))  # the last command: no sample follows it
         assert node.guard.count == 0
         assert early == (n - 1 if command_first else 0)
