@@ -33,7 +33,10 @@ class Monitor:
         from ..nodes.wire import DIAG_QOS
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.node = Node("run_scenario_monitor", context=self.ctx)
+        # no /rosout: it logs nothing, and rcl's rosout keeps one publisher per node name and process
+        # (two runs side by side, two monitors of this name: a WARN at start, and the first one's end
+        # would unregister the second one's publisher)
+        self.node = Node("run_scenario_monitor", context=self.ctx, enable_rosout=False)
         self.ex = make_executor(self.ctx)
         self.ex.add_node(self.node)
         self.T_ns = int(round(sample_period_s * 1e9))

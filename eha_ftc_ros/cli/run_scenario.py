@@ -4,7 +4,8 @@ controller, lockstep), without and with FTC; print the Table 1/2 analogue, write
 
 ``--deployment composed`` (default): the four nodes and the recorder in one ``graph`` process (one
 executor; the recorder taps the nodes' publishers); ``--deployment processes``: four node processes
-and the recorder as a fifth, all over DDS.  Progress
+and the recorder as a fifth, all over DDS.  ``--jobs 2`` (the default for lockstep on 2 or more
+CPUs) runs the two runs side by side, each on a domain of its own.  Progress
 (samples, steps/s, ETA) is shown while a run goes; a run whose loop makes no progress for
 ``--stall-timeout`` seconds is stopped with an error that names the node(s) that stopped.
 
@@ -210,24 +211,29 @@ class Graph:
             self.procs[name] = (subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT,
                                                  start_new_session=True), out)
 
-    def stop_recorder(self, timeout_s: float = RECORDER_STOP_TIMEOUT_S + 30.0):
-        """SIGINT the recorder (it records until the bag has every sample, drains and closes the
-        bag); its exit code (EXIT_INCOMPLETE: the bag is short), None if it had to be killed."""
+    def begin_stop_recorder(self) -> None:
+        """SIGINT the recorder: it records until the bag has every sample, drains and closes the
+        bag (``recorder_exit`` tells when it has)."""
+        if self.recorder is not None and self.recorder[0].poll() is None:
+            try:
+                os.killpg(self.recorder[0].pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+
+    def recorder_exit(self, give_up: bool = False):
+        """After begin_stop_recorder: "running" while the recorder closes its bag, else its exit
+        code (EXIT_INCOMPLETE: the bag is short; 0 without a recorder); ``give_up``: kill a
+        recorder still running, and return None."""
         if self.recorder is None:
             return 0
         p, out = self.recorder
+        if p.poll() is None and not give_up:
+            return "running"
         if p.poll() is None:
-            try:
-                os.killpg(p.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-            try:
-                p.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-                out.close()
-                return None
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+            out.close()
+            return None
         out.close()
         return p.returncode
 
@@ -316,6 +322,182 @@ def merge_logs(setup, log_dir: Path, ftc: bool):
                   faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc)
 
 
+class GraphRun:
+    """One run through the graph (see run_graph), driven by ``tick()``, so that several runs can go
+    at once from one thread (run_graphs): a tick never blocks for longer than its spin."""
+
+    def __init__(self, scenario: Path, setup, ftc: bool, domain_id: int, work: Path, config_dir=None,
+                 console_scripts=False, timeout_s=None, bag_dir=None, deployment="composed",
+                 stall_timeout_s=30.0, progress=None, start_timeout_s=180.0, mode="lockstep", topics=None):
+        if mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
+        if mode == "realtime" and bag_dir is None:
+            raise ValueError("a realtime run is read back from its bag: recording cannot be switched off")
+        self.setup, self.ftc, self.domain_id, self.work = setup, ftc, domain_id, work
+        self.tag = "ftc" if ftc else "no_ftc"
+        self.realtime = realtime = mode == "realtime"
+        self.timeout_s, self.stall_timeout_s, self.start_timeout_s = timeout_s, stall_timeout_s, start_timeout_s
+        self.progress = progress
+        common = {"scenario": str(scenario), "mode": mode}
+        if config_dir:
+            common["config_dir"] = str(config_dir)
+        params = {n: {**common, "log_path": str(work / f"{n}.npz")} for n in NODES}
+        params["controller"]["ftc_enabled"] = ftc
+        # the estimator takes its gains as ROS parameters, exactly as `ros2 run ... --params-file` does
+        from ..core.simulate import gains_file_for
+        params["estimator"]["params_file"] = str(gains_file_for(setup.scenario, config_dir))
+        if realtime:
+            params["plant"]["rate_hz"] = 1.0 / setup.plant_cfg.sample_period_s
+            params["fault_injector"]["faults_from_scenario"] = True
+        for n in NODES:
+            (work / f"{n}.npz").unlink(missing_ok=True)
+        from ..nodes.params import n_samples
+        self.n_run = n_run = n_samples(setup)
+        rec = None
+        self.bag_dir = bag_dir
+        if bag_dir is not None:
+            self.bag_dir = bag_dir = Path(bag_dir)
+            if bag_dir.exists():
+                shutil.rmtree(bag_dir)
+            bag_dir.parent.mkdir(parents=True, exist_ok=True)
+            tag = self.tag
+            rec = {"output": str(bag_dir), "log_time": "header", "expect_topics": expected_topics(setup, topics),
+                   "ready_topic": READY_TOPIC, "attachments": bag_attachments(scenario, config_dir),
+                   "custom_data": [f"run={tag}", f"ftc_enabled={str(ftc).lower()}",
+                                   f"scenario={setup.scenario.name}", f"mode={mode}"],
+                   "use_sim_time": False}
+            if topics is not None:
+                rec["topics"] = list(topics)
+            if deployment != "composed" and not realtime:
+                # a recorder process, a lockstep run: one message per sample on every sample topic.
+                # At the stop the recorder waits for them all (it is slower than the graph and can
+                # still be behind when the node processes exit).  (The in-graph recorder of the
+                # composed graph is fed by taps as the nodes publish, and has no such stop.)
+                rec.update(expect_samples=n_run, stop_timeout_s=RECORDER_STOP_TIMEOUT_S)
+            params["plant"]["wait_for_subscribers"] = [f"{READY_TOPIC}:1"]
+        self.recorded = rec is not None
+        from .progress import MONITOR_READY_TOPIC, Monitor
+        # the plant starts sample 0 once the progress monitor listens too: a short run on a loaded machine
+        # was over before the monitor had matched, and printed no progress (and could not see a stall)
+        params["plant"]["wait_for_subscribers"] = params["plant"].get("wait_for_subscribers", []) + [
+            f"{MONITOR_READY_TOPIC}:1"]
+        self.t0 = time.monotonic()
+        self.wall = None
+        self.k = -1                  # the newest sample the graph reported (-1: none yet)
+        self.incomplete = ""
+        self.stalled = None
+        self.codes = {}
+        self.t_recorder_end = None   # the recorder was asked to close its bag: give up at this time
+        self.mon = self.g = None
+        self.mon = Monitor(domain_id, setup.plant_cfg.sample_period_s)
+        try:
+            self.g = Graph(params, domain_id, work, console_scripts, recorder_params=rec, deployment=deployment)
+        except BaseException:
+            self.close()
+            raise
+        self.active = True
+
+    def tick(self, spin_s: float = 0.2) -> bool:
+        """Look at the run once (its progress monitor spins up to ``spin_s``); False once it is
+        over (ended, failed or stalled: then the processes are stopped, see result())."""
+        if not self.active:
+            return False
+        try:
+            if self.t_recorder_end is not None:  # the loop is over: the recorder closes its bag
+                code = self.g.recorder_exit(give_up=time.monotonic() > self.t_recorder_end)
+                if code == "running":
+                    time.sleep(min(spin_s, 0.05))
+                    return True
+                self.codes[RECORDER] = code
+                if code == EXIT_INCOMPLETE:  # the run is fine, its bag is not complete
+                    self.codes[RECORDER] = 0
+                    lines = (self.work / f"{RECORDER}.log").read_text().splitlines()
+                    self.incomplete = next((ln for ln in lines if "bag incomplete" in ln), "bag incomplete")
+                self.close()
+                return False
+            codes = self.codes = self.g.poll()
+            running = [n for n, c in codes.items() if c is None]
+            over = not running or any(c not in (None, 0) for c in codes.values())
+            if not over:
+                self.mon.spin(spin_s)
+                k = self.k = self.mon.sample()
+                if self.progress is not None and k >= 0:
+                    self.progress.update(min(k, self.n_run - 1))
+                if self.realtime and k >= self.n_run - 1 + REALTIME_TAIL:  # past the scenario's end: stop, close the bag
+                    self.codes = self.g.interrupt()
+                    over = True
+                else:
+                    limit = self.stall_timeout_s if k >= 0 else self.start_timeout_s
+                    if self.mon.stalled_for() > limit:
+                        where = self.mon.laggard() if k >= 0 else "the graph never reported sample 0"
+                        self.stalled = (f"no sample progress for {self.mon.stalled_for():.0f} s (stall timeout "
+                                        f"{limit:g} s): stopped at {where}; still running: {', '.join(running)} "
+                                        f"(ROS_DOMAIN_ID={self.domain_id}: inspect with "
+                                        f"`ROS_DOMAIN_ID={self.domain_id} ros2 node list`)")
+                        over = True
+                    elif self.timeout_s and time.monotonic() - self.t0 > self.timeout_s:
+                        self.stalled = f"run took longer than --timeout {self.timeout_s:g} s (at sample {k})"
+                        over = True
+            if not over:
+                return True
+            if self.stalled is None and self.recorded and all(c == 0 for c in self.codes.values()):
+                self.g.begin_stop_recorder()
+                self.t_recorder_end = time.monotonic() + RECORDER_STOP_TIMEOUT_S + 30.0
+                return True
+            self.close()
+            return False
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Stop what still runs (idempotent); the run's wall time is taken here."""
+        if self.wall is None:
+            self.wall = time.monotonic() - self.t0
+        self.active = False
+        if self.g is not None:
+            self.g.stop()
+        if self.mon is not None:
+            self.mon.close()
+        if self.progress is not None:
+            self.progress.close()
+        self.g = self.mon = self.progress = None
+
+    def failure(self) -> str:
+        """'' for a run that ended well, else the error (with the tails of the nodes' logs)."""
+        bad = {n: c for n, c in self.codes.items() if c != 0}
+        if not (self.stalled or bad):
+            return ""
+        work = self.work
+        names = [n for n in bad if (work / f"{n}.log").exists()] or [
+            n for n in (GRAPH, *NODES) if (work / f"{n}.log").exists()]
+        if self.stalled and RECORDER not in names and (work / f"{RECORDER}.log").exists():
+            names.append(RECORDER)  # a plant waiting for the recorder's ready topic: say why
+        tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in names)
+        head = self.stalled or f"node(s) failed: {bad}"
+        bag_dir = self.bag_dir
+        if bag_dir is not None and (bad.get(RECORDER) or 0) < 0 and any(Path(bag_dir).glob("*.mcap")) \
+                and not (Path(bag_dir) / "metadata.yaml").exists():  # killed: its chunks are in the file
+            from ..bag.reader import truncated_hint
+            head += f"; the recorder was killed by signal {-bad[RECORDER]}: {truncated_hint(bag_dir)}"
+        return f"{head}\n{tails}"
+
+    def result(self):
+        """(RunLog, wall seconds) of a run that is over; RuntimeError if it failed."""
+        if self.active:
+            raise RuntimeError("the run is still going")
+        err = self.failure()
+        if err:
+            raise RuntimeError(err)
+        if self.incomplete:
+            print(f"run_scenario: warning: {self.bag_dir}: {self.incomplete.split('recorder]: ', 1)[-1]}",
+                  file=sys.stderr)
+        if self.realtime:
+            from ..bag.runlog import open_bag, runlog_from_bag
+            return runlog_from_bag(open_bag(self.bag_dir), self.setup, self.ftc, strict=False), self.wall
+        return merge_logs(self.setup, self.work, self.ftc), self.wall
+
+
 def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, config_dir=None,
               console_scripts=False, timeout_s=None, bag_dir=None, deployment="composed",
               stall_timeout_s=30.0, progress=None, start_timeout_s=180.0, mode="lockstep", topics=None):
@@ -332,111 +514,39 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
     scenario's faults at their scenario times, and the run is stopped (SIGINT, the bag closed)
     once the plant has passed the scenario's last sample; the RunLog then comes from the bag
     (``bag_dir`` is required); ``realtime_timing_of(work, setup)`` gives the loop's timing."""
-    if mode not in ("lockstep", "realtime"):
-        raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
-    if mode == "realtime" and bag_dir is None:
-        raise ValueError("a realtime run is read back from its bag: recording cannot be switched off")
-    realtime = mode == "realtime"
-    common = {"scenario": str(scenario), "mode": mode}
-    if config_dir:
-        common["config_dir"] = str(config_dir)
-    params = {n: {**common, "log_path": str(work / f"{n}.npz")} for n in NODES}
-    params["controller"]["ftc_enabled"] = ftc
-    # the estimator takes its gains as ROS parameters, exactly as `ros2 run ... --params-file` does
-    from ..core.simulate import gains_file_for
-    params["estimator"]["params_file"] = str(gains_file_for(setup.scenario, config_dir))
-    if realtime:
-        params["plant"]["rate_hz"] = 1.0 / setup.plant_cfg.sample_period_s
-        params["fault_injector"]["faults_from_scenario"] = True
-    for n in NODES:
-        (work / f"{n}.npz").unlink(missing_ok=True)
-    from ..nodes.params import n_samples
-    n_run = n_samples(setup)
-    rec = None
-    if bag_dir is not None:
-        bag_dir = Path(bag_dir)
-        if bag_dir.exists():
-            shutil.rmtree(bag_dir)
-        bag_dir.parent.mkdir(parents=True, exist_ok=True)
-        tag = "ftc" if ftc else "no_ftc"
-        rec = {"output": str(bag_dir), "log_time": "header", "expect_topics": expected_topics(setup, topics),
-               "ready_topic": READY_TOPIC, "attachments": bag_attachments(scenario, config_dir),
-               "custom_data": [f"run={tag}", f"ftc_enabled={str(ftc).lower()}",
-                               f"scenario={setup.scenario.name}", f"mode={mode}"],
-               "use_sim_time": False}
-        if topics is not None:
-            rec["topics"] = list(topics)
-        if deployment != "composed" and not realtime:
-            # a recorder process, a lockstep run: one message per sample on every sample topic.
-            # At the stop the recorder waits for them all (it is slower than the graph and can
-            # still be behind when the node processes exit).  (The in-graph recorder of the
-            # composed graph is fed by taps as the nodes publish, and has no such stop.)
-            rec.update(expect_samples=n_run, stop_timeout_s=RECORDER_STOP_TIMEOUT_S)
-        params["plant"]["wait_for_subscribers"] = [f"{READY_TOPIC}:1"]
-    from .progress import MONITOR_READY_TOPIC, Monitor
-    # the plant starts sample 0 once the progress monitor listens too: a short run on a loaded machine
-    # was over before the monitor had matched, and printed no progress (and could not see a stall)
-    params["plant"]["wait_for_subscribers"] = params["plant"].get("wait_for_subscribers", []) + [
-        f"{MONITOR_READY_TOPIC}:1"]
-    t0 = time.monotonic()
-    incomplete = ""
-    mon = Monitor(domain_id, setup.plant_cfg.sample_period_s)
-    g = Graph(params, domain_id, work, console_scripts, recorder_params=rec, deployment=deployment)
-    stalled = None
+    r = GraphRun(scenario, setup, ftc, domain_id, work, config_dir, console_scripts, timeout_s, bag_dir,
+                 deployment, stall_timeout_s, progress, start_timeout_s, mode, topics)
+    try:
+        while r.tick():
+            pass
+    finally:
+        r.close()
+    return r.result()
+
+
+def run_graphs(runs: list, progress=None) -> list:
+    """Drive several GraphRuns (each on its own domain) to their ends at once; ``progress``: one
+    Progress over all of them (samples done, summed).  The first run that fails stops the others
+    and its error is raised (RuntimeError, "the ftc run: ..."); otherwise [(RunLog, wall seconds),
+    ...] in order."""
     try:
         while True:
-            codes = g.poll()
-            running = [n for n, c in codes.items() if c is None]
-            if not running or any(c not in (None, 0) for c in codes.values()):
+            going = [r.tick(0.1) for r in runs if r.active]
+            if progress is not None and any(r.k >= 0 or not r.active for r in runs):  # from the first sample on
+                progress.update(sum(r.n_run if not r.active else max(0, min(r.k, r.n_run - 1)) for r in runs))
+            failed = next((r for r in runs if not r.active and r.failure()), None)
+            if failed is not None or not any(going):
                 break
-            mon.spin(0.2)
-            k = mon.sample()
-            if progress is not None and k >= 0:
-                progress.update(min(k, n_run - 1))
-            if realtime and k >= n_run - 1 + REALTIME_TAIL:  # past the scenario's end: stop, close the bag
-                codes = g.interrupt()
-                break
-            limit = stall_timeout_s if k >= 0 else start_timeout_s
-            if mon.stalled_for() > limit:
-                where = mon.laggard() if k >= 0 else "the graph never reported sample 0"
-                stalled = (f"no sample progress for {mon.stalled_for():.0f} s (stall timeout {limit:g} s): "
-                           f"stopped at {where}; still running: {', '.join(running)} "
-                           f"(ROS_DOMAIN_ID={domain_id}: inspect with `ROS_DOMAIN_ID={domain_id} ros2 node list`)")
-                break
-            if timeout_s and time.monotonic() - t0 > timeout_s:
-                stalled = f"run took longer than --timeout {timeout_s:g} s (at sample {k})"
-                break
-        if stalled is None and rec is not None and all(c == 0 for c in codes.values()):
-            codes[RECORDER] = g.stop_recorder()
-            if codes[RECORDER] == EXIT_INCOMPLETE:  # the run is fine, its bag is not complete
-                codes[RECORDER] = 0
-                lines = (work / f"{RECORDER}.log").read_text().splitlines()
-                incomplete = next((ln for ln in lines if "bag incomplete" in ln), "bag incomplete")
+        if failed is not None:
+            for r in runs:
+                r.close()
+            raise RuntimeError(f"the {failed.tag} run: {failed.failure()}")
     finally:
-        g.stop()
-        mon.close()
+        for r in runs:
+            r.close()
         if progress is not None:
             progress.close()
-    wall = time.monotonic() - t0
-    bad = {n: c for n, c in codes.items() if c != 0}
-    if stalled or bad:
-        names = [n for n in bad if (work / f"{n}.log").exists()] or list(g.procs)
-        if stalled and RECORDER not in names and (work / f"{RECORDER}.log").exists():
-            names.append(RECORDER)  # a plant waiting for the recorder's ready topic: say why
-        tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in names)
-        head = stalled or f"node(s) failed: {bad}"
-        if bag_dir is not None and (bad.get(RECORDER) or 0) < 0 and any(Path(bag_dir).glob("*.mcap")) \
-                and not (Path(bag_dir) / "metadata.yaml").exists():  # killed: its chunks are in the file
-            from ..bag.reader import truncated_hint
-            head += f"; the recorder was killed by signal {-bad[RECORDER]}: {truncated_hint(bag_dir)}"
-        raise RuntimeError(f"{head}\n{tails}")
-    if incomplete:
-        print(f"run_scenario: warning: {bag_dir}: {incomplete.split('recorder]: ', 1)[-1]}",
-              file=sys.stderr)
-    if realtime:
-        from ..bag.runlog import open_bag, runlog_from_bag
-        return runlog_from_bag(open_bag(bag_dir), setup, ftc, strict=False), wall
-    return merge_logs(setup, work, ftc), wall
+    return [r.result() for r in runs]
 
 
 def realtime_timing_of(work: Path, setup) -> dict:
@@ -468,6 +578,11 @@ def main(argv=None) -> int:
     ap.add_argument("--stall-timeout", type=opts.positive_float, default=30.0,
                     help="seconds without sample progress before a run is stopped as stalled (default 30)")
     ap.add_argument("--timeout", type=opts.positive_float, default=None, help="optional hard limit in seconds per run")
+    ap.add_argument("--jobs", type=int, choices=(1, 2), default=None,
+                    help="runs at once: 2 runs the no-FTC and the FTC run side by side, each on its own domain "
+                         "(the default for lockstep on a machine with 2 or more CPUs); 1 runs them one after "
+                         "the other (the default for realtime, whose runs must not share the CPU, and with "
+                         "--domain-id)")
     ap.add_argument("--no-record", action="store_true",
                     help="do not record the runs (default: DIR/bags/no_ftc and DIR/bags/ftc)")
     ap.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
@@ -485,6 +600,11 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 2
+    if args.jobs == 2 and args.mode == "realtime":
+        print("run_scenario: error: --mode realtime runs keep wall time and must not share the CPU: "
+              "drop --jobs 2", file=sys.stderr)
+        return 2
+    jobs = args.jobs or default_jobs(args.mode, args.domain_id)
     topics = None
     if args.topics is not None:
         if args.no_record:
@@ -502,18 +622,37 @@ def main(argv=None) -> int:
         if lacking:
             print(f"note: `analyze` cannot rebuild these runs from their bags: {len(lacking)} topic(s) it needs "
                   f"are not recorded ({' '.join(lacking)})")
+    import contextlib
+
     from .domains import DomainInUse, claim_domain
-    try:  # before --out is touched: a refused run changes nothing
-        claim = claim_domain(args.domain_id)
-    except DomainInUse as exc:
-        print(f"run_scenario: error: {exc}", file=sys.stderr)
-        return 2
-    with claim:
-        return _run(args, sc, setup, topics, claim.id)
+    with contextlib.ExitStack() as held:
+        try:  # before --out is touched: a refused run changes nothing
+            claims = [held.enter_context(claim_domain(args.domain_id))]
+            if jobs == 2:  # the second run on a domain of its own (a given --domain-id is the first run's)
+                claims.append(held.enter_context(claim_domain(None)))
+        except DomainInUse as exc:
+            print(f"run_scenario: error: {exc}", file=sys.stderr)
+            return 2
+        return _run(args, sc, setup, topics, [c.id for c in claims])
 
 
-def _run(args, sc, setup, topics, domain: int) -> int:
-    """main() after its checks: the two runs on the claimed ``domain``, the table, the files."""
+def default_jobs(mode: str, domain_id) -> int:
+    """2 runs at once for lockstep on a machine with 2 or more usable CPUs: a composed lockstep run
+    keeps about one CPU busy, so the second CPU halves the job (README main job, measured:
+    docs/interfaces.md "Performance"); 1 for realtime (its timing is the point) and when the user
+    gave the run a --domain-id."""
+    if mode == "realtime" or domain_id is not None:
+        return 1
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return 2 if cpus >= 2 else 1
+
+
+def _run(args, sc, setup, topics, domains: list) -> int:
+    """main() after its checks: the two runs on the claimed ``domains`` (one: one after the other
+    on it; two: side by side, one each), the table, the files."""
     from ..core import metrics
     from ..core.simulate import results_for
     from .analyze import default_out, prepare_out_dir
@@ -534,28 +673,50 @@ def _run(args, sc, setup, topics, domain: int) -> int:
         raise KeyboardInterrupt
     old = signal.signal(signal.SIGTERM, on_term)
     logs = {}
+    from ..nodes.params import n_samples
+    from .progress import Progress
+    tags = ("no_ftc", "ftc")
+    n_all = n_samples(setup)
+
+    def start(tag, domain, progress):
+        bag = None if args.no_record else out / "bags" / tag
+        return GraphRun(Path(args.scenario).resolve(), setup, tag == "ftc", domain, out / "logs" / tag,
+                        args.config_dir, args.console_scripts, args.timeout, bag_dir=bag,
+                        deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=progress,
+                        mode=args.mode, topics=topics)
+
+    def report(tag, domain, log, wall, beside=""):
+        n = len(log.t)
+        bag = None if args.no_record else out / "bags" / tag
+        print(f"{tag}: {n} samples in {wall:.1f} s through the node graph ({args.deployment}, {args.mode}, "
+              f"domain {domain}{beside})" + (f", recorded to {bag}" if bag else ""))
+        if args.mode == "realtime":
+            from ..core.timing import format_timing
+            print(f"{tag}: realtime loop: {format_timing(realtime_timing_of(out / 'logs' / tag, setup))}")
+            if n < n_all:
+                print(f"{tag}: WARNING only {n} of {n_all} samples are complete on every recorded "
+                      "topic; the metrics use those")
+        log.to_npz(out / f"{tag}.npz")
+        logs[tag] = log
+
     try:
-        for ftc in (False, True):
-            tag = "ftc" if ftc else "no_ftc"
-            bag = None if args.no_record else out / "bags" / tag
-            from .progress import Progress
-            from ..nodes.params import n_samples
-            prog = Progress(tag, n_samples(setup))
-            log, wall = run_graph(Path(args.scenario).resolve(), setup, ftc, domain, out / "logs" / tag,
-                                  args.config_dir, args.console_scripts, args.timeout, bag_dir=bag,
-                                  deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=prog,
-                                  mode=args.mode, topics=topics)
-            n = len(log.t)
-            print(f"{tag}: {n} samples in {wall:.1f} s through the node graph ({args.deployment}, {args.mode}, "
-                  f"domain {domain})" + (f", recorded to {bag}" if bag else ""))
-            if args.mode == "realtime":
-                from ..core.timing import format_timing
-                print(f"{tag}: realtime loop: {format_timing(realtime_timing_of(out / 'logs' / tag, setup))}")
-                if n < n_samples(setup):
-                    print(f"{tag}: WARNING only {n} of {n_samples(setup)} samples are complete on every recorded "
-                          "topic; the metrics use those")
-            log.to_npz(out / f"{tag}.npz")
-            logs[tag] = log
+        if len(domains) == 2:
+            runs = []
+            try:
+                for tag, domain in zip(tags, domains):
+                    runs.append(start(tag, domain, None))
+            except BaseException:  # the first run is going: stop it
+                for r in runs:
+                    r.close()
+                raise
+            done = run_graphs(runs, Progress(" + ".join(tags), 2 * n_all))
+            for tag, domain, (log, wall) in zip(tags, domains, done):
+                report(tag, domain, log, wall, beside=", beside the " + ("ftc" if tag == "no_ftc" else "no_ftc") + " run")
+        else:
+            for tag in tags:
+                r = start(tag, domains[0], Progress(tag, n_all))
+                log, wall = run_graphs([r])[0]
+                report(tag, domains[0], log, wall)
     except KeyboardInterrupt:
         print("run_scenario: interrupted, nodes stopped", file=sys.stderr)
         return 128 + got["signal"]  # the shell's convention: 130 for SIGINT, 143 for SIGTERM

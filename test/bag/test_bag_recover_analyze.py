@@ -402,7 +402,7 @@ def test_run_scenario_names_recover_when_the_recorder_was_killed(tmp_path):
     assert killed is not None and p.returncode == 1
     first = err.strip().splitlines()[0]
     bag = out / "bags" / "no_ftc"
-    assert first.startswith("run_scenario: error: node(s) failed:") and \
+    assert first.startswith("run_scenario: error: the no_ftc run: node(s) failed:") and \
         f"the recorder was killed by signal 9: the recording was killed before it was closed: recover its " \
         f"complete chunks with `bag recover {bag} {bag}_recovered`" in first, first
 

@@ -143,17 +143,19 @@ def bag_counts(bag_dir: Path) -> dict:
 
 @pytest.mark.parametrize("deployment", ["composed", "processes"])
 def test_run_scenario_matches_simulate(tmp_path, deployment):
-    """Both deployments: results.json identical to simulate's, every topic recorded once per sample."""
+    """Both deployments: results.json identical to simulate's, every topic recorded once per sample.
+    No --domain-id: the default, the two runs side by side on two domains of their own."""
     sc = temp_scenario(tmp_path, duration_s=1.0)
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(tmp_path / "g"),
-                        "--domain-id", str(next_domain()), "--no-figures", "--deployment", deployment],
+                        "--no-figures", "--deployment", deployment],
                        env=env, capture_output=True, text=True, timeout=300)
     wall = time.monotonic() - t0
     assert r.returncode == 0, r.stdout + r.stderr
     assert "samples" in r.stdout and "steps/s" in r.stdout   # progress lines (not a TTY)
+    assert "no_ftc + ftc:" in r.stdout and ", beside the ftc run)" in r.stdout, r.stdout  # both at once
     r2 = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.simulate", str(sc), "--out", str(tmp_path / "s"),
                          "--no-figures"], env=env, capture_output=True, text=True, timeout=120)
     assert r2.returncode == 0, r2.stderr

@@ -2,6 +2,7 @@
 no progress (here: the graph process frozen with SIGSTOP) with an error naming where it stopped."""
 import io
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -43,25 +44,35 @@ def children(pid):
     return out
 
 
-def test_stall_detection_names_the_stop(tmp_path):
+def graph_of(pid: int, tag: str):
+    """The pid of run_scenario ``pid``'s graph process of run ``tag`` (its params file names it), or None."""
+    return next((p for p, cmd in children(pid) if "eha_ftc_ros.nodes.graph" in cmd and f"/logs/{tag}/" in cmd), None)
+
+
+@pytest.mark.parametrize("jobs, tag", [(1, "no_ftc"), (2, "ftc")])
+def test_stall_detection_names_the_stop(tmp_path, jobs, tag):
+    """A frozen graph (SIGSTOP) is reported within the stall timeout, naming its domain; with the two
+    runs side by side the run beside it is stopped too."""
     sc = temp_scenario(tmp_path, duration_s=120.0)
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     domain = next_domain()
     r = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(tmp_path / "g"),
-                          "--domain-id", str(domain), "--no-figures", "--no-record", "--stall-timeout", "4"],
+                          "--domain-id", str(domain), "--no-figures", "--no-record", "--stall-timeout", "4",
+                          "--jobs", str(jobs)],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    frozen = None
+    frozen = beside = None
+    log = tmp_path / "g" / "logs" / tag / "graph.log"
     try:
         t_end = time.monotonic() + 120
         while frozen is None and time.monotonic() < t_end and r.poll() is None:
             time.sleep(0.5)
-            graph = [p for p, cmd in children(r.pid) if "eha_ftc_ros.nodes.graph" in cmd]
-            if graph and (tmp_path / "g" / "logs" / "no_ftc" / "graph.log").exists() and \
-                    "plant: scenario" in (tmp_path / "g" / "logs" / "no_ftc" / "graph.log").read_text():
+            graph = graph_of(r.pid, tag)
+            if graph and log.exists() and "plant: scenario" in log.read_text():
                 time.sleep(3.0)  # let the loop run a little
-                os.kill(graph[0], signal.SIGSTOP)
-                frozen = graph[0]
+                beside = graph_of(r.pid, "no_ftc") if jobs == 2 else None
+                os.kill(graph, signal.SIGSTOP)
+                frozen = graph
         assert frozen is not None, "graph process never started"
         t0 = time.monotonic()
         out, err = r.communicate(timeout=60)
@@ -78,28 +89,35 @@ def test_stall_detection_names_the_stop(tmp_path):
     print(f"\nstall reported after {waited:.1f} s: {err.strip().splitlines()[0]}")
     assert r.returncode == 1, (out, err)
     assert "no sample progress" in err and "stopped at" in err and "graph" in err, err
-    assert f"ROS_DOMAIN_ID={domain}" in err.splitlines()[0], err  # the user can look: ros2 node list
+    head = err.splitlines()[0]
+    if jobs == 1:
+        assert f"ROS_DOMAIN_ID={domain}" in head, err  # the user can look: ros2 node list
+    else:  # the FTC run is on a domain of its own (--domain-id is the no-FTC run's), named all the same
+        assert "ROS_DOMAIN_ID=" in head and f"ROS_DOMAIN_ID={domain}:" not in head, err
+        assert beside is not None and (not Path(f"/proc/{beside}").exists()
+                                       or "zombie" in Path(f"/proc/{beside}/status").read_text()), beside
     assert waited < 30
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code(tmp_path, sig, code):
-    """Ctrl-C or SIGTERM while the loop runs: one line, every node process gone, and exit code
-    128 + the signal as a shell gives it (SIGTERM used to give 130 as well)."""
+@pytest.mark.parametrize("sig, code, jobs", [(signal.SIGINT, 130, 1), (signal.SIGTERM, 143, 2)])
+def test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code(tmp_path, sig, code, jobs):
+    """Ctrl-C or SIGTERM while the loop runs: one line, every node process gone (both runs' with
+    --jobs 2), and exit code 128 + the signal as a shell gives it (SIGTERM used to give 130 as well)."""
     sc = temp_scenario(tmp_path, duration_s=120.0)
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     r = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(tmp_path / "g"),
-                          "--domain-id", str(next_domain()), "--no-figures", "--no-record"],
+                          "--domain-id", str(next_domain()), "--no-figures", "--no-record", "--jobs", str(jobs)],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    tags = ("no_ftc", "ftc")[:jobs]
     try:
-        log = tmp_path / "g" / "logs" / "no_ftc" / "graph.log"
+        logs = [tmp_path / "g" / "logs" / tag / "graph.log" for tag in tags]
         t_end = time.monotonic() + 120
-        while not (log.exists() and "plant: scenario" in log.read_text()) and time.monotonic() < t_end \
-                and r.poll() is None:
+        while not all(log.exists() and "plant: scenario" in log.read_text() for log in logs) \
+                and time.monotonic() < t_end and r.poll() is None:
             time.sleep(0.3)
-        graph = [p for p, cmd in children(r.pid) if "eha_ftc_ros.nodes.graph" in cmd]
-        assert graph, "graph process never started"
+        graph = [graph_of(r.pid, tag) for tag in tags]
+        assert None not in graph, "graph process never started"
         r.send_signal(sig)
         out, err = r.communicate(timeout=60)
     finally:
@@ -108,7 +126,8 @@ def test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code(tmp_
             r.wait()
     assert r.returncode == code, (out, err)
     assert err.strip().splitlines()[-1] == "run_scenario: interrupted, nodes stopped", err
-    assert not Path(f"/proc/{graph[0]}").exists() or "zombie" in Path(f"/proc/{graph[0]}/status").read_text()
+    for pid in graph:
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
 
 
 def test_select_topics_names_checks_and_realtime_needs(tmp_path):
@@ -149,7 +168,10 @@ def test_run_scenario_records_only_the_topics_asked_for(tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "'/eha/typo' is not a topic of the graph" in r.stderr
     assert not (tmp_path / "bad" / "bags").exists()
     runs, out = {}, {}
-    for tag, extra in (("subset", ["--topics", "eha/sensors/all", "/eha/pump/command", "/diagnostics"]),
+    domain = base[-1]
+    # subset: the two runs side by side (--jobs 2), the no-FTC run on the given domain, the FTC run on
+    # another; none: one after the other on the given domain (the default with --domain-id)
+    for tag, extra in (("subset", ["--topics", "eha/sensors/all", "/eha/pump/command", "/diagnostics", "--jobs", "2"]),
                        ("none", ["--no-record"])):
         r = subprocess.run(base + ["--out", str(tmp_path / tag)] + extra, env=env, capture_output=True, text=True,
                            timeout=300)
@@ -158,6 +180,12 @@ def test_run_scenario_records_only_the_topics_asked_for(tmp_path):
     assert "recording 3 topic(s): /eha/sensors/all /eha/pump/command /diagnostics" in out["subset"]
     assert "`analyze` cannot rebuild these runs" in out["subset"]   # it needs the per-sensor topics
     assert runs["subset"] == runs["none"]
+    ran = {tag: re.findall(r"^(no_ftc|ftc): 1001 samples in .* \(composed, lockstep, domain (\d+)(, beside the \w+ run)?\)",
+                           out[tag], re.M) for tag in out}
+    assert [(t, d) for t, d, _ in ran["none"]] == [("no_ftc", domain), ("ftc", domain)] and \
+        not any(b for _, _, b in ran["none"]), out["none"]
+    (t0, d0, b0), (t1, d1, b1) = ran["subset"]
+    assert (t0, d0, t1) == ("no_ftc", domain, "ftc") and d1 != domain and b0 and b1, out["subset"]
     for run in ("no_ftc", "ftc"):
         info = yaml.safe_load((tmp_path / "subset" / "bags" / run / "metadata.yaml").read_text())
         counts = {t["topic_metadata"]["name"]: t["message_count"]
@@ -332,6 +360,19 @@ def test_a_rerun_replaces_the_previous_runs_products_and_nothing_else(tmp_path):
     code = run_scenario.main([str(REPO / "config" / "scenarios" / "paper.yaml"), "--out", str(out),
                               "--topics", "/eha/nope"])
     assert code == 2 and (out / "results.json").read_text() == "{}" and (out / "bags" / "ftc" / "metadata.yaml").exists()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--mode", "realtime", "--no-record"], "--mode realtime reads its results from the bags: drop --no-record"),
+    (["--mode", "realtime", "--jobs", "2"], "--mode realtime runs keep wall time and must not share the CPU"),
+    (["--topics", "/diagnostics", "--no-record"], "--topics selects what is recorded: drop --no-record")])
+def test_run_scenario_conflicting_options_are_one_line_and_change_nothing(tmp_path, capsys, argv, needle):
+    from eha_ftc_ros.cli import run_scenario
+    out = tmp_path / "o"
+    assert run_scenario.main([str(REPO / "config" / "scenarios" / "paper.yaml"), "--out", str(out)] + argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("run_scenario: error: ") and needle in err[0], err
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("module, argv, prog, needle", [
