@@ -824,10 +824,11 @@ def finish(recorder: "Recorder", spin, abort=lambda: False,
 
 def main(args: Optional[List[str]] = None) -> int:
     """Console script ``record``: record until SIGINT/SIGTERM, then close the bag."""
-    from eha_ftc_ros.nodes.runtime import apply_dds_profile, help_requested
+    from eha_ftc_ros.nodes.runtime import apply_dds_profile, dump_stacks_on_sigusr1, help_requested
     if help_requested(args, "record", __doc__):
         return 0
     apply_dds_profile()  # its writers (ready gate, diagnostics) heartbeat like the nodes'
+    dump_stacks_on_sigusr1()  # kill -USR1: where it waits (run_scenario asks a stalled run's processes)
     stop = threading.Event()
     signals = []
 

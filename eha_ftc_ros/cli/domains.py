@@ -134,8 +134,9 @@ def _try_lock(domain: int) -> int | None:
     return fd
 
 
-def claim_domain(domain: int | None = None, rng=random) -> DomainClaim:
-    """Claim ``domain`` (or a random free default id) for this process; see the module doc."""
+def claim_domain(domain: int | None = None, rng=random, exclude=()) -> DomainClaim:
+    """Claim ``domain`` (or a random free default id, none of ``exclude``: this process's other
+    claims, in case the claim directory cannot be made) for this process; see the module doc."""
     if domain is not None:
         fd = _try_lock(domain)
         if fd is not None:
@@ -152,7 +153,7 @@ def claim_domain(domain: int | None = None, rng=random) -> DomainClaim:
                           f"({holder or 'holder unknown'}); give another --domain-id, or none for a free one")
     lo, hi = DEFAULT_DOMAIN_RANGE
     mine = os.environ.get("ROS_DOMAIN_ID", "").strip()
-    ids = [d for d in range(lo, hi + 1) if str(d) != mine]
+    ids = [d for d in range(lo, hi + 1) if str(d) != mine and d not in exclude]
     rng.shuffle(ids)
     for d in ids:
         fd = _try_lock(d)

@@ -192,6 +192,7 @@ class Graph:
             raise ValueError(f"deployment must be one of {DEPLOYMENTS}, got {deployment!r}")
         self.procs = {}
         self.recorder = None
+        self.stopping = False
         self.deployment = deployment
         env = node_env(domain_id)
         log_dir.mkdir(parents=True, exist_ok=True)
@@ -271,12 +272,21 @@ class Graph:
             time.sleep(0.05)
         return {n: p.poll() for n, (p, _) in self.procs.items()}
 
-    def stop(self, grace_s: float = 3.0) -> None:
-        rec = None
+    def begin_stop(self) -> None:
+        """SIGTERM every process still running, without waiting (stop() waits, then kills):
+        several graphs stopped together all get their signal before any wait.  Once: a second
+        SIGTERM would cut the nodes' wait for acknowledgements short (runtime.HURRY)."""
+        if self.stopping:
+            return
+        self.stopping = True
         if self.recorder is not None:
-            rec = self.procs[RECORDER] = self.recorder
+            self.procs[RECORDER] = self.recorder
             self.recorder = None
         self._signal_running(signal.SIGTERM)
+
+    def stop(self, grace_s: float = 3.0) -> None:
+        self.begin_stop()
+        rec = self.procs.get(RECORDER)
         if rec is not None and rec[0].poll() is None:
             # a second signal: the recorder closes the bag with what it has, without waiting
             # for the expected counts (the run is being torn down)
@@ -295,6 +305,21 @@ class Graph:
         for p, out in self.procs.values():
             p.wait()
             out.close()
+
+    def dump_stacks(self, wait_s: float = 1.0) -> None:
+        """Ask every process still running for its threads' Python stacks (SIGUSR1: the nodes, the
+        graph and the recorder write them to their logs, runtime.dump_stacks_on_sigusr1), and give
+        them ``wait_s`` to write.  Before a stalled run is stopped (a process that had not yet
+        installed the handler just ends: it was about to be stopped anyway)."""
+        alive = [p for p, _ in list(self.procs.values()) + ([self.recorder] if self.recorder else [])
+                 if p.poll() is None]
+        for p in alive:
+            try:
+                os.kill(p.pid, signal.SIGUSR1)
+            except ProcessLookupError:
+                pass
+        if alive:
+            time.sleep(wait_s)
 
     def _signal_running(self, sig) -> None:
         """Send ``sig`` to the process group of every process still running."""
@@ -324,7 +349,9 @@ def merge_logs(setup, log_dir: Path, ftc: bool):
 
 class GraphRun:
     """One run through the graph (see run_graph), driven by ``tick()``, so that several runs can go
-    at once from one thread (run_graphs): a tick never blocks for longer than its spin."""
+    at once from one thread (run_graphs): a lockstep tick does not block for longer than its spin
+    while the run goes (the recorder's close is polled); a realtime run's stop (up to 30 s) and the
+    close of a run that is over (up to ~3 s, then kill) do block."""
 
     def __init__(self, scenario: Path, setup, ftc: bool, domain_id: int, work: Path, config_dir=None,
                  console_scripts=False, timeout_s=None, bag_dir=None, deployment="composed",
@@ -434,6 +461,7 @@ class GraphRun:
                                         f"{limit:g} s): stopped at {where}; still running: {', '.join(running)} "
                                         f"(ROS_DOMAIN_ID={self.domain_id}: inspect with "
                                         f"`ROS_DOMAIN_ID={self.domain_id} ros2 node list`)")
+                        self.g.dump_stacks()  # where each process still running waits: into its log
                         over = True
                     elif self.timeout_s and time.monotonic() - self.t0 > self.timeout_s:
                         self.stalled = f"run took longer than --timeout {self.timeout_s:g} s (at sample {k})"
@@ -447,14 +475,20 @@ class GraphRun:
             self.close()
             return False
         except BaseException:
-            self.close()
+            self.begin_close()  # the caller closes (run_graphs: every run signalled before any waits)
             raise
 
-    def close(self) -> None:
-        """Stop what still runs (idempotent); the run's wall time is taken here."""
+    def begin_close(self) -> None:
+        """Signal the run's processes to stop, without waiting (close() waits and kills)."""
         if self.wall is None:
             self.wall = time.monotonic() - self.t0
         self.active = False
+        if self.g is not None:
+            self.g.begin_stop()
+
+    def close(self) -> None:
+        """Stop what still runs (idempotent); the run's wall time is taken here."""
+        self.begin_close()
         if self.g is not None:
             self.g.stop()
         if self.mon is not None:
@@ -473,7 +507,7 @@ class GraphRun:
             n for n in (GRAPH, *NODES) if (work / f"{n}.log").exists()]
         if self.stalled and RECORDER not in names and (work / f"{RECORDER}.log").exists():
             names.append(RECORDER)  # a plant waiting for the recorder's ready topic: say why
-        tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-1500:] for n in names)
+        tails = "\n".join(f"--- {n} ---\n" + (work / f"{n}.log").read_text()[-2500:] for n in names)
         head = self.stalled or f"node(s) failed: {bad}"
         bag_dir = self.bag_dir
         if bag_dir is not None and (bad.get(RECORDER) or 0) < 0 and any(Path(bag_dir).glob("*.mcap")) \
@@ -520,8 +554,27 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
         while r.tick():
             pass
     finally:
-        r.close()
+        close_all([r])
     return r.result()
+
+
+def close_all(runs: list) -> None:
+    """Stop every run: all signalled first, then each waited for (and killed if it must be), with
+    SIGINT / SIGTERM held meanwhile: a second Ctrl-C during the wait for the first run used to
+    end the cleanup before the second run was even signalled, and left its graph running."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    except (AttributeError, ValueError, OSError):  # not the main thread's business, or no sigmask
+        old = None
+    try:
+        for r in runs:
+            r.begin_close()
+        for r in runs:
+            r.close()
+    finally:
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a signal held meanwhile is raised now
 
 
 def run_graphs(runs: list, progress=None) -> list:
@@ -532,18 +585,18 @@ def run_graphs(runs: list, progress=None) -> list:
     try:
         while True:
             going = [r.tick(0.1) for r in runs if r.active]
+            failed = next((r for r in runs if not r.active and r.failure()), None)
+            if failed is not None:
+                break
             if progress is not None and any(r.k >= 0 or not r.active for r in runs):  # from the first sample on
                 progress.update(sum(r.n_run if not r.active else max(0, min(r.k, r.n_run - 1)) for r in runs))
-            failed = next((r for r in runs if not r.active and r.failure()), None)
-            if failed is not None or not any(going):
+            if not any(going):
                 break
         if failed is not None:
-            for r in runs:
-                r.close()
+            close_all(runs)
             raise RuntimeError(f"the {failed.tag} run: {failed.failure()}")
     finally:
-        for r in runs:
-            r.close()
+        close_all(runs)
         if progress is not None:
             progress.close()
     return [r.result() for r in runs]
@@ -565,7 +618,8 @@ def main(argv=None) -> int:
                     help="output directory (default: results/<the scenario file's name>, e.g. results/paper_noise)")
     ap.add_argument("--domain-id", type=opts.domain_id, default=None,
                     help=f"ROS_DOMAIN_ID, 0-{opts.DOMAIN_ID_MAX} (default: a random one in 1-101 that no other "
-                         "eha_ftc_ros run holds, not the environment's; a given id held by another run is refused)")
+                         "eha_ftc_ros run holds, not the environment's; a given id held by another run is refused; "
+                         "a given id makes --jobs 1 the default; with --jobs 2 it is the no-FTC run's)")
     ap.add_argument("--config-dir", default=None, help="config directory (default: the package's config/)")
     ap.add_argument("--console-scripts", action="store_true",
                     help="start the nodes as console scripts (plant, ...) instead of python -m")
@@ -577,7 +631,8 @@ def main(argv=None) -> int:
                          "realtime (the plant's 1/T wall timer; results from the recorded bags)")
     ap.add_argument("--stall-timeout", type=opts.positive_float, default=30.0,
                     help="seconds without sample progress before a run is stopped as stalled (default 30)")
-    ap.add_argument("--timeout", type=opts.positive_float, default=None, help="optional hard limit in seconds per run")
+    ap.add_argument("--timeout", type=opts.positive_float, default=None,
+                    help="optional hard limit in seconds per run (with --jobs 2 each run is slower than alone)")
     ap.add_argument("--jobs", type=int, choices=(1, 2), default=None,
                     help="runs at once: 2 runs the no-FTC and the FTC run side by side, each on its own domain "
                          "(the default for lockstep on a machine with 2 or more CPUs); 1 runs them one after "
@@ -629,7 +684,7 @@ def main(argv=None) -> int:
         try:  # before --out is touched: a refused run changes nothing
             claims = [held.enter_context(claim_domain(args.domain_id))]
             if jobs == 2:  # the second run on a domain of its own (a given --domain-id is the first run's)
-                claims.append(held.enter_context(claim_domain(None)))
+                claims.append(held.enter_context(claim_domain(None, exclude=(claims[0].id,))))
         except DomainInUse as exc:
             print(f"run_scenario: error: {exc}", file=sys.stderr)
             return 2
@@ -638,8 +693,8 @@ def main(argv=None) -> int:
 
 def default_jobs(mode: str, domain_id) -> int:
     """2 runs at once for lockstep on a machine with 2 or more usable CPUs: a composed lockstep run
-    keeps about one CPU busy, so the second CPU halves the job (README main job, measured:
-    docs/interfaces.md "Performance"); 1 for realtime (its timing is the point) and when the user
+    keeps about one CPU busy, so the second CPU nearly halves the job (README main job, measured:
+    docs/interfaces.md "run_scenario"); 1 for realtime (its timing is the point) and when the user
     gave the run a --domain-id."""
     if mode == "realtime" or domain_id is not None:
         return 1
@@ -680,6 +735,12 @@ def _run(args, sc, setup, topics, domains: list) -> int:
 
     def start(tag, domain, progress):
         bag = None if args.no_record else out / "bags" / tag
+        try:
+            return _start(tag, domain, progress, bag)
+        except (OSError, ValueError, RuntimeError) as exc:  # a process or a file that cannot be made
+            raise RuntimeError(f"the {tag} run could not start: {' '.join(str(exc).split())}") from None
+
+    def _start(tag, domain, progress, bag):
         return GraphRun(Path(args.scenario).resolve(), setup, tag == "ftc", domain, out / "logs" / tag,
                         args.config_dir, args.console_scripts, args.timeout, bag_dir=bag,
                         deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=progress,
@@ -706,8 +767,7 @@ def _run(args, sc, setup, topics, domains: list) -> int:
                 for tag, domain in zip(tags, domains):
                     runs.append(start(tag, domain, None))
             except BaseException:  # the first run is going: stop it
-                for r in runs:
-                    r.close()
+                close_all(runs)
                 raise
             done = run_graphs(runs, Progress(" + ".join(tags), 2 * n_all))
             for tag, domain, (log, wall) in zip(tags, domains, done):

@@ -44,30 +44,34 @@ def children(pid):
     return out
 
 
-def graph_of(pid: int, tag: str):
-    """The pid of run_scenario ``pid``'s graph process of run ``tag`` (its params file names it), or None."""
-    return next((p for p, cmd in children(pid) if "eha_ftc_ros.nodes.graph" in cmd and f"/logs/{tag}/" in cmd), None)
+def graph_of(pid: int, tag: str, module: str = "eha_ftc_ros.nodes.graph"):
+    """The pid of run_scenario ``pid``'s ``module`` process of run ``tag`` (its params name the run's
+    log directory), or None."""
+    return next((p for p, cmd in children(pid) if f"{module} " in cmd and f"/logs/{tag}/" in cmd), None)
 
 
-@pytest.mark.parametrize("jobs, tag", [(1, "no_ftc"), (2, "ftc")])
-def test_stall_detection_names_the_stop(tmp_path, jobs, tag):
-    """A frozen graph (SIGSTOP) is reported within the stall timeout, naming its domain; with the two
-    runs side by side the run beside it is stopped too."""
+@pytest.mark.parametrize("jobs, tag, deployment", [(1, "no_ftc", "composed"), (2, "ftc", "composed"),
+                                                   (1, "no_ftc", "processes")])
+def test_stall_detection_names_the_stop(tmp_path, jobs, tag, deployment):
+    """A frozen process (SIGSTOP: the graph, or the estimator of four processes) is reported within
+    the stall timeout, naming its domain; with the two runs side by side the run beside it is
+    stopped too; the processes still running wrote their Python stacks into the log tails shown."""
     sc = temp_scenario(tmp_path, duration_s=120.0)
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     domain = next_domain()
     r = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(tmp_path / "g"),
                           "--domain-id", str(domain), "--no-figures", "--no-record", "--stall-timeout", "4",
-                          "--jobs", str(jobs)],
+                          "--jobs", str(jobs), "--deployment", deployment],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     frozen = beside = None
-    log = tmp_path / "g" / "logs" / tag / "graph.log"
+    composed = deployment == "composed"
+    log = tmp_path / "g" / "logs" / tag / ("graph.log" if composed else "plant.log")
     try:
         t_end = time.monotonic() + 120
         while frozen is None and time.monotonic() < t_end and r.poll() is None:
             time.sleep(0.5)
-            graph = graph_of(r.pid, tag)
+            graph = graph_of(r.pid, tag, "eha_ftc_ros.nodes.graph" if composed else "eha_ftc_ros.nodes.estimator_node")
             if graph and log.exists() and "plant: scenario" in log.read_text():
                 time.sleep(3.0)  # let the loop run a little
                 beside = graph_of(r.pid, "no_ftc") if jobs == 2 else None
@@ -88,7 +92,9 @@ def test_stall_detection_names_the_stop(tmp_path, jobs, tag):
                 pass
     print(f"\nstall reported after {waited:.1f} s: {err.strip().splitlines()[0]}")
     assert r.returncode == 1, (out, err)
-    assert "no sample progress" in err and "stopped at" in err and "graph" in err, err
+    assert "no sample progress" in err and "stopped at" in err and ("graph" if composed else "estimator") in err, err
+    if not composed:  # the three processes that were not frozen said where they wait: their spin loop
+        assert err.count("Current thread") == 3 and "in spin" in err, err
     head = err.splitlines()[0]
     if jobs == 1:
         assert f"ROS_DOMAIN_ID={domain}" in head, err  # the user can look: ros2 node list
@@ -99,10 +105,13 @@ def test_stall_detection_names_the_stop(tmp_path, jobs, tag):
     assert waited < 30
 
 
-@pytest.mark.parametrize("sig, code, jobs", [(signal.SIGINT, 130, 1), (signal.SIGTERM, 143, 2)])
-def test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code(tmp_path, sig, code, jobs):
+@pytest.mark.parametrize("sig, code, jobs, times", [(signal.SIGINT, 130, 1, 1), (signal.SIGTERM, 143, 2, 1),
+                                                    (signal.SIGINT, 130, 2, 6)])
+def test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code(tmp_path, sig, code, jobs, times):
     """Ctrl-C or SIGTERM while the loop runs: one line, every node process gone (both runs' with
-    --jobs 2), and exit code 128 + the signal as a shell gives it (SIGTERM used to give 130 as well)."""
+    --jobs 2), and exit code 128 + the signal as a shell gives it (SIGTERM used to give 130 as well).
+    Ctrl-C pressed again and again (``times``, 0.15 s apart) while the runs are being stopped: the
+    second run's graph used to be left running when a Ctrl-C ended the wait for the first one."""
     sc = temp_scenario(tmp_path, duration_s=120.0)
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
@@ -118,13 +127,17 @@ def test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code(tmp_
             time.sleep(0.3)
         graph = [graph_of(r.pid, tag) for tag in tags]
         assert None not in graph, "graph process never started"
-        r.send_signal(sig)
+        for i in range(times):
+            if r.poll() is None:
+                r.send_signal(sig)
+            time.sleep(0.15 if i < times - 1 else 0.0)
         out, err = r.communicate(timeout=60)
     finally:
         if r.poll() is None:
             r.kill()
             r.wait()
-    assert r.returncode == code, (out, err)
+    # one more Ctrl-C after run_scenario has returned its 130 ends the interpreter as Python does (-2)
+    assert r.returncode == code or (times > 1 and r.returncode == -sig), (r.returncode, out, err)
     assert err.strip().splitlines()[-1] == "run_scenario: interrupted, nodes stopped", err
     for pid in graph:
         assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
