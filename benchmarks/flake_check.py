@@ -24,7 +24,9 @@ TESTS = ["test/integration/test_multiprocess.py::test_realtime_watchdog",
          "test/nodes/test_liveness.py", "test/nodes/test_dynamic_params.py",
          "test/integration/test_graph_exe.py::test_ctrl_c_on_a_realtime_graph_with_a_killed_reader_is_a_quiet_end",
          # lockstep, but two processes that must both end: its [false] case once hung at the end under load 4
-         "test/integration/test_graph_exe.py::test_mixed_deployment_two_graph_processes"]
+         "test/integration/test_graph_exe.py::test_mixed_deployment_two_graph_processes",
+         # a signal at any moment of two runs side by side: 3 of 8 SIGTERMs once ended in a pybind11 error
+         "test/integration/test_runner.py::test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code"]
 
 
 def busy():

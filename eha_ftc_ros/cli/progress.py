@@ -20,6 +20,38 @@ STATUS_NODES = {"eha/plant": "plant", "eha/fault_injector": "fault_injector", "e
                 "eha/controller": "controller"}
 
 
+class _Shield:
+    """While rclpy spins (Monitor.spin), a SIGINT / SIGTERM handler must not raise: the exception
+    came out of a callback the executor was running as pybind11's RuntimeError "Unable to convert
+    call argument '0' to Python object", and run_scenario ended with that line and exit 1 instead
+    of "interrupted" and 130 / 143 (3 of 8 SIGTERMs at load 6).  ``interrupt(signum)`` (from the
+    handler) raises KeyboardInterrupt at once outside a spin, and as soon as spin_once returns
+    inside one."""
+
+    def __init__(self):
+        self.spinning = False
+        self.pending = None
+
+    def interrupt(self, signum: int) -> None:
+        if self.spinning:
+            self.pending = signum
+            return
+        raise KeyboardInterrupt
+
+    def spin_once(self, executor, timeout_sec: float) -> None:
+        self.spinning = True
+        try:
+            executor.spin_once(timeout_sec=timeout_sec)
+        finally:
+            self.spinning = False
+        if self.pending is not None:
+            self.pending = None
+            raise KeyboardInterrupt
+
+
+SHIELD = _Shield()
+
+
 class Monitor:
     """Newest sample reported on /diagnostics per node, on ROS domain ``domain_id``."""
 
@@ -60,7 +92,7 @@ class Monitor:
             left = t_end - time.monotonic()
             if left <= 0:
                 return
-            self.ex.spin_once(timeout_sec=min(left, 0.05))
+            SHIELD.spin_once(self.ex, min(left, 0.05))
 
     def sample(self) -> int:
         """The loop's progress: the plant's newest sample (else the newest of any node), -1 before any."""

@@ -723,10 +723,12 @@ def _run(args, sc, setup, topics, domains: list) -> int:
 
     got = {"signal": signal.SIGINT}
 
-    def on_term(signum, frame):
+    from .progress import SHIELD
+
+    def on_term(signum, frame):  # SIGINT and SIGTERM: KeyboardInterrupt, never from inside rclpy's spin
         got["signal"] = signum
-        raise KeyboardInterrupt
-    old = signal.signal(signal.SIGTERM, on_term)
+        SHIELD.interrupt(signum)
+    old = {sig: signal.signal(sig, on_term) for sig in (signal.SIGINT, signal.SIGTERM)}
     logs = {}
     from ..nodes.params import n_samples
     from .progress import Progress
@@ -787,7 +789,8 @@ def _run(args, sc, setup, topics, domains: list) -> int:
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 1
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     res = results_for(setup, logs["no_ftc"], logs["ftc"])
     print(metrics.format_table(res))
     path = metrics.write_results(out / "results.json", res)
