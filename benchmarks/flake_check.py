@@ -1,7 +1,7 @@
 """Flake check of the realtime tests (issue 11 section 5): run them N times in a row with
 --busy busy-loop processes beside them and print pass/fail per run and the count.
 
-    PYTHONPATH=. python benchmarks/flake_check.py [--runs 20] [--busy 2] [--until HH:MM (UTC)]
+    PYTHONPATH=. python benchmarks/flake_check.py [TEST ...] [--runs 20] [--busy 2] [--until HH:MM (UTC)]
 """
 from __future__ import annotations
 
@@ -36,6 +36,7 @@ def busy():
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("tests", nargs="*", default=TESTS, help="pytest node ids (default: the list above)")
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--busy", type=int, default=2)
     ap.add_argument("--until", default=None, help="stop starting new runs after this UTC time (HH:MM)")
@@ -52,7 +53,7 @@ def main() -> int:
                 break
             env["ROS_LOG_DIR"] = tempfile.mkdtemp(prefix="roslog_flake_")
             t0 = time.monotonic()
-            r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *TESTS], cwd=REPO,
+            r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args.tests], cwd=REPO,
                                env=env, capture_output=True, text=True)
             ok = r.returncode == 0
             passed, failed = passed + ok, failed + (not ok)
