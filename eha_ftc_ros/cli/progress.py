@@ -7,6 +7,7 @@ done/total, steps/s and ETA: a live bar on a TTY, a line every ``period_s`` othe
 """
 from __future__ import annotations
 
+import contextlib
 import time
 
 from ..core.progress import Progress  # noqa: F401 -- run_scenario, analyze and the tests take it from here
@@ -21,32 +22,40 @@ STATUS_NODES = {"eha/plant": "plant", "eha/fault_injector": "fault_injector", "e
 
 
 class _Shield:
-    """While rclpy spins (Monitor.spin), a SIGINT / SIGTERM handler must not raise: the exception
-    came out of a callback the executor was running as pybind11's RuntimeError "Unable to convert
-    call argument '0' to Python object", and run_scenario ended with that line and exit 1 instead
-    of "interrupted" and 130 / 143 (3 of 8 SIGTERMs at load 6).  ``interrupt(signum)`` (from the
-    handler) raises KeyboardInterrupt at once outside a spin, and as soon as spin_once returns
-    inside one."""
+    """SIGINT / SIGTERM without an exception at a bad moment.  While rclpy spins (Monitor.spin) a
+    handler must not raise: the exception came out of a callback the executor was running as
+    pybind11's RuntimeError "Unable to convert call argument '0' to Python object", and
+    run_scenario ended with that line and exit 1 instead of "interrupted" and 130 / 143 (3 of 8
+    SIGTERMs at load 6).  Nor while runs are being stopped (run_scenario.close_all): a second Ctrl-C
+    there ended the cleanup before the second run was stopped.  ``interrupt(signum)`` (from the
+    handler) raises KeyboardInterrupt at once, or, inside ``hold()``, as soon as the outermost
+    hold ends.  (Python runs signal handlers in the main thread whichever thread the signal hit,
+    so this holds with the DDS threads around, where a signal mask of the main thread did not.)"""
 
     def __init__(self):
-        self.spinning = False
+        self.depth = 0
         self.pending = None
 
     def interrupt(self, signum: int) -> None:
-        if self.spinning:
+        if self.depth:
             self.pending = signum
             return
         raise KeyboardInterrupt
 
-    def spin_once(self, executor, timeout_sec: float) -> None:
-        self.spinning = True
+    @contextlib.contextmanager
+    def hold(self):
+        self.depth += 1
         try:
-            executor.spin_once(timeout_sec=timeout_sec)
+            yield
         finally:
-            self.spinning = False
-        if self.pending is not None:
+            self.depth -= 1
+        if not self.depth and self.pending is not None:
             self.pending = None
             raise KeyboardInterrupt
+
+    def spin_once(self, executor, timeout_sec: float) -> None:
+        with self.hold():
+            executor.spin_once(timeout_sec=timeout_sec)
 
 
 SHIELD = _Shield()

@@ -560,21 +560,15 @@ def run_graph(scenario: Path, setup, ftc: bool, domain_id: int, work: Path, conf
 
 def close_all(runs: list) -> None:
     """Stop every run: all signalled first, then each waited for (and killed if it must be), with
-    SIGINT / SIGTERM held meanwhile: a second Ctrl-C during the wait for the first run used to
-    end the cleanup before the second run was even signalled, and left its graph running."""
-    held = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    except (AttributeError, ValueError, OSError):  # not the main thread's business, or no sigmask
-        old = None
-    try:
+    run_scenario's SIGINT / SIGTERM held meanwhile (progress.SHIELD; raised once all are stopped):
+    a second Ctrl-C during the wait for the first run used to end the cleanup before the second
+    run was even signalled, and left its graph running."""
+    from .progress import SHIELD
+    with SHIELD.hold():
         for r in runs:
             r.begin_close()
         for r in runs:
             r.close()
-    finally:
-        if old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a signal held meanwhile is raised now
 
 
 def run_graphs(runs: list, progress=None) -> list:
