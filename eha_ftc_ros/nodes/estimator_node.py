@@ -139,7 +139,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
                 S["caught_up"].append(self.caught_up)
             if self.lockstep and self.k >= self.n:
                 # the run is over with its last correct: the last command (u_{n-1}) is for no sample,
-                # so the end does not wait for it (a graph that waited once never ended, under load)
+                # so the end does not wait for it (one message less that the end depends on)
                 self.finish()
                 self.done = self.p["exit_at_end"]
 
