@@ -69,11 +69,14 @@ def test_mixed_deployment_two_graph_processes(tmp_path, intra):
         want = {"plant", "fault_injector", "estimator", "controller"}
         t_end = time.monotonic() + 90
         names = set()
-        while not want <= names and time.monotonic() < t_end and hw.poll() is None and fc.poll() is None:
+        # the container node reads its parameters and leaves: node list as with executables (under load
+        # the probe's discovery once still listed "graph" beside the four: waited for, not sampled once)
+        while not (want <= names and "graph" not in names) and time.monotonic() < t_end and hw.poll() is None \
+                and fc.poll() is None:
             ex.spin_once(timeout_sec=0.1)
             names = {n for n, ns in node.get_node_names_and_namespaces() if ns == "/"}
         assert want <= names, (names, (tmp_path / "hw.log").read_text()[-800:], (tmp_path / "fc.log").read_text()[-800:])
-        assert "graph" not in names  # the container reads its parameters and leaves: node list as with executables
+        assert "graph" not in names, names
         node.create_subscription(JointState, "/test/go", lambda m: None, 10)
         t_end = time.monotonic() + 120
         while (hw.poll() is None or fc.poll() is None) and time.monotonic() < t_end:
