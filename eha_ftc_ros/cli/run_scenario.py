@@ -181,6 +181,20 @@ def graph_command(params_file: Path, console_scripts: bool = False) -> list:
     return exe + ["--ros-args", "--params-file", str(params_file)]
 
 
+def ask_for_stacks(procs, wait_s: float = 1.0) -> None:
+    """Ask each Popen of ``procs`` still running for its threads' Python stacks (SIGUSR1: the
+    nodes, the graph and the recorder write them to their stderr, runtime.dump_stacks_on_sigusr1),
+    and give them ``wait_s`` to write."""
+    alive = [p for p in procs if p.poll() is None]
+    for p in alive:
+        try:
+            os.kill(p.pid, signal.SIGUSR1)
+        except ProcessLookupError:
+            pass
+    if alive:
+        time.sleep(wait_s)
+
+
 class Graph:
     """The node processes (and the recorder), each in its own process group (terminate, then
     kill).  ``deployment`` "processes": one process per node; "composed": one ``graph``
@@ -307,19 +321,11 @@ class Graph:
             out.close()
 
     def dump_stacks(self, wait_s: float = 1.0) -> None:
-        """Ask every process still running for its threads' Python stacks (SIGUSR1: the nodes, the
-        graph and the recorder write them to their logs, runtime.dump_stacks_on_sigusr1), and give
-        them ``wait_s`` to write.  Before a stalled run is stopped (a process that had not yet
-        installed the handler just ends: it was about to be stopped anyway)."""
-        alive = [p for p, _ in list(self.procs.values()) + ([self.recorder] if self.recorder else [])
-                 if p.poll() is None]
-        for p in alive:
-            try:
-                os.kill(p.pid, signal.SIGUSR1)
-            except ProcessLookupError:
-                pass
-        if alive:
-            time.sleep(wait_s)
+        """ask_for_stacks of every process of the graph still running.  Before a stalled run is
+        stopped (a process that had not yet installed the handler just ends: it was about to be
+        stopped anyway)."""
+        ask_for_stacks([p for p, _ in list(self.procs.values()) + ([self.recorder] if self.recorder else [])],
+                       wait_s)
 
     def _signal_running(self, sig) -> None:
         """Send ``sig`` to the process group of every process still running."""
@@ -579,7 +585,7 @@ def run_graphs(runs: list, progress=None) -> list:
     try:
         while True:
             going = [r.tick(0.1) for r in runs if r.active]
-            failed = next((r for r in runs if not r.active and r.failure()), None)
+            failed = next(((r, err) for r in runs if not r.active and (err := r.failure())), None)  # (run, error)
             if failed is not None:
                 break
             if progress is not None and any(r.k >= 0 or not r.active for r in runs):  # from the first sample on
@@ -588,7 +594,7 @@ def run_graphs(runs: list, progress=None) -> list:
                 break
         if failed is not None:
             close_all(runs)
-            raise RuntimeError(f"the {failed.tag} run: {failed.failure()}")
+            raise RuntimeError(f"the {failed[0].tag} run: {failed[1]}")
     finally:
         close_all(runs)
         if progress is not None:
@@ -729,22 +735,21 @@ def _run(args, sc, setup, topics, domains: list) -> int:
     tags = ("no_ftc", "ftc")
     n_all = n_samples(setup)
 
+    def bag_of(tag):
+        return None if args.no_record else out / "bags" / tag
+
     def start(tag, domain, progress):
-        bag = None if args.no_record else out / "bags" / tag
         try:
-            return _start(tag, domain, progress, bag)
+            return GraphRun(Path(args.scenario).resolve(), setup, tag == "ftc", domain, out / "logs" / tag,
+                            args.config_dir, args.console_scripts, args.timeout, bag_dir=bag_of(tag),
+                            deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=progress,
+                            mode=args.mode, topics=topics)
         except (OSError, ValueError, RuntimeError) as exc:  # a process or a file that cannot be made
             raise RuntimeError(f"the {tag} run could not start: {' '.join(str(exc).split())}") from None
 
-    def _start(tag, domain, progress, bag):
-        return GraphRun(Path(args.scenario).resolve(), setup, tag == "ftc", domain, out / "logs" / tag,
-                        args.config_dir, args.console_scripts, args.timeout, bag_dir=bag,
-                        deployment=args.deployment, stall_timeout_s=args.stall_timeout, progress=progress,
-                        mode=args.mode, topics=topics)
-
     def report(tag, domain, log, wall, beside=""):
         n = len(log.t)
-        bag = None if args.no_record else out / "bags" / tag
+        bag = bag_of(tag)
         print(f"{tag}: {n} samples in {wall:.1f} s through the node graph ({args.deployment}, {args.mode}, "
               f"domain {domain}{beside})" + (f", recorded to {bag}" if bag else ""))
         if args.mode == "realtime":

@@ -14,7 +14,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from eha_ftc_ros.cli.run_scenario import node_env
+from eha_ftc_ros.cli.run_scenario import ask_for_stacks, node_env
 from eha_ftc_ros.core import simulate as S
 from eha_ftc_ros.nodes.runtime import make_executor
 from graph_util import next_domain, temp_scenario
@@ -40,11 +40,7 @@ def stop(p):
 def stacks_of_the_living(*procs_logs) -> str:
     """The tails of the logs, each process still running first asked for its threads' Python
     stacks (SIGUSR1, runtime.dump_stacks_on_sigusr1): a run that does not end says where it waits."""
-    alive = [p for p, _ in procs_logs if p.poll() is None]
-    for p in alive:
-        os.kill(p.pid, signal.SIGUSR1)
-    if alive:
-        time.sleep(1.0)
+    ask_for_stacks([p for p, _ in procs_logs])
     return "\n".join(f"--- {log.name} ---\n" + log.read_text()[-4000:] for _, log in procs_logs)
 
 
