@@ -824,7 +824,7 @@ def finish(recorder: "Recorder", spin, abort=lambda: False,
 
 def main(args: Optional[List[str]] = None) -> int:
     """Console script ``record``: record until SIGINT/SIGTERM, then close the bag."""
-    from eha_ftc_ros.nodes.runtime import apply_dds_profile, dump_stacks_on_sigusr1, help_requested
+    from eha_ftc_ros.nodes.runtime import apply_dds_profile, dump_stacks_on_sigusr1, exit_guard, help_requested
     if help_requested(args, "record", __doc__):
         return 0
     apply_dds_profile()  # its writers (ready gate, diagnostics) heartbeat like the nodes'
@@ -857,7 +857,8 @@ def main(args: Optional[List[str]] = None) -> int:
         except BagError as err:
             node.get_logger().error(str(err))
             node.destroy_node()
-            return 2
+            code = 2
+            return code
         executor.add_node(node)
         spin = _spin_batches(executor, context)
         while not stop.is_set() and context.ok() and not recorder.failed:
@@ -873,6 +874,8 @@ def main(args: Optional[List[str]] = None) -> int:
     finally:
         if recorder is not None:
             recorder.close()
+        exit_guard(code if sys.exc_info()[0] is None else 1, "record")  # the bag is closed
+        if recorder is not None:
             try:
                 recorder.node.destroy_node()
             except Exception:

@@ -532,6 +532,12 @@ class GraphRun:
         if self.incomplete:
             print(f"run_scenario: warning: {self.bag_dir}: {self.incomplete.split('recorder]: ', 1)[-1]}",
                   file=sys.stderr)
+        from ..nodes.runtime import EXIT_GUARD_MARK
+        for log in sorted(self.work.glob("*.log")):  # a process ended by its exit guard: say so
+            line = next((ln for ln in log.read_text(errors="replace").splitlines() if EXIT_GUARD_MARK in ln), "")
+            if line:
+                print(f"run_scenario: warning: the {self.tag} run: {line.split(';')[0]} (stacks in {log})",
+                      file=sys.stderr)
         if self.realtime:
             from ..bag.runlog import open_bag, runlog_from_bag
             return runlog_from_bag(open_bag(self.bag_dir), self.setup, self.ftc, strict=False), self.wall

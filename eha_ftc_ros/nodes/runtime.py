@@ -150,6 +150,43 @@ def dump_stacks_on_sigusr1() -> None:
         pass
 
 
+#: a process whose nodes are finished (logs written, bag closed) exits within this time, whatever
+#: its teardown waits for: see exit_guard
+EXIT_GUARD_S = 10.0
+
+#: the first words of exit_guard's line (run_scenario looks for them in the node logs)
+EXIT_GUARD_MARK = "did not exit within"
+
+
+def exit_guard(code: int, prog: str, seconds: float | None = None) -> None:
+    """Arm the exit guard of a process whose work is done (its logs written, its bag closed): if it
+    is still alive ``seconds`` (default EXIT_GUARD_S) from now -- the DDS teardown (destroying the
+    entities, rclpy's shutdown, the interpreter's exit) waits for something that does not come --
+    it writes one line and every thread's stack to stderr and ends with ``code``.  The guard is a
+    daemon thread, which needs the GIL; if a native call holds it, faulthandler (a C thread)
+    writes the stacks and ends the process with exit code 1 ``seconds`` later.  Only for a process's
+    main: the guard is never disarmed."""
+    import faulthandler
+    seconds = EXIT_GUARD_S if seconds is None else float(seconds)
+
+    def fire():
+        try:
+            sys.stderr.write(f"{prog}: the process {EXIT_GUARD_MARK} {seconds:g} s of its work's end (its ROS "
+                             f"teardown waits); it exits with code {code}; where each thread waits:\n")
+            sys.stderr.flush()
+            faulthandler.dump_traceback(all_threads=True)
+        finally:
+            os._exit(code)
+
+    t = threading.Timer(seconds, fire)
+    t.daemon = True
+    t.start()
+    try:
+        faulthandler.dump_traceback_later(2 * seconds, exit=True)
+    except (ValueError, OSError, RuntimeError):  # stderr has no file descriptor
+        pass
+
+
 def init(args=None, context=None):
     """rclpy.init with the params files checked first, the package's Fast DDS profile applied
     (apply_dds_profile) and rcl errors as one line.
@@ -295,10 +332,12 @@ def spin(ex, nodes, ok, bus=None) -> None:
             pass
 
 
-def shutdown(ex, nodes, started: bool = True) -> None:
+def shutdown(ex, nodes, started: bool = True, guard=None) -> None:
     """Finish (logs, bag) and destroy the nodes.  ``started`` False (a start-up error before the
     loop ran): no node writes its log or reports a run, and a hosted recorder removes its bag, so
-    the failed command leaves nothing behind and can be run again as it is once fixed."""
+    the failed command leaves nothing behind and can be run again as it is once fixed.
+    ``guard``: (exit code, prog) of a process's main: exit_guard is armed once the nodes are
+    finished, before their ROS entities are destroyed."""
     import rclpy
     for n in nodes:
         try:
@@ -308,6 +347,8 @@ def shutdown(ex, nodes, started: bool = True) -> None:
                 n.discard()
         except Exception:  # noqa: BLE001
             pass
+    if guard is not None:
+        exit_guard(*guard)
     if ex is not None:  # release the nodes from the executor before destroying them
         try:
             ex.shutdown(timeout_sec=1.0)
@@ -425,7 +466,7 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, d
             print(f"{prog}: {' '.join(str(exc).split())}", file=sys.stderr)
             code = 1
     finally:
-        shutdown(ex, nodes, started)
+        shutdown(ex, nodes, started, guard=(code if sys.exc_info()[0] is None else 1, prog))
     return code
 
 
