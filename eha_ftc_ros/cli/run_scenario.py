@@ -353,6 +353,18 @@ def merge_logs(setup, log_dir: Path, ftc: bool):
                   faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc)
 
 
+def exit_guard_lines(work: Path) -> list:
+    """One line for each process of the run in ``work`` that its exit guard ended (runtime.exit_guard:
+    its work was done, its ROS teardown did not end), naming the log that holds its stacks."""
+    from ..nodes.runtime import EXIT_GUARD_MARK
+    out = []
+    for log in sorted(Path(work).glob("*.log")):
+        line = next((ln for ln in log.read_text(errors="replace").splitlines() if EXIT_GUARD_MARK in ln), "")
+        if line:
+            out.append(f"{line.split(';')[0]} (stacks in {log})")
+    return out
+
+
 class GraphRun:
     """One run through the graph (see run_graph), driven by ``tick()``, so that several runs can go
     at once from one thread (run_graphs): a lockstep tick does not block for longer than its spin
@@ -532,12 +544,8 @@ class GraphRun:
         if self.incomplete:
             print(f"run_scenario: warning: {self.bag_dir}: {self.incomplete.split('recorder]: ', 1)[-1]}",
                   file=sys.stderr)
-        from ..nodes.runtime import EXIT_GUARD_MARK
-        for log in sorted(self.work.glob("*.log")):  # a process ended by its exit guard: say so
-            line = next((ln for ln in log.read_text(errors="replace").splitlines() if EXIT_GUARD_MARK in ln), "")
-            if line:
-                print(f"run_scenario: warning: the {self.tag} run: {line.split(';')[0]} (stacks in {log})",
-                      file=sys.stderr)
+        for line in exit_guard_lines(self.work):
+            print(f"run_scenario: warning: the {self.tag} run: {line}", file=sys.stderr)
         if self.realtime:
             from ..bag.runlog import open_bag, runlog_from_bag
             return runlog_from_bag(open_bag(self.bag_dir), self.setup, self.ftc, strict=False), self.wall

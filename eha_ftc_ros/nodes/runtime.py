@@ -171,6 +171,7 @@ def exit_guard(code: int, prog: str, seconds: float | None = None) -> None:
 
     def fire():
         try:
+            sys.stdout.flush()
             sys.stderr.write(f"{prog}: the process {EXIT_GUARD_MARK} {seconds:g} s of its work's end (its ROS "
                              f"teardown waits); it exits with code {code}; where each thread waits:\n")
             sys.stderr.flush()

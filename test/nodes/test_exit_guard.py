@@ -5,7 +5,6 @@ Twice a node process (the fault injector of a four-process run, the flight-compu
 the mixed deployment) did the last sample of its run and never exited; the runner then failed
 the run as stalled. Each case runs in a process of its own: the guard is never disarmed.
 """
-import os
 import subprocess
 import sys
 import textwrap
@@ -97,3 +96,21 @@ def test_run_nodes_arms_it_once_its_nodes_are_finished():
     assert f"stuck: the process {EXIT_GUARD_MARK} 1 s" in r.stderr
     assert "destroy_node" in r.stderr
     assert wall < 60.0
+
+
+def test_run_scenario_names_a_process_its_guard_ended(tmp_path):
+    """The line the guard writes into a node's log is the warning run_scenario prints for a run
+    that was otherwise good: the program, the time, and the log with the stacks."""
+    from eha_ftc_ros.cli.run_scenario import exit_guard_lines
+    r, _ = _run("""
+        import time
+        from eha_ftc_ros.nodes import runtime
+        runtime.exit_guard(0, "estimator", 0.5)
+        time.sleep(120)
+    """)
+    assert r.returncode == 0
+    (tmp_path / "estimator.log").write_text("[INFO] [estimator]: ready\n" + r.stderr)
+    (tmp_path / "plant.log").write_text("[INFO] [plant]: ready\n[INFO] [plant]: run done\n")
+    assert exit_guard_lines(tmp_path) == [
+        f"estimator: the process {EXIT_GUARD_MARK} 0.5 s of its work's end (its ROS teardown waits) "
+        f"(stacks in {tmp_path / 'estimator.log'})"]
