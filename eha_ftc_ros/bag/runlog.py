@@ -120,7 +120,7 @@ def bag_is_ftc(reader: BagReader, namespace: str = "") -> Optional[bool]:
     try:
         for _topic, _t, msg in reader.decoded("/diagnostics"):
             for st in msg.status:
-                if st.name == (namespace.strip("/") + "/" if namespace.strip("/") else "") + "eha/controller":
+                if st.name == _status_name(namespace, "eha/controller"):
                     for kv in st.values:
                         if kv.key == "ftc_enabled":
                             return kv.value.lower() == "true"
@@ -137,6 +137,7 @@ def setup_from_bag(reader: BagReader, scenario: Optional[str] = None, config_dir
     att = reader.attachments() if (scenario is None or config_dir is None) else {}
     work = Path(workdir or tempfile.mkdtemp(prefix="eha_bag_setup_"))
     work.mkdir(parents=True, exist_ok=True)
+    attached = scenario is None
     if scenario is None:
         data = att.get("scenario.yaml")
         if data is None:
@@ -152,6 +153,9 @@ def setup_from_bag(reader: BagReader, scenario: Optional[str] = None, config_dir
             for name, data in cfg.items():
                 (config_dir / Path(name).name).write_bytes(data)
     sc = Scenario.from_yaml(scenario)
+    name = bag_custom_data(reader).get("scenario")
+    if attached and name:  # the run's name (a file without `name:` is named after its stem, not "scenario")
+        sc.name = str(name)
     return load_setup(sc, config_dir), sc
 
 
@@ -243,7 +247,35 @@ def runlog_from_bag(reader: BagReader, setup, ftc: bool, *, strict: bool = True,
     f_true = np.stack([y[:, i] - h[:, i] for i in fidx], axis=1) if fidx else np.zeros((len(keys), 0))
     return RunLog(t=ks * T, x=x, x_ref=col("xr"), y=y, healthy=h, xhat=xhat, fhat=fhat, f_true=f_true,
                   residual=residual, alpha=alpha, u=col("u"), faulty_sensors=tuple(est.faulty_sensors),
-                  measured=tuple(est.measured_outputs), ftc=ftc)
+                  measured=tuple(est.measured_outputs), ftc=ftc,
+                  resets=observer_resets(reader, ns, T_ns, int(ks[-1])))
+
+
+def _status_name(namespace: str, node: str) -> str:
+    """The DiagnosticStatus name of ``node`` (``eha/estimator``) in ``namespace`` (run_namespace's form)."""
+    ns = namespace.strip("/")
+    return f"{ns}/{node}" if ns else node
+
+
+def observer_resets(reader: BagReader, namespace: str, T_ns: int, last_k: int) -> int:
+    """The estimator's observer resets up to sample ``last_k``: the largest ``observer_resets`` of
+    its /diagnostics stamped at or before that sample (it reports every reset at its sample)."""
+    name, half, out = _status_name(namespace, "eha/estimator"), T_ns // 2, 0
+    try:
+        for _topic, _t, msg in reader.decoded("/diagnostics"):
+            if (stamp_ns(msg) + half) // T_ns > last_k:
+                continue
+            for st in msg.status:
+                if st.name == name:
+                    for kv in st.values:
+                        if kv.key == "observer_resets":
+                            try:
+                                out = max(out, int(kv.value))
+                            except ValueError:
+                                pass
+    except BagError:  # no /diagnostics in the bag (a --topics subset)
+        pass
+    return out
 
 
 def load_run(path, scenario=None, config_dir=None, strict=True, ftc: Optional[bool] = None,

@@ -350,7 +350,8 @@ def merge_logs(setup, log_dir: Path, ftc: bool):
     f_true = np.stack([y[:, i] - h[:, i] for i in fidx], axis=1) if fidx else np.zeros((len(y), 0))
     return RunLog(t=P["t"], x=P["x"], x_ref=C["x_ref"], y=y, healthy=h, xhat=E["xhat"], fhat=E["fhat"],
                   f_true=f_true, residual=E["residual"], alpha=E["alpha"], u=C["u"],
-                  faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc)
+                  faulty_sensors=tuple(est.faulty_sensors), measured=tuple(est.measured_outputs), ftc=ftc,
+                  resets=int(E["resets"]))
 
 
 def exit_guard_lines(work: Path) -> list:

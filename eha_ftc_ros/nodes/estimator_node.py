@@ -60,6 +60,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         self.done = self.logged = False
         self.k = 0                 # next sample to correct
         self.resets = self.caught_up = 0
+        self.reset_seen = False  # a reset since the last /diagnostics: the next sample reports it
         self.join = SampleJoiner({"y": 0, "u": 1}, lockstep=self.lockstep, depth=256,
                                  **W.realtime_clock(self, on_restart=self.restart))
         self.corrected = False     # the observer holds a corrected sample awaiting predict
@@ -153,6 +154,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
         self.corrected = True
         if e.reset:
             self.resets = self.fe.resets
+            self.reset_seen = True
             self.guard.bad("estimator", self.fe.last_event)
         return e.xhat, e.fhat, e.residual, e.alpha
 
@@ -173,7 +175,9 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
             L = self.L
             L["xhat"][k], L["fhat"][k], L["residual"][k], L["alpha"][k] = xhat, fhat, r, alpha
         self.last = (xhat, fhat, r, alpha)
-        if k % self.p["diagnostics_period_samples"] == 0:
+        if k % self.p["diagnostics_period_samples"] == 0 or self.reset_seen:
+            # every reset is reported at its sample: a bag holds the run's count (bag.runlog)
+            self.reset_seen = False
             W.periodic_diag(self, self.publish_diag, k)
 
     def publish_diag(self, k):
@@ -201,7 +205,7 @@ class EstimatorNode(c.UnsetReadsNotSet, Node):
 
     def finish(self):
         if self.lockstep:
-            runtime.save_lockstep_log(self, **self.L)
+            runtime.save_lockstep_log(self, **self.L, resets=np.array(self.fe.resets))
         elif not self.logged and self.p["log_path"]:  # realtime: per-sample alpha, f-hat, catch-ups
             self.logged = True
             runtime.save_npz(self.p["log_path"], **{k: np.array(v) for k, v in self.S.items()},

@@ -143,9 +143,14 @@ def bag_counts(bag_dir: Path) -> dict:
 
 @pytest.mark.parametrize("deployment", ["composed", "processes"])
 def test_run_scenario_matches_simulate(tmp_path, deployment):
-    """Both deployments: results.json identical to simulate's, every topic recorded once per sample.
-    No --domain-id: the default, the two runs side by side on two domains of their own."""
-    sc = temp_scenario(tmp_path, duration_s=1.0)
+    """Both deployments: results.json identical to simulate's, and to analyze's of the bags, every
+    topic recorded once per sample.  No --domain-id: the default, the two runs side by side on two
+    domains of their own.  A sensor noise fault the observer cannot follow: it resets (the counts
+    reach the results from the estimator's log and from the bag's /diagnostics); the scenario has
+    no name: it is named after its file in all three."""
+    sc = temp_scenario(tmp_path, duration_s=1.0, name=None, windows_s=[[0.0, 0.5], [0.5, 1.0]],
+                       faults=[{"sensor": "rod_pressure", "kind": "noise", "onset_s": 0.5, "magnitude": 5.0e7,
+                                "distribution": "gaussian"}])
     env = os.environ.copy()
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     t0 = time.monotonic()
@@ -162,6 +167,11 @@ def test_run_scenario_matches_simulate(tmp_path, deployment):
     a = json.loads((tmp_path / "g" / "results.json").read_text())
     b = json.loads((tmp_path / "s" / "results.json").read_text())
     assert a == b
+    assert a["scenario"] == sc.stem and a["no_ftc"]["observer_resets"] > 0 and a["ftc"]["observer_resets"] > 0
+    r3 = subprocess.run([sys.executable, "-m", "eha_ftc_ros.cli.analyze", str(tmp_path / "g" / "bags"), "--out",
+                         str(tmp_path / "a"), "--no-figures"], env=env, capture_output=True, text=True, timeout=120)
+    assert r3.returncode == 0, r3.stderr
+    assert json.loads((tmp_path / "a" / "results.json").read_text()) == b
     counts = bag_counts(tmp_path / "g" / "bags" / "ftc")
     assert "/eha/pump/applied" not in counts   # realtime only: lockstep has no such publisher (no empty channel)
     per_sample = {t: n for t, n in counts.items() if t != "/diagnostics"}
