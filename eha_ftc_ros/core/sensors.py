@@ -7,8 +7,9 @@ Configuration per sensor (SENSOR_NAMES), e.g. from a scenario YAML::
       rod_pressure: {noise: uniform, amplitude: 500.0, seed: 1, quantization: 0.0}
 
 ``noise``: "none" | "uniform" (amplitude = half-width) | "gaussian" (amplitude = std);
-``amplitude`` in sensor units (m or Pa), >= 0; ``quantization``: step (sensor units, 0 = off),
-the reading is rounded to the nearest multiple (exact halves round up, towards +inf); ``seed``: int >= 0,
+``amplitude`` in sensor units (m or Pa), >= 0 and at most 2 full scales (as a fault's size);
+``quantization``: step (sensor units, 0 = off, else within [1e-12, 1] full scale), the reading is
+rounded to the nearest multiple (exact halves round up, towards +inf); ``seed``: int >= 0,
 default = the sensor's index in SENSOR_NAMES (0, 1, 2) so that sensors are not correlated.
 Missing sensors are ideal.  Noise is pre-generated in blocks with numpy.random.default_rng(seed).
 
@@ -24,8 +25,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .faults import SENSOR_NAMES, SENSOR_RANGES, clip_reading, in_range  # noqa: F401 (re-exported)
+from .faults import SENSOR_NAMES, SENSOR_RANGES, clip_reading, fault_size_limit, full_scale, in_range  # noqa: F401
 from .params import ConfigError
+
+#: the finest quantisation step, as a fraction of the sensor's full scale (a 40-bit converter):
+#: a finer one is no quantisation, and a reading divided by a subnormal step overflows
+MIN_QUANTIZATION_FRACTION = 1e-12
 
 NOISE_DISTRIBUTIONS = ("none", "uniform", "gaussian")
 _BLOCK = 4096  # noise samples drawn per numpy call
@@ -81,9 +86,23 @@ class SensorNoise:
                               f"(allowed: {', '.join(_KEYS)})")
         try:
             return cls(distribution=d.get("noise", "none"), amplitude=d.get("amplitude", 0.0),
-                       quantization=d.get("quantization", 0.0), seed=d.get("seed", default_seed))
+                       quantization=d.get("quantization", 0.0), seed=d.get("seed", default_seed)).check_range(sensor)
         except ConfigError as exc:
             raise ConfigError(str(exc).replace("sensor noise", f"sensor '{sensor}'", 1)) from None
+
+    def check_range(self, sensor: str) -> "SensorNoise":
+        """The noise amplitude is at most fault_size_limit(sensor) (the largest fault, 2 full scales)
+        and the quantisation step 0 or within [MIN_QUANTIZATION_FRACTION, 1] full scale; returns self."""
+        fs, unit = full_scale(sensor), "m" if sensor == "position" else "Pa"
+        top = fault_size_limit(sensor)
+        if self.amplitude > top:
+            raise ConfigError(f"sensor '{sensor}': amplitude {self.amplitude:g} {unit} is above {top:g} {unit} "
+                              f"(2 x its full scale of {fs:g} {unit})")
+        q, q_min = self.quantization, MIN_QUANTIZATION_FRACTION * fs
+        if q != 0.0 and not q_min <= q <= fs:
+            raise ConfigError(f"sensor '{sensor}': quantization {q:g} {unit} is outside [{q_min:g}, {fs:g}] {unit} "
+                              f"(0 = none; at most its full scale)")
+        return self
 
     def to_dict(self) -> dict:
         return {"noise": self.distribution, "amplitude": self.amplitude,
@@ -134,7 +153,8 @@ class SensorSuite:
                  rod_pressure: SensorNoise | None = None) -> None:
         cfgs = (position, head_pressure, rod_pressure)
         self.config: dict[str, SensorNoise] = {
-            n: (c if c is not None else SensorNoise(seed=i)) for i, (n, c) in enumerate(zip(SENSOR_NAMES, cfgs))}
+            n: (c if c is not None else SensorNoise(seed=i)).check_range(n)
+            for i, (n, c) in enumerate(zip(SENSOR_NAMES, cfgs))}
         self._ch = tuple(_Channel(self.config[n]) for n in SENSOR_NAMES)
 
     @classmethod

@@ -57,7 +57,7 @@ def test_noise_is_deterministic_per_seed_and_reset():
 
 
 def test_default_seeds_differ_between_sensors():
-    cfg = {n: {"noise": "uniform", "amplitude": 1.0} for n in SENSOR_NAMES}
+    cfg = {n: {"noise": "uniform", "amplitude": 0.01 if n == "position" else 1.0} for n in SENSOR_NAMES}
     s = SensorSuite.from_dict(cfg)
     assert [s.config[n].seed for n in SENSOR_NAMES] == [0, 1, 2]
     r = readings(s, 1000, truth=(0.0, 0.0, 0.0))
@@ -90,7 +90,7 @@ def test_noise_then_quantization():
 
 
 def test_none_with_amplitude_is_ideal():
-    s = SensorSuite.from_dict({"position": {"noise": "none", "amplitude": 1.0}})
+    s = SensorSuite.from_dict({"position": {"noise": "none", "amplitude": 0.01}})
     assert s.is_ideal and s.measure(*TRUTH) == TRUTH
 
 
@@ -124,10 +124,35 @@ def test_sensor_noise_direct_construction():
     ({"rod_pressure": {"noise": "uniform", "amplitud": 5.0}}, "sensor 'rod_pressure': unknown field\\(s\\) 'amplitud'"),
     ({"rod_pressure": "uniform"}, "sensor 'rod_pressure': expected a mapping"),
     (["position"], "sensors: expected a mapping"),
+    # bounded: a reading divided by a subnormal step overflowed math.floor, and a 1e308 amplitude
+    # overflowed numpy's uniform (the plant node died in its timer callback)
+    ({"rod_pressure": {"quantization": 1e-320}}, "sensor 'rod_pressure': quantization 9.99989e-321 Pa is outside "
+                                                 "\\[2.5e-05, 2.5e\\+07\\] Pa"),
+    ({"position": {"quantization": 0.5}}, "sensor 'position': quantization 0.5 m is outside \\[7e-14, 0.07\\] m"),
+    ({"rod_pressure": {"noise": "uniform", "amplitude": 1e308}}, "sensor 'rod_pressure': amplitude 1e\\+308 Pa is "
+                                                                 "above 5e\\+07 Pa"),
+    ({"head_pressure": {"noise": "gaussian", "amplitude": 5.0000001e7}}, "sensor 'head_pressure': amplitude"),
 ])
 def test_validation_errors(cfg, msg):
     with pytest.raises(ValueError, match=msg):
         SensorSuite.from_dict(cfg)
+
+
+def test_a_suite_built_directly_checks_the_ranges_too():
+    with pytest.raises(ValueError, match="sensor 'rod_pressure': quantization 1e-300 Pa is outside"):
+        SensorSuite(rod_pressure=SensorNoise("none", 0.0, 1e-300))
+    with pytest.raises(ValueError, match="sensor 'position': amplitude 0.2 m is above 0.14 m"):
+        SensorSuite(position=SensorNoise("gaussian", 0.2))
+
+
+def test_the_largest_allowed_noise_and_the_finest_and_coarsest_steps_give_finite_readings():
+    s = SensorSuite.from_dict({"position": {"quantization": 0.07 * 1e-12},
+                               "head_pressure": {"noise": "uniform", "amplitude": 5e7, "quantization": 2.5e7},
+                               "rod_pressure": {"noise": "gaussian", "amplitude": 5e7, "quantization": 2.5e-5}})
+    r = np.array([s.measure(0.034, 2.4e7, 1e5) for _ in range(5000)])
+    assert np.all(np.isfinite(r))
+    assert set(np.unique(r[:, 1])) <= {0.0, 2.5e7}   # saturated to the range, on the steps
+    assert r[:, 2].min() == 0.0 and r[:, 2].max() == 2.5e7 and 0 < np.mean(r[:, 2] == 0.0) < 1
 
 
 # --------------------------------------------------------------------------------------------
