@@ -212,12 +212,23 @@ def detection_summary(t, fault_active, detected, merge_gap: int = 0) -> dict:
     * ``missed_detection``: True when some episode was missed, None when no fault was active.
       Before, one detected episode hid every later missed one.
 
-    ``t`` (s), ``fault_active`` and ``detected`` (bool): 1-D arrays of equal length."""
+    ``t`` (s) and ``detected`` (bool): 1-D arrays of equal length; ``fault_active`` (bool): 1-D of
+    that length, or 2-D with one such row per fault source (a sensor): each row makes its own
+    episodes, never merged with another row's, and the episodes are taken in order of their first
+    sample (of their row, for equal ones)."""
     tv = _vec("t", t)
-    a, d = _flags(fault_active, detected)
-    _same_len(t=tv, fault_active=a, detected=d)
+    rows = np.asarray(fault_active, dtype=bool)
+    rows = rows[None, :] if rows.ndim == 1 else rows
+    if rows.ndim != 2:
+        raise ConfigError("fault_active must be 1-D, or 2-D with one row per fault source")
+    episodes = []
+    for j, row in enumerate(rows):
+        a, d = _flags(row, detected)
+        _same_len(t=tv, fault_active=a, detected=d)
+        episodes += [(i0, j, i1) for i0, i1 in fault_episodes(a, merge_gap)]
     delays, at_onset, missed = [], 0, 0
-    for i0, i1 in fault_episodes(a, merge_gap):
+    for i0, j, i1 in sorted(episodes):
+        a = rows[j]
         hit = np.nonzero(a[i0:i1] & d[i0:i1])[0]
         raised = i0 > 0 and bool(d[i0 - 1])
         at_onset += raised

@@ -392,28 +392,35 @@ def recovery_samples(log: RunLog) -> int:
 
 
 def fault_masks(log: RunLog, settle_s: float, fault_specs=()) -> tuple[np.ndarray, np.ndarray]:
-    """(active, fault_free) sample masks of a run.
+    """(active, fault_free) sample masks of a run; ``active`` is (3, N), one row per sensor
+    (SENSOR_NAMES order), so that the faults of one sensor make episodes of their own
+    (metrics.detection_summary): a detected fault on one sensor no longer hid a missed one on
+    another that started less than RECOVERY_S after it.
 
-    active: a fault on any sensor has an effect (injected fault != 0, per channel relative to its
-    own peak), or a signal-following fault (stuck, gain, noise, dropout, delay) is inside its
-    window.  A fault on a sensor that the configuration does not estimate (a head-side fault with
+    active: a fault on the sensor has an effect (injected fault != 0, relative to the channel's
+    own peak), or a signal-following fault (stuck, gain, noise, dropout, delay) of the sensor is
+    inside its window.  A fault on a sensor that the configuration does not estimate (a head-side fault with
     the default rod-side estimator) is a fault all the same: it cannot raise alpha, so it is a
     missed detection, not 'no fault' (before, the report said 'missed n/a (no fault)' for a 6 kPa
     head-side bias that moved the piston by 0.99 mm, and counted its samples as fault-free).
     fault_free: the estimator is armed (t >= settle_s), no fault is active, and the last active
     sample is more than RECOVERY_S ago: where alpha > 0 is a false alarm.
     """
+    from .faults import SENSOR_NAMES
     t = log.t
     inj = log.y - log.healthy            # (N, 3): the injected fault on every sensor
-    scale = np.max(np.abs(inj), axis=0) if inj.size else np.zeros(3)
-    active = np.any(np.abs(inj) > 1e-9 * np.maximum(scale, 1e-30), axis=1) if inj.size \
-        else np.zeros(t.shape, dtype=bool)
+    if inj.size:
+        scale = np.max(np.abs(inj), axis=0)
+        by_sensor = (np.abs(inj) > 1e-9 * np.maximum(scale, 1e-30)).T.copy()
+    else:
+        by_sensor = np.zeros((len(SENSOR_NAMES), t.size), dtype=bool)
     for f in fault_specs:
         if f.get("kind") not in PIECEWISE_LINEAR_KINDS:
             on = float(f.get("onset_s", 0.0))
             dur = f.get("duration_s")
             end = on + float(dur) if dur is not None else math.inf
-            active |= (t >= on) & (t < end)
+            by_sensor[SENSOR_NAMES.index(f["sensor"])] |= (t >= on) & (t < end)
+    active = np.any(by_sensor, axis=0)
     recovering = np.zeros(t.shape, dtype=bool)
     idx = np.nonzero(active)[0]
     if idx.size:
@@ -424,7 +431,7 @@ def fault_masks(log: RunLog, settle_s: float, fault_specs=()) -> tuple[np.ndarra
         last = np.maximum.accumulate(last)
         recovering = (np.arange(t.size) - last <= n_rec) & (last >= 0) & ~active
     fault_free = (t >= settle_s) & ~active & ~recovering
-    return active, fault_free
+    return by_sensor, fault_free
 
 
 def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> dict:

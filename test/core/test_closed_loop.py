@@ -163,6 +163,19 @@ def test_a_fault_on_a_sensor_the_estimator_does_not_estimate_is_a_missed_detecti
     assert res["ftc"]["false_alarm_rate"] == 0.0
 
 
+def test_a_detected_fault_on_one_sensor_does_not_hide_a_missed_one_on_another_soon_after():
+    # rod 6 kPa at 1-1.5 s (detected), head 6 kPa at 2-4 s (the rod-side estimator cannot see it): 0.5 s
+    # apart, less than the 1-s recovery. Before, the two were one detected episode: missed False
+    s = load_setup(Scenario.from_dict(_doc("rod_then_head", 5.0, [
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 1.0, "duration_s": 0.5, "magnitude": 6000.0},
+        {"kind": "bias", "sensor": "head_pressure", "onset_s": 2.0, "duration_s": 2.0, "magnitude": 6000.0}])))
+    b = run(s, ftc=True)
+    res = results_for(s, run(s, ftc=False), b)["ftc"]
+    assert not np.any(b.alpha[(b.t >= 2.0) & (b.t < 4.0)] > 0)
+    assert res["fault_episodes"] == 2 and res["missed_episodes"] == 1 and res["missed_detection"] is True
+    assert 0.0 <= res["detection_delay_s"] < 0.02 and res["detection_delays_s"][1] is None
+
+
 def test_a_fault_starting_as_the_gate_arms_has_its_onset_transient_excluded_from_the_estimate_error():
     # a 6 kPa bias at 0.5 s (= arm_after_s): its step is at the first scored sample.  Before, it was not found as
     # a change and the estimate's 50-ms convergence was scored: 5622 Pa, against 218 Pa for an onset at 0.55 s

@@ -277,6 +277,25 @@ def test_a_later_missed_episode_is_a_missed_detection():
     assert M.missed_detection(active, det, merge_gap=400) is False
 
 
+def test_the_episodes_of_two_fault_sources_are_never_merged():
+    # source 0 (rod) 0.1-0.3 s, detected; source 1 (head) 0.6-0.8 s, never: within one merge gap, as
+    # one 1-D mask they were one detected episode; as two rows they are two, the second missed
+    t = np.arange(0, 1000) * T
+    rows = np.stack([(t >= 0.1) & (t < 0.3), (t >= 0.6) & (t < 0.8)])
+    det = (t >= 0.12) & (t < 0.35)
+    assert M.detection_summary(t, rows.any(axis=0), det, merge_gap=400)["missed_episodes"] == 0
+    r = M.detection_summary(t, rows, det, merge_gap=400)
+    assert r["fault_episodes"] == 2 and r["missed_episodes"] == 1 and r["missed_detection"] is True
+    assert r["detection_delays_s"][0] == pytest.approx(0.02) and math.isnan(r["detection_delays_s"][1])
+    # taken in order of onset, whatever the row; a source's own spans still merge
+    r = M.detection_summary(t, rows[::-1], det, merge_gap=400)
+    assert r["detection_delays_s"][0] == pytest.approx(0.02) and math.isnan(r["detection_delays_s"][1])
+    both = np.stack([rows[0] | ((t >= 0.5) & (t < 0.55)), rows[1]])
+    assert M.detection_summary(t, both, det, merge_gap=400)["fault_episodes"] == 2
+    with pytest.raises(ValueError, match="one row per fault source"):
+        M.detection_summary(t, rows[None], det)
+
+
 def test_a_detection_after_the_fault_ended_is_no_detection_delay():
     # fault active 0.1-0.2 s, alpha > 0 only from 0.5 s (a false alarm): before, 'delay 0.4 s' for a missed fault
     t = np.arange(0, 1000) * T
