@@ -128,7 +128,9 @@ class Player:
                             spin(0.001)
                 else:
                     target = wall0 + (log_ns - first) / 1e9 / rate
-                    while True:
+                    while True:  # until the message's time (a long gap, a slow --rate): still stoppable
+                        if stop is not None and stop():
+                            return False
                         dt = target - time.monotonic()
                         if dt <= 0:
                             break
@@ -178,9 +180,11 @@ def run_publish(args) -> int:
     # before rclpy.init creates the DDS participant.  --fast: a 5-ms heartbeat paces its waits for
     # acknowledgements; otherwise the nodes' profile, so the final wait is short
     runtime.apply_dds_profile(name=runtime.DDS_PROFILE_FAST_REPLAY if args.fast else runtime.DDS_PROFILE)
-    stop = {"flag": False}
+    stop = {"flag": False, "signal": signal.SIGINT}
 
-    def on_signal(_s, _f):
+    def on_signal(signum, _f):
+        if not stop["flag"]:
+            stop["signal"] = signum  # the exit code: 130 for SIGINT, 143 for SIGTERM
         stop["flag"] = True
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     ctx = Context()
@@ -244,7 +248,7 @@ def run_publish(args) -> int:
               f"({loops} pass{'es' if loops != 1 else ''}{', interrupted' if stop['flag'] else ''})")
         for w in player.warnings():
             print(f"replay: warning: {w}", file=sys.stderr)
-        return 130 if stop["flag"] else 0
+        return 128 + int(stop["signal"]) if stop["flag"] else 0
     finally:
         ex.shutdown(timeout_sec=1.0)
         node.destroy_node()

@@ -45,7 +45,7 @@ node with a scenario copy whose estimator overrides carry the gains' design sett
 node's start-up and each sample.
 
 Exit codes: 0 ok, 2 bad input (missing / corrupt / truncated bag, topic not in the bag,
-unknown type, bad gains), 130 interrupted. Outputs are written to a temporary directory
+unknown type, bad gains), 130 interrupted (SIGINT; 143 for SIGTERM while it publishes). Outputs are written to a temporary directory
 and moved into place only when complete.
 """
 from __future__ import annotations

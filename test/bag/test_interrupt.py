@@ -19,8 +19,17 @@ def _env():
     return env
 
 
-def _interrupt(proc, ready, timeout=180.0, after_s=1.0):
-    """SIGINT to ``proc`` once ``ready()`` holds (then ``after_s`` more), and its (rc, stderr)."""
+def _catches(pid: int, sig) -> bool:
+    """The process ``pid`` has a handler for ``sig`` (SigCgt of /proc/PID/status)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (int(sig) - 1) & 1)
+    return False
+
+
+def _interrupt(proc, ready, timeout=180.0, after_s=1.0, send=True):
+    """SIGINT to ``proc`` once ``ready()`` holds (then ``after_s`` more), and its (rc, stderr);
+    ``send`` False: only the wait."""
     t0 = time.monotonic()
     while not ready():
         assert proc.poll() is None, proc.communicate()
@@ -28,6 +37,8 @@ def _interrupt(proc, ready, timeout=180.0, after_s=1.0):
         time.sleep(0.05)
     time.sleep(after_s)
     assert proc.poll() is None, "finished before the interrupt: the test needs a longer job"
+    if not send:
+        return None
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     return proc.returncode, err
@@ -133,3 +144,23 @@ def test_ctrl_c_while_replay_fast_waits_for_subscribers(tmp_path):
     assert rc == 130, err
     assert err.strip().splitlines()[-1] == "replay: interrupted", err
     assert time.monotonic() - t0 < 100     # well before the 120-s wait would have ended
+
+
+def test_replay_at_a_slow_rate_stops_at_once_on_sigint_and_sigterm(tmp_path):
+    """At --rate 1e-6 the 1-ms gaps of the bag are 1000 s of wall time: the wait for the next message
+    looked at no signal, so SIGINT ended replay only once that message was due, and SIGTERM never."""
+    sys.path.insert(0, str(ROOT / "test" / "nodes"))
+    from graph_util import next_domain
+    for sig, code in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
+        env = dict(_env(), ROS_DOMAIN_ID=str(next_domain()))
+        proc = subprocess.Popen([sys.executable, "-m", "eha_ftc_ros.cli.replay", str(ROOT / "bags" / "paper_ftc"),
+                                 "--rate", "1e-6"], cwd=tmp_path, env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        _interrupt(proc, lambda: _catches(proc.pid, signal.SIGTERM), after_s=2.0, send=False)
+        # its handlers are in, it has published the first message and waits for the second (~1000 s away)
+        t0 = time.monotonic()
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+        assert time.monotonic() - t0 < 20.0
+        assert proc.returncode == code, err
+        assert "(1 pass, interrupted)" in out and "Traceback" not in err, out + err
