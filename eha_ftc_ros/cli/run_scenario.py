@@ -744,6 +744,10 @@ def _run(args, sc, setup, topics, domains: list) -> int:
         got["signal"] = signum
         SHIELD.interrupt(signum)
     old = {sig: signal.signal(sig, on_term) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore():
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     logs = {}
     from ..nodes.params import n_samples
     from .progress import Progress
@@ -794,29 +798,37 @@ def _run(args, sc, setup, topics, domains: list) -> int:
                 log, wall = run_graphs([r])[0]
                 report(tag, domains[0], log, wall)
     except KeyboardInterrupt:
+        restore()
         print("run_scenario: interrupted, nodes stopped", file=sys.stderr)
         return 128 + got["signal"]  # the shell's convention: 130 for SIGINT, 143 for SIGTERM
-    except RuntimeError as exc:
+    except (RuntimeError, BagError) as exc:  # BagError: a realtime run read back from its bag
+        restore()
         print(f"run_scenario: error: {exc}", file=sys.stderr)
         return 1
-    except BagError as exc:  # a realtime run read back from its bag
-        print(f"run_scenario: error: {exc}", file=sys.stderr)
-        return 1
+    except BaseException:
+        restore()
+        raise
+    path = None
+    try:  # the signals still end it with one line and their code while it writes the results and figures
+        res = results_for(setup, logs["no_ftc"], logs["ftc"])
+        print(metrics.format_table(res))
+        path = metrics.write_results(out / "results.json", res)
+        print(f"wrote {path}")
+        if not args.no_figures:
+            try:
+                from ..core.figures import make_figures
+            except ImportError:
+                make_figures = None
+            if make_figures is not None:
+                figs = make_figures(logs["no_ftc"], logs["ftc"], out / "figures", sc.name)
+                print(f"wrote {len(figs)} figures to {out / 'figures'}")
+    except KeyboardInterrupt:
+        print("run_scenario: interrupted " + (f"while writing the figures ({path} is complete)" if path else
+                                               f"before results.json was written (the runs are in {out})"),
+              file=sys.stderr)
+        return 128 + got["signal"]
     finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
-    res = results_for(setup, logs["no_ftc"], logs["ftc"])
-    print(metrics.format_table(res))
-    path = metrics.write_results(out / "results.json", res)
-    print(f"wrote {path}")
-    if not args.no_figures:
-        try:
-            from ..core.figures import make_figures
-        except ImportError:
-            make_figures = None
-        if make_figures is not None:
-            figs = make_figures(logs["no_ftc"], logs["ftc"], out / "figures", sc.name)
-            print(f"wrote {len(figs)} figures to {out / 'figures'}")
+        restore()
     return 0
 
 

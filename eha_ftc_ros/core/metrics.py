@@ -399,11 +399,18 @@ def build_results(scenario_name: str, sample_period_s: float, windows, no_ftc: M
 
 
 def write_results(path: str | Path, results: Mapping[str, Any]) -> Path:
-    """Write results as strict JSON (NaN -> null, indent 2), creating parent folders; returns the path."""
+    """Write results as strict JSON (NaN -> null, indent 2), creating parent folders; returns the
+    path.  Whole or not at all (a temporary file renamed): an interrupt never leaves half a file."""
+    import os
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(to_json_types(results), indent=2, allow_nan=False)
-    path.write_text(text + "\n")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text + "\n")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 

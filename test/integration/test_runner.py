@@ -1,6 +1,7 @@
 """run_scenario's runner: progress lines, and stall detection that stops a run whose loop makes
 no progress (here: the graph process frozen with SIGSTOP) with an error naming where it stopped."""
 import io
+import json
 import os
 import re
 import signal
@@ -141,6 +142,34 @@ def test_an_interrupted_run_stops_its_nodes_and_exits_with_the_signals_code(tmp_
     assert err.strip().splitlines()[-1] == "run_scenario: interrupted, nodes stopped", err
     for pid in graph:
         assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_while_the_figures_are_written_is_one_line_and_its_code(tmp_path, sig, code):
+    """After the runs, while results.json and the figures are written: before, the handlers were
+    gone by then, and a Ctrl-C printed a KeyboardInterrupt traceback from inside matplotlib (exit
+    -2), a SIGTERM killed the process without a word (-15) with 9 of 13 PNGs written."""
+    sc = temp_scenario(tmp_path, duration_s=1.0)
+    env = os.environ.copy()
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    out = tmp_path / "g"
+    r = subprocess.Popen([sys.executable, "-u", "-m", "eha_ftc_ros.cli.run_scenario", str(sc), "--out", str(out),
+                          "--domain-id", str(next_domain()), "--no-record"],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in r.stdout:  # the figures (about a second of matplotlib) start after this line
+            if line.startswith("wrote ") and line.rstrip().endswith("results.json"):
+                r.send_signal(sig)
+                break
+        rest, err = r.communicate(timeout=120)
+    finally:
+        if r.poll() is None:
+            r.kill()
+            r.wait()
+    assert r.returncode == code, (r.returncode, err)
+    assert err.strip().splitlines() == [f"run_scenario: interrupted while writing the figures "
+                                        f"({out / 'results.json'} is complete)"], err
+    assert "wrote" not in rest and json.loads((out / "results.json").read_text())["scenario"]
 
 
 def test_select_topics_names_checks_and_realtime_needs(tmp_path):
