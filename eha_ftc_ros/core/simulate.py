@@ -96,6 +96,18 @@ class Scenario:
             for k in doc.get(key) or {}:  # a mapping (checked above) or absent
                 if k not in known:
                     raise ConfigError(f"scenario {where}: unknown key {k!r} in {key} (known: {', '.join(known)})")
+        est = doc.get("estimator") or {}
+        for k in ("file", "gains"):  # file names in the config directory (a number was a TypeError)
+            if k in est and not (isinstance(est[k], str) and est[k].strip()):
+                raise ConfigError(f"scenario {where}: estimator.{k} must be a file name in the config "
+                                  f"directory, got {est[k]!r}")
+        for k in ("measured_outputs", "faulty_sensors"):
+            if k in est:
+                from .synthesis import check_sensor_list
+                try:
+                    check_sensor_list(f"estimator.{k}", est[k])
+                except ConfigError as exc:
+                    raise ConfigError(f"scenario {where}: {exc}") from None
         try:
             name = doc.get("name")  # name: with no value is YAML null ("None" as a name before)
             sc = cls(name=str(name if name is not None else (path.stem if path else "scenario")), duration_s=float(doc.get("duration_s", 25.0)),

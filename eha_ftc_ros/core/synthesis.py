@@ -160,9 +160,11 @@ class EstimatorConfig:
         unknown = sorted(set(design) - known)
         if unknown:
             raise ConfigError(f"unknown estimator.design parameter(s): {', '.join(unknown)}")
-        kw = dict(measured_outputs=tuple(sec.get("measured_outputs", cls.measured_outputs)),
-                  faulty_sensors=tuple(sec.get("faulty_sensors", cls.faulty_sensors)), **design)
+        kw = dict(measured_outputs=sec.get("measured_outputs", cls.measured_outputs),
+                  faulty_sensors=sec.get("faulty_sensors", cls.faulty_sensors), **design)
         kw.update(overrides)
+        for k in ("measured_outputs", "faulty_sensors"):
+            check_sensor_list(f"estimator.{k}", kw[k])
         for g in ("scaling", "noise_std", "model_error_std"):
             if g in kw:
                 if not isinstance(kw[g], dict):
@@ -176,6 +178,15 @@ class EstimatorConfig:
         for k in ("measured_outputs", "faulty_sensors"):
             kw[k] = tuple(kw[k])
         return cls(**kw)
+
+
+def check_sensor_list(what: str, v: Any) -> None:
+    """``v`` is a list of sensor names (strings): one line naming ``what`` otherwise (a bare string
+    was read letter by letter: "unknown sensor 'p'" for ``position``; null: "'NoneType' object is
+    not iterable")."""
+    if isinstance(v, str) or not isinstance(v, (list, tuple)) or not all(isinstance(s, str) for s in v):
+        raise ConfigError(f"{what} must be a list of sensor names (of position, head_pressure, rod_pressure), "
+                          f"got {v!r}")
 
 
 def load_estimator_config(path: str | Path, **overrides: Any) -> EstimatorConfig:

@@ -279,6 +279,16 @@ def _bad_inputs(tmp_path):
                               "YAML 1.1 reads 1.0e308 as a string: a float needs a signed exponent, write 1.0e+308"),
         "scenario_estimator_key": ([scenario("est", estimator={"gains_file": "x.yaml"}), "--out", str(tmp_path / "o")],
                                    "est.yaml: unknown key 'gains_file' in estimator (known: file, gains, "),
+        # a TypeError line ('PosixPath' / 'NoneType'), a traceback from simulate; a string read letter by letter
+        "estimator_gains_not_a_name": ([scenario("eg", estimator={"gains": 5}), "--out", str(tmp_path / "o")],
+                                       "eg.yaml: estimator.gains must be a file name in the config directory, got 5"),
+        "estimator_outputs_a_string": ([scenario("eo", estimator={"measured_outputs": "position"}), "--out",
+                                        str(tmp_path / "o")], "eo.yaml: estimator.measured_outputs must be a list "
+                                                              "of sensor names (of position, head_pressure, "
+                                                              "rod_pressure), got 'position'"),
+        "sensor_noise_unbounded": ([scenario("sn", sensor_noise={"rod_pressure": {"quantization": 1e-320}}), "--out",
+                                    str(tmp_path / "o")], "sn.yaml: sensor 'rod_pressure': quantization 9.99989e-321 "
+                                                          "Pa is outside [2.5e-05, 2.5e+07] Pa"),
         "gains_k_short": ([str(good), "--config-dir", str(cfg), "--out", str(tmp_path / "o")],
                           "uio_gains.yaml: gain K has 9 values, expected 10 (5 x 2)"),
         # windows: checked with the scenario, not after both runs (a traceback), and none past the run's
@@ -308,7 +318,8 @@ def _bad_inputs(tmp_path):
 BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_yaml", "unknown_reference_key",
               "unsigned_exponent", "scenario_estimator_key", "gains_k_short", "window_reversed",
               "window_past_the_end", "default_windows_short_run", "faults_not_a_list", "windows_null",
-              "plant_override_unknown", "plant_override_nan_scale", "duplicate_key")
+              "plant_override_unknown", "plant_override_nan_scale", "duplicate_key", "estimator_gains_not_a_name",
+              "estimator_outputs_a_string", "sensor_noise_unbounded")
 
 
 @pytest.mark.parametrize("name", BAD_INPUTS)
