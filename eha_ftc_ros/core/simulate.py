@@ -26,7 +26,7 @@ from .sensors import SensorSuite
 from .synthesis import Design, EstimatorConfig, build_design, check_gains, load_estimator_config, load_gains
 
 SCENARIO_KEYS = {"name", "description", "duration_s", "reference", "faults", "sensor_noise",
-                 "plant_overrides", "estimator", "controller_mode", "windows_s", "config"}
+                 "plant_overrides", "estimator", "controller_mode", "windows_s"}
 #: keys of a scenario's ``reference:`` (ReferenceParams) and ``estimator:`` (the estimator file and
 #: gains file under the config dir, plus EstimatorConfig overrides)
 REFERENCE_KEYS = tuple(f.name for f in dataclasses.fields(ReferenceParams))
@@ -108,15 +108,23 @@ class Scenario:
                     check_sensor_list(f"estimator.{k}", est[k])
                 except ConfigError as exc:
                     raise ConfigError(f"scenario {where}: {exc}") from None
+        def real(key, v):  # float() took true as 1 s and '2' as 2 s
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f"scenario {where}: {key} must be a number, got {v!r}")
+            return float(v)
+        name = doc.get("name")  # name: with no value is YAML null ("None" as a name before)
+        if name is not None and (isinstance(name, bool) or not isinstance(name, (str, int, float))):
+            raise ConfigError(f"scenario {where}: name must be a string, got {name!r}")
+        duration = real("duration_s", doc.get("duration_s", 25.0))
+        windows = [[real(f"windows_s[{i}] = {w!r}: each bound", x) for x in w] for i, w in enumerate(doc.get("windows_s", metrics.PAPER_WINDOWS_S))]
         try:
-            name = doc.get("name")  # name: with no value is YAML null ("None" as a name before)
-            sc = cls(name=str(name if name is not None else (path.stem if path else "scenario")), duration_s=float(doc.get("duration_s", 25.0)),
+            sc = cls(name=str(name if name is not None else (path.stem if path else "scenario")), duration_s=duration,
                      reference=ReferenceParams(**(doc.get("reference") or {})), faults=list(doc.get("faults") or []),
                      sensor_noise=dict(doc.get("sensor_noise") or {}),
                      plant_overrides=dict(doc.get("plant_overrides") or {}),
                      estimator=dict(doc.get("estimator") or {}),
                      controller_mode=str(doc.get("controller_mode", "pressure")),
-                     windows_s=[list(map(float, w)) for w in doc.get("windows_s", metrics.PAPER_WINDOWS_S)],
+                     windows_s=windows,
                      path=path)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"scenario {where}: {exc}") from None
@@ -271,8 +279,8 @@ def scenario_overrides(p: PlantParams, over: dict) -> dict:
     out = {}
     for k, v in over.items():
         if isinstance(v, dict) and set(v) == {"scale"}:
-            scale = float(v["scale"])
-            if not math.isfinite(scale):
+            scale = v["scale"]
+            if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale):
                 raise ValueError(f"{k}: scale must be a finite number, got {v['scale']!r}")
             out[k] = getattr(p, k) * scale
         else:

@@ -289,6 +289,16 @@ def _bad_inputs(tmp_path):
         "sensor_noise_unbounded": ([scenario("sn", sensor_noise={"rod_pressure": {"quantization": 1e-320}}), "--out",
                                     str(tmp_path / "o")], "sn.yaml: sensor 'rod_pressure': quantization 9.99989e-321 "
                                                           "Pa is outside [2.5e-05, 2.5e+07] Pa"),
+        # float() took these: true as 1 s, '2' as 2 s, a scale true as 1; config: was read by nothing
+        "duration_a_string": ([scenario("ds", duration_s="0.5"), "--out", str(tmp_path / "o")],
+                              "ds.yaml: duration_s must be a number, got '0.5'"),
+        "window_bound_a_bool": ([scenario("wb", windows_s=[[False, 0.5]]), "--out", str(tmp_path / "o")],
+                                "wb.yaml: windows_s[0] = [False, 0.5]: each bound must be a number, got False"),
+        "override_scale_a_bool": ([scenario("sb", plant_overrides={"bulk_modulus_pa": {"scale": True}}), "--out",
+                                   str(tmp_path / "o")], "plant_overrides: bulk_modulus_pa: scale must be a finite "
+                                                         "number, got True"),
+        "config_key": ([scenario("ck", config={"foo": 1}), "--out", str(tmp_path / "o")],
+                       "ck.yaml: unknown key(s) ['config']"),
         "gains_k_short": ([str(good), "--config-dir", str(cfg), "--out", str(tmp_path / "o")],
                           "uio_gains.yaml: gain K has 9 values, expected 10 (5 x 2)"),
         # windows: checked with the scenario, not after both runs (a traceback), and none past the run's
@@ -319,7 +329,8 @@ BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_ya
               "unsigned_exponent", "scenario_estimator_key", "gains_k_short", "window_reversed",
               "window_past_the_end", "default_windows_short_run", "faults_not_a_list", "windows_null",
               "plant_override_unknown", "plant_override_nan_scale", "duplicate_key", "estimator_gains_not_a_name",
-              "estimator_outputs_a_string", "sensor_noise_unbounded")
+              "estimator_outputs_a_string", "sensor_noise_unbounded", "duration_a_string", "window_bound_a_bool",
+              "override_scale_a_bool", "config_key")
 
 
 @pytest.mark.parametrize("name", BAD_INPUTS)
