@@ -110,7 +110,8 @@ class Scenario:
                     raise ConfigError(f"scenario {where}: {exc}") from None
         def real(key, v):  # float() took true as 1 s and '2' as 2 s
             if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(f"scenario {where}: {key} must be a number, got {v!r}")
+                from .params import yaml_float_hint
+                raise ConfigError(f"scenario {where}: {key} must be a number, got {v!r}{yaml_float_hint(v)}")
             return float(v)
         name = doc.get("name")  # name: with no value is YAML null ("None" as a name before)
         if name is not None and (isinstance(name, bool) or not isinstance(name, (str, int, float))):
@@ -199,9 +200,21 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: 
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
     check_reference(scenario, true_plant)
+    check_duration_samples(scenario, plant_cfg.sample_period_s)
     check_window_samples(scenario, plant_cfg.sample_period_s)
     check_fault_samples(scenario, plant_cfg.sample_period_s)
     return Setup(plant_cfg, true_plant, design, gains, gate, ctrl, scenario, monitor)
+
+
+def check_duration_samples(scenario: Scenario, T: float) -> None:
+    """Refuse a duration that is not a whole number of samples: the run has the samples t_k = k T,
+    k = 0 .. round(duration_s / T), so 2.0006 s at 1 ms ran to t = 2.001 s, past the run's end and its
+    last window, and a fault at 2.0006 s was counted as missed."""
+    n = scenario.duration_s / T
+    if abs(n - round(n)) > 1e-6 or round(n) < 1:
+        lo, hi = math.floor(n) * T, math.ceil(n) * T
+        raise ConfigError(f"scenario {scenario.name}: duration_s = {scenario.duration_s:g} is not a whole number "
+                          f"of samples (T = {T:g} s): use " + (f"{lo:g} or {hi:g}" if lo > 0 else f"{hi:g}"))
 
 
 def check_fault_samples(scenario: Scenario, T: float) -> None:

@@ -297,6 +297,10 @@ def _bad_inputs(tmp_path):
         "override_scale_a_bool": ([scenario("sb", plant_overrides={"bulk_modulus_pa": {"scale": True}}), "--out",
                                    str(tmp_path / "o")], "plant_overrides: bulk_modulus_pa: scale must be a finite "
                                                          "number, got True"),
+        # t_k = k T up to round(duration_s / T): 0.5006 s ran to 0.501 s, past its end and its last window
+        "duration_not_whole_samples": ([scenario("dw", duration_s=0.5006, windows_s=[[0.0, 0.5006]]), "--out",
+                                        str(tmp_path / "o")], "duration_s = 0.5006 is not a whole number of samples "
+                                                              "(T = 0.001 s): use 0.5 or 0.501"),
         "config_key": ([scenario("ck", config={"foo": 1}), "--out", str(tmp_path / "o")],
                        "ck.yaml: unknown key(s) ['config']"),
         "gains_k_short": ([str(good), "--config-dir", str(cfg), "--out", str(tmp_path / "o")],
@@ -330,7 +334,7 @@ BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_ya
               "window_past_the_end", "default_windows_short_run", "faults_not_a_list", "windows_null",
               "plant_override_unknown", "plant_override_nan_scale", "duplicate_key", "estimator_gains_not_a_name",
               "estimator_outputs_a_string", "sensor_noise_unbounded", "duration_a_string", "window_bound_a_bool",
-              "override_scale_a_bool", "config_key")
+              "override_scale_a_bool", "config_key", "duration_not_whole_samples")
 
 
 @pytest.mark.parametrize("name", BAD_INPUTS)
