@@ -118,18 +118,56 @@ def read_graph_params(context=None) -> tuple:
         intra = n.declare_parameter("intra_process", True).value
     finally:
         n.destroy_node()
-    nodes = [x for x in nodes if x]
+    nodes = [x for x in (nodes or []) if x]  # nodes:=[] is no array at all for rcl: None
+    if not nodes:
+        raise ValueError(f"parameter nodes is empty: host at least one of {list(NODE_CLASSES)}")
     bad = [x for x in nodes if x not in NODE_CLASSES]
-    if bad or not nodes:
-        raise ValueError(f"parameter nodes: unknown node(s) {bad or nodes}; choose from {list(NODE_CLASSES)}")
+    if bad:
+        raise ValueError(f"parameter nodes: unknown node(s) {bad}; choose from {list(NODE_CLASSES)}")
     if len(set(nodes)) != len(nodes):
         raise ValueError(f"parameter nodes lists a node twice: {nodes}")
     for a in actuators:
         if not a or not all(ch.isalnum() or ch in "_/" for ch in a):
             raise ValueError(f"parameter actuators: {a!r} is not a valid namespace")
+    names = ["/" + a.strip("/") for a in actuators]
+    if len(set(names)) != len(names):
+        raise ValueError(f"parameter actuators lists a namespace twice: {actuators} (the two would mix "
+                         "their samples and split their parameter requests)")
     if not isinstance(intra, bool):
         raise ValueError(f"parameter intra_process: expected true or false, got {intra!r}")
     return nodes, list(actuators), intra
+
+
+def global_remaps(argv) -> dict:
+    """{name: value} of the global ``-r __ns:=`` / ``-r __node:=`` (``__name``) remaps in the ROS
+    arguments (``-r NODE:__ns:=...`` is one node's, not global)."""
+    out, inside, argv = {}, False, list(argv or [])
+    for i, a in enumerate(argv):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a in ("-r", "--remap") and i + 1 < len(argv):
+            src, sep, val = argv[i + 1].partition(":=")
+            if sep and src in ("__ns", "__node", "__name"):
+                out["__node" if src == "__name" else src] = val
+    return out
+
+
+def check_remaps(argv, nodes, actuators) -> None:
+    """Refuse the global remaps that a container cannot give every hosted node (rcl applies them
+    to each, over the namespace and name the graph gives): ``__ns`` with ``actuators`` put every
+    actuator's nodes into that one namespace, mixing their loops; ``__node`` gave every hosted node
+    the one name."""
+    g = global_remaps(argv)
+    if "__ns" in g and actuators:
+        ns = g["__ns"].strip("/")
+        raise ValueError(f"-r __ns:={g['__ns']} with actuators {actuators}: the remap would put every actuator's "
+                         f"nodes into {g['__ns']} (it wins over their namespaces); give the whole namespaces in "
+                         f"actuators instead: actuators:=[{','.join(ns + '/' + a.strip('/') for a in actuators)}]")
+    if "__node" in g and len(nodes) * max(1, len(actuators)) > 1:
+        raise ValueError(f"-r __node:={g['__node']} would give every hosted node the name {g['__node']!r}; rename "
+                         f"one node with -r NODE:__node:=NEW (e.g. -r plant:__node:={g['__node']})")
 
 
 def factories(nodes, actuators, overrides, context=None, bus=None) -> list:
@@ -162,6 +200,7 @@ def main(args=None) -> int:
         return 1
     try:
         nodes, actuators, intra = read_graph_params()
+        check_remaps(argv, nodes, actuators)
         over = node_overrides(argv, actuators)
     except Exception as exc:  # noqa: BLE001
         print(f"graph: {' '.join(str(exc).split())}", file=sys.stderr)

@@ -145,6 +145,11 @@ def declare_gains(node) -> dict | None:
         d = ParameterDescriptor(description=doc, read_only=True, type=ptype.value)
         vals[name] = node.declare_parameter(name, ptype, d).value
     if vals["gains.K"] is None:
+        given = sorted(k for k, v in vals.items() if v is not None)
+        if given:  # they were dropped without a word while `ros2 param get` showed them
+            raise ValueError(f"gains parameter(s) {', '.join(given)} set without gains.K: the gains are taken "
+                             "whole (--params-file with the file that synthesize_gains wrote, then -p to change "
+                             "a value of it) or not at all (the scenario's gains file)")
         return None
     missing = [k for k, v in vals.items() if v is None and k != "gains.K_scaled"]
     if missing:

@@ -449,6 +449,10 @@ def run_nodes(factories, args=None, prog="graph", initialised=False, bus=None, d
                                  own=GRAPH_PARAMS if prog == "graph" else ())
         if why:
             raise ValueError(why)
+        modes = {n.get_fully_qualified_name(): n.get_parameter("mode").value for n in nodes if n.has_parameter("mode")}
+        if len(set(modes.values())) > 1:  # a lockstep node waits for a sample a realtime one never stamps: a hang
+            raise ValueError("the hosted nodes must run in one mode, got " + ", ".join(
+                f"{k} {v}" for k, v in sorted(modes.items())) + ": set -p mode:=... for all of them")
         if bus is not None and nodes:
             attach_bus(bus, nodes)
         ex = make_executor()

@@ -167,6 +167,24 @@ def test_graph_bad_node_list_and_params_file_are_one_line(tmp_path):
         assert r.returncode == 1 and str(f) in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
+@pytest.mark.parametrize("args, needle", [
+    # both actuators landed in /wing, their loops mixed (watchdog trips, "another node named ...")
+    (["-r", "__ns:=/wing", "-p", "actuators:=[left,right]"], "give the whole namespaces in actuators instead: "
+                                                            "actuators:=[wing/left,wing/right]"),
+    (["-r", "__node:=eha"], "would give every hosted node the name 'eha'"),           # four nodes named /eha
+    (["-p", "estimator.mode:=realtime"], "the hosted nodes must run in one mode"),   # a run that never ended
+    (["-p", "actuators:=[left_aileron,left_aileron]"], "lists a namespace twice"),   # two sets of nodes, one name
+    (["-p", "nodes:=[]"], "parameter nodes is empty"),                               # 'NoneType' object is not iterable
+    # ignored without the gains file, while `ros2 param get` showed the value
+    (["-p", "estimator.residual_gate.threshold_low:=[-5.0]"], "gains parameter(s) residual_gate.threshold_low set "
+                                                              "without gains.K"),
+])
+def test_graph_start_up_refusals_are_one_line_and_start_nothing(tmp_path, args, needle):
+    r = subprocess.run(GRAPH + args, env=node_env(next_domain()), capture_output=True, text=True, timeout=90)
+    lines = [ln for ln in r.stderr.strip().splitlines() if not ln.startswith("[INFO]")]  # the nodes being built
+    assert r.returncode == 1 and len(lines) == 1 and lines[0].startswith("graph: ") and needle in lines[0], r.stderr
+
+
 def test_node_executable_params_file_errors_are_one_line(tmp_path):
     """Issue 8 item 6 / issue 9 item 8: a missing, unreadable or invalid params file is one line."""
     env = node_env(next_domain())
