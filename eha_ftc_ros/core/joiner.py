@@ -174,6 +174,8 @@ class SampleJoiner:
         wall time without an accepted one, the upstream restarted -- forget everything and take it."""
         if self._t_acc is None or self.clock() - self._t_acc < self.resync * self.period_s:
             return False
+        if k >= self.next_k - 1:  # the sample acted on last, again (a plant re-sending sample 0 until the
+            return False          # loop closes): a repeat, nothing to restart from (it warned 20 times a second)
         old = self.next_k
         for b in self.buf.values():  # in place: put() holds a reference
             b.clear()

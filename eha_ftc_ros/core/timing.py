@@ -44,3 +44,48 @@ def format_timing(t: dict) -> str:
     return (f"{t['ticks']} ticks, command before the next sample {100 * t['on_time']:.2f} %, "
             f"sample -> command p50 {t['lat_p50_us']:.0f} us, p99 {t['lat_p99_us']:.0f} us, "
             f"max {t['lat_max_us']:.0f} us")
+
+
+class RateMonitor:
+    """Whether a wall-clock loop keeps its rate (the realtime plant's timer at rate_hz).  A timer
+    callback that runs late makes the timer skip periods, not catch up, so each missed tick slows
+    the simulated time against the wall clock: at 759 ticks/s for 1000 Hz the plant ran 24 %
+    slow, and nothing said so.
+
+    ``tick(now_s)`` once per tick, with a monotonic time in s: over each window of ``window_s``
+    the rate is measured; True when the state changed (behind: below ``1 - tolerance`` of the
+    rate; or back on rate), so the caller logs and reports only transitions.  ``achieved_hz``:
+    the rate of the last complete window (NaN before one); ``missed``: ticks the wall clock
+    called for and the loop did not take, since its first tick."""
+
+    def __init__(self, rate_hz: float, window_s: float = 1.0, tolerance: float = 0.01):
+        if not (rate_hz > 0 and window_s > 0 and 0 <= tolerance < 1):
+            raise ValueError(f"RateMonitor needs rate_hz > 0, window_s > 0, 0 <= tolerance < 1; got "
+                             f"{rate_hz!r}, {window_s!r}, {tolerance!r}")
+        self.rate_hz, self.window_s, self.tolerance = float(rate_hz), float(window_s), float(tolerance)
+        self.t0 = self.t_win = None
+        self.ticks = self.n_win = 0
+        self.achieved_hz = float("nan")
+        self.behind = False
+
+    @property
+    def missed(self) -> int:
+        if self.t0 is None:
+            return 0
+        return max(0, int(round((self.t_last - self.t0) * self.rate_hz)) + 1 - self.ticks)
+
+    def tick(self, now_s: float) -> bool:
+        if self.t0 is None:
+            self.t0 = self.t_win = now_s
+        self.t_last = now_s
+        self.ticks += 1
+        self.n_win += 1
+        span = now_s - self.t_win
+        if span < self.window_s:
+            return False
+        self.achieved_hz = (self.n_win - 1) / span  # the ticks after the window's first, over its span
+        self.t_win, self.n_win = now_s, 1
+        behind = self.achieved_hz < (1.0 - self.tolerance) * self.rate_hz
+        changed = behind != self.behind
+        self.behind = behind
+        return changed

@@ -23,6 +23,7 @@ from ..core.params import ConfigError
 from ..core.plant import Plant
 from ..core.sensors import SensorSuite
 from ..core.simulate import initial_state, warm_up
+from ..core.timing import RateMonitor
 from ..core.watchdog import Watchdog
 from ..interfaces import cdr
 from ..interfaces import topics as TP
@@ -74,6 +75,7 @@ class PlantNode(Node):
         self.cmds = SampleJoiner(["u"], lockstep=self.lockstep, max_ahead=10 ** 12)  # ahead: checked against self.k
         c.on_dynamic(self, {"watchdog_samples": self.watchdog.set_limit})
         self.closed = self.lockstep   # realtime: the plant holds sample 0 until the first command arrives
+        self.resends = 0              # realtime: ticks that re-sent the held sample 0
         self.L_x = np.zeros((self.n, 4)) if self.lockstep else None
         self.L_u = np.zeros(self.n) if self.lockstep else None
         self.S = {"k": [], "t_pub_ns": [], "t_cmd_ns": [], "applied": [], "fresh": []}
@@ -99,6 +101,7 @@ class PlantNode(Node):
             self.start_timer = self.create_timer(0.02, self.try_start)
         else:
             self.started = True
+            self.rate = RateMonitor(self.rate_hz)
             self.publish_sample()
             self.timer = self.create_timer(1.0 / self.rate_hz, self.on_tick)
         self.get_logger().info(f"plant: scenario {s.scenario.name}, mode {self.p['mode']}, T = {self.st.T} s")
@@ -149,8 +152,18 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ realtime
     def on_tick(self):
+        if self.rate.tick(time.monotonic()):  # the loop fell below rate_hz (simulated time slows) or is back
+            r = self.rate
+            if r.behind:
+                self.get_logger().warning(f"realtime: {r.achieved_hz:.0f} ticks/s over the last {r.window_s:g} s, "
+                                          f"below rate_hz {self.rate_hz:g}: the simulated time falls behind the "
+                                          f"wall clock ({r.missed} ticks missed so far; the machine is too busy)")
+            else:
+                self.get_logger().info(f"realtime: back on rate ({r.achieved_hz:.0f} ticks/s)")
+            self.publish_diag()
         if not self.closed:  # re-send sample 0 (late joiners) until the loop is closed
-            self.publish_sample()
+            self.resends += 1
+            self.publish_sample(resend=True)
             return
         if self.watchdog.tick():
             if self.watchdog.tripped:
@@ -177,7 +190,9 @@ class PlantNode(Node):
             self.od.pubs[6].publish(k, u)
 
     # ------------------------------------------------------------------ output
-    def publish_sample(self):
+    def publish_sample(self, resend=False):
+        """Publish sample k; ``resend``: the held sample 0 again (its diagnostics then come every
+        diagnostics_period_samples re-sends, not at each one: k stays 0)."""
         k, st = self.k, self.st
         x = self.plant.x
         h = self.sensors.measure(x[0], x[2], x[3])
@@ -198,7 +213,7 @@ class PlantNode(Node):
                 pubs[i].publish(k, v)
         if on[3]:
             pubs[3].publish(k, (x[0],), (x[1],), (self.plant.load_force_n(),))
-        if k % self.p["diagnostics_period_samples"] == 0:
+        if (self.resends if resend else k) % self.p["diagnostics_period_samples"] == 0:
             W.periodic_diag(self, self.publish_diag)
 
     def publish_diag(self):
@@ -212,11 +227,16 @@ class PlantNode(Node):
             lvl, msg = DiagnosticStatus.WARN, f"running, piston at the {'+' if self.plant.contact > 0 else '-'} end stop"
         else:
             lvl, msg = DiagnosticStatus.OK, "running"
-        lvl, msg, vals = self.guard.status(lvl, msg, {
-            "mode": self.p["mode"], "sample": self.k, "t_s": self.k * self.st.T,
-            "pump_command_rad_s": 0.0 if self.watchdog.tripped else self.u,
-            "watchdog": "tripped" if self.watchdog.tripped else "ok", "samples_since_command": self.watchdog.since,
-            "end_stop": self.plant.contact})
+        vals = {"mode": self.p["mode"], "sample": self.k, "t_s": round(self.k * self.st.T, 9),
+                "pump_command_rad_s": 0.0 if self.watchdog.tripped else self.u,
+                "watchdog": "tripped" if self.watchdog.tripped else "ok", "samples_since_command": self.watchdog.since,
+                "end_stop": self.plant.contact}
+        rate = getattr(self, "rate", None)
+        if rate is not None:  # realtime
+            vals.update(rate_hz=self.rate_hz, achieved_rate_hz=round(rate.achieved_hz, 1), missed_ticks=rate.missed)
+            if rate.behind and lvl < DiagnosticStatus.WARN:
+                lvl, msg = DiagnosticStatus.WARN, f"{msg}; below rate_hz: {rate.achieved_hz:.0f} ticks/s"
+        lvl, msg, vals = self.guard.status(lvl, msg, vals)
         d.status = [status("eha/plant", lvl, msg, vals, namespace=self.get_namespace())]
         self.pub_diag.publish(d)
 

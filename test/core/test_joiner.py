@@ -214,6 +214,27 @@ def test_realtime_upstream_restarted_from_sample_0_is_followed_after_a_silence()
     assert j.resyncs == 1
 
 
+def test_the_held_sample_0_of_a_plant_waiting_for_its_first_command_is_no_restart():
+    """A realtime plant re-sends sample 0 at every tick until the first command arrives: a node that
+    acted on sample 0 (the estimator, which redoes no sample) saw each re-send after 50 ms as an
+    upstream restart, and warned 'inputs restarted: sample 0 after sample 0' 20 times a second."""
+    t = [1.0]
+    T = 1e-3
+    seen = []
+    j = SampleJoiner({"y": 0, "u": 1}, lockstep=False, period_s=T, clock=lambda: t[0], default=None,
+                     on_resync=lambda old, k: seen.append((old, k)))
+    assert j.put("y", 0, "y0") == [(0, {"y": "y0", "u": None})]
+    for _ in range(3000):                        # 3 s of re-sends of sample 0, no command
+        t[0] += T
+        assert j.put("y", 0, "y0") == []
+    assert j.resyncs == 0 and seen == []
+    j.put("u", 0, "u0")                          # the loop closes: sample 1 with the command of sample 0
+    t[0] += T
+    assert j.put("y", 1, "y1") == [(1, {"y": "y1", "u": "u0"})]
+    t[0] += 0.2                                  # a real restart (behind the sample acted on) is still one
+    assert j.put("y", 0, "again") == [(0, {"y": "again", "u": None})] and seen == [(2, 0)]
+
+
 def test_resync_is_realtime_with_a_clock_only():
     j = SampleJoiner(["y"], lockstep=True)
     assert j.resync == 0
