@@ -747,6 +747,11 @@ class FaultSet:
         if not isinstance(doc, dict):
             raise ConfigError(f"{path}: expected a mapping with a 'faults' list")
         specs = doc.get("faults")
+        if "faults" not in doc:  # a typo (fault:) read as a file without faults: '0 fault(s)', success
+            import difflib
+            close = difflib.get_close_matches("faults", [k for k in doc if isinstance(k, str)], n=1, cutoff=0.7)
+            if close:
+                raise ConfigError(f"{path}: no 'faults' list; did you mean 'faults' for {close[0]!r}?")
         if specs is not None and not isinstance(specs, list):
             raise ConfigError(f"{path}: 'faults' must be a list, got {type(specs).__name__}")
         try:

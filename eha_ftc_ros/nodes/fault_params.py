@@ -267,7 +267,7 @@ def build_fault(sensor: str, req: Mapping[str, Any], current: Callable[[str], An
     spec = {"kind": kind, "sensor": sensor}
     for f in ("name", "duration_s") + KIND_FIELDS[kind]:
         v = val(f)
-        if v is None:
+        if v is None or (f == "name" and v in ("", "None")):  # unset ('None': how a dump writes it, ros2cli#965)
             continue
         if f == "points":
             v = points_pairs(v)

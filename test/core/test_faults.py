@@ -440,6 +440,10 @@ def test_from_yaml(tmp_path):
         FaultSet.from_yaml(notlist)
     with pytest.raises(ValueError, match="file not found"):
         FaultSet.from_yaml(tmp_path / "missing.yaml")
+    typo = tmp_path / "typo.yaml"  # ~/start_scenario answered '0 fault(s) from typo.yaml', success
+    typo.write_text("fault:\n  - {kind: bias, sensor: rod_pressure, magnitude: 6000.0}\n")
+    with pytest.raises(ValueError, match=r"typo\.yaml: no 'faults' list; did you mean 'faults' for 'fault'\?"):
+        FaultSet.from_yaml(typo)
 
 
 # --------------------------------------------------------------------------------------------

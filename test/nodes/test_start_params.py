@@ -56,6 +56,9 @@ def _start(overrides, args=None):
     ({"faults.rod_pressure.gainz": 2.0}, ["unknown fault field 'gainz'"]),
     ({"faults.rod_pressure.magnitude": "abc"}, ["expected a double, got a string"]),
     ({"faults.rod_pressure.kind": "bias"}, ["missing required field 'magnitude'"]),
+    # a name left 'None' (as a dump writes an unset one) named the fault 'None' in the error
+    ({"faults.rod_pressure.kind": "bias", "faults.rod_pressure.name": "None"},
+     ["fault 'rod_pressure_bias': missing required field 'magnitude'"]),
     ({**BIAS, "faults.rod_pressure.magnitude": 1e12}, ["faults.rod_pressure.magnitude"]),
     ({**BIAS, "injection_enabled": False}, ["faults given at start", "injection_enabled is false"]),
 ])
