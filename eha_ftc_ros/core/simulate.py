@@ -199,7 +199,7 @@ def load_setup(scenario: Scenario, config_dir: str | Path | None = None, gains: 
         true_plant = plant_cfg.plant.replace(**scenario_overrides(plant_cfg.plant, scenario.plant_overrides))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"scenario {scenario.name}: plant_overrides: {exc}") from None
-    check_reference(scenario, true_plant)
+    check_reference(scenario, true_plant, plant_cfg.sample_period_s)
     check_duration_samples(scenario, plant_cfg.sample_period_s)
     check_window_samples(scenario, plant_cfg.sample_period_s)
     check_fault_samples(scenario, plant_cfg.sample_period_s)
@@ -252,12 +252,18 @@ def pump_limited_speed_m_s(p: PlantParams) -> float:
     return p.pump_displacement_m3_per_rad * p.pump_speed_limit_rad_s / p.area_head_m2
 
 
-def check_reference(scenario: Scenario, plant: PlantParams) -> None:
+def check_reference(scenario: Scenario, plant: PlantParams, T: float | None = None) -> None:
     """Refuse, with one line, a reference the simulated plant cannot follow from t = 0: a peak speed
     |A w| at or beyond the pump-limited speed (the run starts in the steady state moving at
     v_ref(0) = A w, which does not exist there: the run died with a RuntimeError traceback from the
-    root finder), or any other reference without a steady state at t = 0."""
+    root finder), or any other reference without a steady state at t = 0; and, with the sample
+    period ``T``, a frequency at or above Nyquist (pi / T): sampled, it is another, aliased signal
+    (a 1-um reference at 10^4 rad/s gave 8-12 mm errors and 18 observer resets)."""
     r = scenario.reference
+    if T is not None and abs(r.frequency_rad_s) >= math.pi / T:
+        raise ConfigError(f"scenario {scenario.name}: reference frequency_rad_s = {r.frequency_rad_s:g} is at or "
+                          f"above the Nyquist frequency pi / T = {math.pi / T:.1f} rad/s of the {T:g}-s sample "
+                          "period: the sampled reference would be aliased")
     v_peak = abs(r.amplitude_m * r.frequency_rad_s)
     v_max = pump_limited_speed_m_s(plant)
     if v_peak >= v_max:

@@ -301,6 +301,9 @@ def _bad_inputs(tmp_path):
         "duration_not_whole_samples": ([scenario("dw", duration_s=0.5006, windows_s=[[0.0, 0.5006]]), "--out",
                                         str(tmp_path / "o")], "duration_s = 0.5006 is not a whole number of samples "
                                                               "(T = 0.001 s): use 0.5 or 0.501"),
+        "reference_above_nyquist": ([scenario("nq", reference={"amplitude_m": 1e-6, "frequency_rad_s": 1e4}), "--out",
+                                     str(tmp_path / "o")], "reference frequency_rad_s = 10000 is at or above the "
+                                                           "Nyquist frequency pi / T = 3141.6 rad/s"),
         "config_key": ([scenario("ck", config={"foo": 1}), "--out", str(tmp_path / "o")],
                        "ck.yaml: unknown key(s) ['config']"),
         "gains_k_short": ([str(good), "--config-dir", str(cfg), "--out", str(tmp_path / "o")],
@@ -334,7 +337,7 @@ BAD_INPUTS = ("out_is_a_file", "out_in_proc", "scenario_is_a_dir", "malformed_ya
               "window_past_the_end", "default_windows_short_run", "faults_not_a_list", "windows_null",
               "plant_override_unknown", "plant_override_nan_scale", "duplicate_key", "estimator_gains_not_a_name",
               "estimator_outputs_a_string", "sensor_noise_unbounded", "duration_a_string", "window_bound_a_bool",
-              "override_scale_a_bool", "config_key", "duration_not_whole_samples")
+              "override_scale_a_bool", "config_key", "duration_not_whole_samples", "reference_above_nyquist")
 
 
 @pytest.mark.parametrize("name", BAD_INPUTS)
