@@ -257,9 +257,13 @@ def _status_name(namespace: str, node: str) -> str:
     return f"{ns}/{node}" if ns else node
 
 
-def observer_resets(reader: BagReader, namespace: str, T_ns: int, last_k: int) -> int:
+def observer_resets(reader: BagReader, namespace: str, T_ns: int, last_k: int) -> Optional[int]:
     """The estimator's observer resets up to sample ``last_k``: the largest ``observer_resets`` of
-    its /diagnostics stamped at or before that sample (it reports every reset at its sample)."""
+    its /diagnostics stamped at or before that sample (it reports every reset at its sample);
+    None (unknown: null in results.json) for a bag without /diagnostics (a --topics subset),
+    not a measured 0."""
+    if not reader.counts().get("/diagnostics"):
+        return None
     name, half, out = _status_name(namespace, "eha/estimator"), T_ns // 2, 0
     try:
         for _topic, _t, msg in reader.decoded("/diagnostics"):

@@ -279,6 +279,18 @@ def _label(spec: Mapping[str, Any]) -> str:
     return f"{sensor}_{kind}" if isinstance(sensor, str) and sensor else str(kind)  # no '?_paper_eq39'
 
 
+def _one_edit_from(a: str, b: str) -> bool:
+    """``a`` is ``b`` with one character inserted, deleted, replaced, or two neighbours swapped."""
+    if a == b or abs(len(a) - len(b)) > 1:
+        return a == b
+    if len(a) == len(b):
+        diff = [i for i in range(len(a)) if a[i] != b[i]]
+        return len(diff) == 1 or (len(diff) == 2 and diff[1] == diff[0] + 1
+                                  and a[diff[0]] == b[diff[1]] and a[diff[1]] == b[diff[0]])
+    short, long_ = (a, b) if len(a) < len(b) else (b, a)
+    return any(long_[:i] + long_[i + 1:] == short for i in range(len(long_)))
+
+
 def validate_fault_spec(spec: Mapping[str, Any], sample_period_s: float | None = None) -> dict:
     """Check a fault spec and return a normalised copy with every default filled in.
 
@@ -738,7 +750,8 @@ class FaultSet:
     def from_yaml(cls, path: str | Path) -> "FaultSet":
         """FaultSet from the top-level ``faults:`` list of a YAML file (missing or null = none).
 
-        Other top-level keys (scenario name, reference, ...) are ignored.  Errors name the file.
+        Other top-level keys (scenario name, reference, ...) are ignored, except one a single edit
+        away from ``faults`` (``fault:``, ``Faults:``, ``faluts:``): a typo, refused.  Errors name the file.
         """
         path = Path(path)
         doc = load_yaml(path)
@@ -748,8 +761,7 @@ class FaultSet:
             raise ConfigError(f"{path}: expected a mapping with a 'faults' list")
         specs = doc.get("faults")
         if "faults" not in doc:  # a typo (fault:) read as a file without faults: '0 fault(s)', success
-            import difflib
-            close = difflib.get_close_matches("faults", [k for k in doc if isinstance(k, str)], n=1, cutoff=0.7)
+            close = [k for k in doc if isinstance(k, str) and _one_edit_from(k.strip().lower(), "faults")]
             if close:
                 raise ConfigError(f"{path}: no 'faults' list; did you mean 'faults' for {close[0]!r}?")
         if specs is not None and not isinstance(specs, list):

@@ -215,20 +215,27 @@ def detection_summary(t, fault_active, detected, merge_gap: int = 0) -> dict:
     ``t`` (s) and ``detected`` (bool): 1-D arrays of equal length; ``fault_active`` (bool): 1-D of
     that length, or 2-D with one such row per fault source (a sensor): each row makes its own
     episodes, never merged with another row's, and the episodes are taken in order of their first
-    sample (of their row, for equal ones)."""
+    sample (of their row, for equal ones).  With 2-D ``fault_active``, ``detected`` may be 2-D
+    too, one row per source (its own alarm: an episode of a sensor is detected by that sensor's
+    alarm only, so another sensor's alarm raised meanwhile does not count for it), or 1-D (one
+    alarm for every source)."""
     tv = _vec("t", t)
     rows = np.asarray(fault_active, dtype=bool)
     rows = rows[None, :] if rows.ndim == 1 else rows
     if rows.ndim != 2:
         raise ConfigError("fault_active must be 1-D, or 2-D with one row per fault source")
+    alarms = np.asarray(detected, dtype=bool)
+    if alarms.ndim == 2 and alarms.shape[0] != rows.shape[0]:
+        raise ConfigError(f"detected has {alarms.shape[0]} rows, fault_active {rows.shape[0]}: one alarm per source")
+    alarms = np.broadcast_to(alarms, rows.shape) if alarms.ndim == 1 else alarms
     episodes = []
     for j, row in enumerate(rows):
-        a, d = _flags(row, detected)
+        a, d = _flags(row, alarms[j])
         _same_len(t=tv, fault_active=a, detected=d)
         episodes += [(i0, j, i1) for i0, i1 in fault_episodes(a, merge_gap)]
     delays, at_onset, missed = [], 0, 0
     for i0, j, i1 in sorted(episodes):
-        a = rows[j]
+        a, d = rows[j], alarms[j]
         hit = np.nonzero(a[i0:i1] & d[i0:i1])[0]
         raised = i0 > 0 and bool(d[i0 - 1])
         at_onset += raised
@@ -467,6 +474,6 @@ def format_table(results: Mapping[str, Any]) -> str:
                     if missed is not None and f.get("fault_episodes") is not None else "")
                  + ", false-alarm rate "
                  f"{_fmt(None if f.get('false_alarm_rate') is None else 100 * f['false_alarm_rate'], '.3f')} % "
-                 f"of fault-free samples, observer resets {f.get('observer_resets', 'n/a')}")
+                 f"of fault-free samples, observer resets {_fmt(f.get('observer_resets'), 'd')}")
     lines += [f"WARNING {w}" for w in results.get("warnings") or []]
     return "\n".join(lines)

@@ -95,7 +95,7 @@ class SensorNoise:
         and the quantisation step 0 or within [MIN_QUANTIZATION_FRACTION, 1] full scale; returns self."""
         fs, unit = full_scale(sensor), "m" if sensor == "position" else "Pa"
         top = fault_size_limit(sensor)
-        if self.amplitude > top:
+        if self.distribution != "none" and self.amplitude > top:  # noise none: the amplitude is not used
             raise ConfigError(f"sensor '{sensor}': amplitude {self.amplitude:g} {unit} is above {top:g} {unit} "
                               f"(2 x its full scale of {fs:g} {unit})")
         q, q_min = self.quantization, MIN_QUANTIZATION_FRACTION * fs

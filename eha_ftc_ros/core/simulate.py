@@ -342,7 +342,7 @@ class RunLog:
     faulty_sensors: tuple
     measured: tuple
     ftc: bool
-    resets: int = 0        # observer resets by the divergence monitor
+    resets: int | None = 0  # observer resets by the divergence monitor (None: unknown, a bag without /diagnostics)
     clipped: int = 0       # estimate entries projected onto the physical box
     innovation: np.ndarray | None = None  # (N, p) prior innovation y - Cbar xbar^- (the monitor watches it)
 
@@ -491,13 +491,19 @@ def run_summary(log: RunLog, windows, settle_s: float = 0.5, fault_specs=()) -> 
     err = log.fhat[s] - log.f_true[s]
     out["fault_estimate_rms_error_pa"] = float(np.sqrt(np.mean(err * err))) if err.size else float("nan")
     out["fault_peak_pa"] = float(np.max(np.abs(log.f_true))) if log.f_true.size else 0.0
+    from .faults import SENSOR_NAMES
     active, fault_free = fault_masks(log, settle_s, fault_specs)
     detected = np.any(log.alpha > 0, axis=1)
+    # each sensor's episodes are detected by its own alpha only; a sensor the configuration does not
+    # estimate has none (another sensor's alarm raised meanwhile detected it before)
+    own = np.zeros(active.shape, dtype=bool)
+    for j, name in enumerate(log.faulty_sensors):
+        own[SENSOR_NAMES.index(name)] = log.alpha[:, j] > 0
     gap = recovery_samples(log)
-    out.update(metrics.detection_summary(log.t, active, detected, gap))
+    out.update(metrics.detection_summary(log.t, active, own, gap))
     out["false_alarm_rate"] = metrics.false_alarm_rate(fault_free, detected)
     out["max_alpha"] = float(np.max(log.alpha)) if log.alpha.size else 0.0
-    out["observer_resets"] = int(log.resets)
+    out["observer_resets"] = None if log.resets is None else int(log.resets)  # None: a bag without /diagnostics
     finite = bool(np.all(np.isfinite(log.x)) and np.all(np.isfinite(log.xhat)) and np.all(np.isfinite(log.fhat)))
     out["finite"] = finite
     return out

@@ -165,7 +165,7 @@ def check_remaps(argv, nodes, actuators) -> None:
         raise ValueError(f"-r __ns:={g['__ns']} with actuators {actuators}: the remap would put every actuator's "
                          f"nodes into {g['__ns']} (it wins over their namespaces); give the whole namespaces in "
                          f"actuators instead: actuators:=[{','.join(ns + '/' + a.strip('/') for a in actuators)}]")
-    if "__node" in g and len(nodes) * max(1, len(actuators)) > 1:
+    if "__node" in g and len(nodes) > 1:  # one node per actuator: /a/NAME and /b/NAME are distinct
         raise ValueError(f"-r __node:={g['__node']} would give every hosted node the name {g['__node']!r}; rename "
                          f"one node with -r NODE:__node:=NEW (e.g. -r plant:__node:={g['__node']})")
 

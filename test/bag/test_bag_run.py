@@ -488,3 +488,25 @@ def test_schema_text_of_every_type_in_a_run_bag(run):
             assert b.split("\n", 1)[1] == (Path(sys.prefix) / "share" / dpkg / "msg" / f"{dtyp}.msg").read_text()
         if name not in ("rosgraph_msgs/msg/Clock",):
             assert "MSG: std_msgs/Header" in headers and "MSG: builtin_interfaces/Time" in headers
+
+
+def test_observer_resets_of_a_bag_are_unknown_without_diagnostics(run, tmp_path):
+    """A bag's reset count comes from the estimator's /diagnostics: in the recorded run it is the
+    count the run had (0 here, as simulate's); a bag without /diagnostics (a --topics subset) says
+    nothing about resets, and was reported as a measured 0."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import FluidPressure
+
+    from eha_ftc_ros.bag.reader import BagReader
+    from eha_ftc_ros.bag.runlog import observer_resets
+    from eha_ftc_ros.bag.writer import BagWriter
+    with BagReader(run / "bags" / "ftc") as rd:
+        assert observer_resets(rd, "", 1_000_000, 10 ** 9) == 0
+    with BagWriter(tmp_path / "subset") as w:
+        w.add_topic("/eha/sensors/rod_pressure", "sensor_msgs/msg/FluidPressure")
+        for k in range(5):
+            m = FluidPressure()
+            m.header.stamp.nanosec = k * 1_000_000
+            w.write("/eha/sensors/rod_pressure", serialize_message(m), k * 1_000_000, k * 1_000_000)
+    with BagReader(tmp_path / "subset") as rd:
+        assert observer_resets(rd, "", 1_000_000, 4) is None

@@ -176,6 +176,19 @@ def test_a_detected_fault_on_one_sensor_does_not_hide_a_missed_one_on_another_so
     assert 0.0 <= res["detection_delay_s"] < 0.02 and res["detection_delays_s"][1] is None
 
 
+def test_a_fault_the_estimator_cannot_see_is_missed_also_while_another_sensors_alarm_is_raised():
+    # rod 6 kPa at 1-3 s (detected), head 6 kPa at 1.5-2.5 s inside it: the rod alarm was counted
+    # for the head fault ('alarm at onset', not missed); the rod-side estimator has no head alarm
+    s = load_setup(Scenario.from_dict(_doc("head_inside_rod", 4.0, [
+        {"kind": "bias", "sensor": "rod_pressure", "onset_s": 1.0, "duration_s": 2.0, "magnitude": 6000.0},
+        {"kind": "bias", "sensor": "head_pressure", "onset_s": 1.5, "duration_s": 1.0, "magnitude": 6000.0}])))
+    b = run(s, ftc=True)
+    res = results_for(s, run(s, ftc=False), b)["ftc"]
+    assert np.any(b.alpha[(b.t >= 1.5) & (b.t < 2.5)] > 0)           # the rod alarm is raised meanwhile
+    assert res["fault_episodes"] == 2 and res["missed_episodes"] == 1 and res["missed_detection"] is True
+    assert res["alarm_at_onset_episodes"] == 0 and res["detection_delays_s"][1] is None
+
+
 def test_a_fault_starting_as_the_gate_arms_has_its_onset_transient_excluded_from_the_estimate_error():
     # a 6 kPa bias at 0.5 s (= arm_after_s): its step is at the first scored sample.  Before, it was not found as
     # a change and the estimate's 50-ms convergence was scored: 5622 Pa, against 218 Pa for an onset at 0.55 s

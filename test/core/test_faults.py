@@ -444,6 +444,9 @@ def test_from_yaml(tmp_path):
     typo.write_text("fault:\n  - {kind: bias, sensor: rod_pressure, magnitude: 6000.0}\n")
     with pytest.raises(ValueError, match=r"typo\.yaml: no 'faults' list; did you mean 'faults' for 'fault'\?"):
         FaultSet.from_yaml(typo)
+    anchors = tmp_path / "anchors.yaml"  # two edits away: another key, not a typo
+    anchors.write_text("defaults: &d {kind: bias}\nname: x\n")
+    assert len(FaultSet.from_yaml(anchors)) == 0
 
 
 # --------------------------------------------------------------------------------------------

@@ -296,6 +296,21 @@ def test_the_episodes_of_two_fault_sources_are_never_merged():
         M.detection_summary(t, rows[None], det)
 
 
+def test_an_episode_is_detected_by_its_own_sources_alarm_only():
+    # source 1 active 0.15-0.25 s, inside source 0's detected fault (0.1-0.3 s): with one alarm for
+    # both it was 'detected' (alarm at its onset); with an alarm per source it is missed
+    t = np.arange(0, 1000) * T
+    rows = np.stack([(t >= 0.1) & (t < 0.3), (t >= 0.15) & (t < 0.25)])
+    det0 = (t >= 0.12) & (t < 0.35)
+    assert M.detection_summary(t, rows, det0)["missed_episodes"] == 0
+    r = M.detection_summary(t, rows, np.stack([det0, np.zeros_like(det0)]))
+    assert r["fault_episodes"] == 2 and r["missed_episodes"] == 1 and r["alarm_at_onset_episodes"] == 0
+    r = M.detection_summary(t, rows, np.stack([det0, (t >= 0.2) & (t < 0.4)]))
+    assert r["missed_episodes"] == 0 and r["detection_delays_s"][1] == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="one alarm per source"):
+        M.detection_summary(t, rows, np.stack([det0] * 3))
+
+
 def test_a_detection_after_the_fault_ended_is_no_detection_delay():
     # fault active 0.1-0.2 s, alpha > 0 only from 0.5 s (a false alarm): before, 'delay 0.4 s' for a missed fault
     t = np.arange(0, 1000) * T

@@ -90,7 +90,7 @@ def test_noise_then_quantization():
 
 
 def test_none_with_amplitude_is_ideal():
-    s = SensorSuite.from_dict({"position": {"noise": "none", "amplitude": 0.01}})
+    s = SensorSuite.from_dict({"position": {"noise": "none", "amplitude": 1.0}})  # unused: no range check
     assert s.is_ideal and s.measure(*TRUTH) == TRUTH
 
 

@@ -185,6 +185,14 @@ def test_graph_start_up_refusals_are_one_line_and_start_nothing(tmp_path, args, 
     assert r.returncode == 1 and len(lines) == 1 and lines[0].startswith("graph: ") and needle in lines[0], r.stderr
 
 
+def test_graph_remaps_it_can_give_are_taken():
+    from eha_ftc_ros.nodes.graph import check_remaps, global_remaps
+    # one node per actuator: /a/p and /b/p are distinct; a node's own remap is no global one
+    check_remaps(["--ros-args", "-r", "__node:=p"], ["plant"], ["a", "b"])
+    check_remaps(["--ros-args", "-r", "plant:__node:=p", "-r", "__ns:=/wing"], ["plant", "controller"], [])
+    assert global_remaps(["--ros-args", "-r", "plant:__ns:=/x", "--remap", "__name:=n"]) == {"__node": "n"}
+
+
 def test_node_executable_params_file_errors_are_one_line(tmp_path):
     """Issue 8 item 6 / issue 9 item 8: a missing, unreadable or invalid params file is one line."""
     env = node_env(next_domain())
