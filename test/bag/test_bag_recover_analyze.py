@@ -272,7 +272,9 @@ def test_single_bag_that_does_not_say_whether_ftc_was_on(stuck_run, tmp_path, ca
     assert _analyze([bag, "--out", tmp_path / "out", "--no-figures"]) == 0
     res = _results(tmp_path / "out")
     assert res["run"] == "unknown" and res["ftc_enabled"] is None and "coverage" not in res
-    assert res["metrics"] == _results(stuck_run)["ftc"]
+    # no /diagnostics: the observer resets are unknown (null), not a measured 0; the rest is the run's
+    assert res["metrics"] == {**_results(stuck_run)["ftc"], "observer_resets": None}
+    assert _results(stuck_run)["ftc"]["observer_resets"] == 0
     assert "does not say whether FTC was on" in capsys.readouterr().out
     assert any("does not say whether FTC was on" in w for w in res["warnings"])
 
