@@ -141,16 +141,12 @@ def read_graph_params(context=None) -> tuple:
 def global_remaps(argv) -> dict:
     """{name: value} of the global ``-r __ns:=`` / ``-r __node:=`` (``__name``) remaps in the ROS
     arguments (``-r NODE:__ns:=...`` is one node's, not global)."""
-    out, inside, argv = {}, False, list(argv or [])
-    for i, a in enumerate(argv):
-        if a == "--ros-args":
-            inside = True
-        elif a == "--":
-            inside = False
-        elif inside and a in ("-r", "--remap") and i + 1 < len(argv):
-            src, sep, val = argv[i + 1].partition(":=")
-            if sep and src in ("__ns", "__node", "__name"):
-                out["__node" if src == "__name" else src] = val
+    from .runtime import ros_arg_values
+    out = {}
+    for arg in ros_arg_values(argv, ("-r", "--remap")):
+        src, sep, val = arg.partition(":=")
+        if sep and src in ("__ns", "__node", "__name"):
+            out["__node" if src == "__name" else src] = val
     return out
 
 

@@ -386,17 +386,22 @@ def attach_bus(bus, nodes) -> None:
                 ent.callback = bus.wrap(ent.callback)
 
 
-def cli_param_names(argv) -> list:
-    """The names given with ``-p NAME:=VALUE`` / ``--param`` inside ``--ros-args`` in ``argv``."""
+def ros_arg_values(argv, flags) -> list:
+    """The values that follow one of ``flags`` (``-p``, ``--param``) inside ``--ros-args`` in ``argv``."""
     out, inside, argv = [], False, list(argv or [])
     for i, a in enumerate(argv):
         if a == "--ros-args":
             inside = True
         elif a == "--":
             inside = False
-        elif inside and a in ("-p", "--param") and i + 1 < len(argv):
-            out.append(argv[i + 1].partition(":=")[0])
+        elif inside and a in flags and i + 1 < len(argv):
+            out.append(argv[i + 1])
     return out
+
+
+def cli_param_names(argv) -> list:
+    """The names given with ``-p NAME:=VALUE`` / ``--param`` inside ``--ros-args`` in ``argv``."""
+    return [v.partition(":=")[0] for v in ros_arg_values(argv, ("-p", "--param"))]
 
 
 #: the graph container's own parameters (read by its short-lived node 'graph')
